@@ -1,0 +1,107 @@
+//! `deixis select`: replay an observation log and print decisions.
+
+use crate::io::read;
+use anyhow::{bail, Context, Result};
+use deixis_core::calibration::Calibration;
+use deixis_core::engine::{Engine, FrameOut, SelectOptions};
+use deixis_core::log::{decision_to_json, read_log};
+use deixis_core::select::Method;
+use serde_json::json;
+use std::io::Write;
+use std::path::PathBuf;
+
+/// Replay an observation log and print decisions as JSON Lines.
+///
+/// One line per trial (frames sharing `trial`), or per window of --window-s
+/// seconds when frames carry no trial:
+///   {"trial": "exp1-p3-a2", "method": "fused-ray", "window": "w3", "frames": 64,
+///    "votes": {"none": 23, "w3": 41}, "target_px": [180.2, 300.7]}
+///
+/// Examples:
+///   deixis select --log flight.jsonl
+///   deixis select --log flight.jsonl --method paper-3d --per-frame --smooth 1
+///   deixis select --log flight.jsonl --height-m 1.82      # no calibration: general model
+#[derive(clap::Args)]
+#[command(verbatim_doc_comment)]
+pub struct Args {
+    /// The observation log (JSON Lines, format deixis-observations v1).
+    #[arg(long, value_name = "FILE")]
+    log: PathBuf,
+    /// A calibration file (JSON); overrides the log's own.
+    #[arg(long, value_name = "FILE")]
+    calibration: Option<PathBuf>,
+    /// The selector: fused-ray (ours, default), paper-3d or paper-2d.
+    #[arg(long, default_value = "fused-ray")]
+    method: String,
+    /// Keypoint smoothing: mean of the last N present values (1 = off).
+    #[arg(long, default_value_t = 10)]
+    smooth: usize,
+    /// Decision window in seconds for frames without a trial.
+    #[arg(long, default_value_t = 4.0)]
+    window_s: f64,
+    /// One line per frame instead of per decision.
+    #[arg(long)]
+    per_frame: bool,
+    /// The user's height, m, for the general model (used when neither the log
+    /// nor --calibration has a calibration).
+    #[arg(long)]
+    height_m: Option<f64>,
+}
+
+pub fn run(a: Args) -> Result<()> {
+    let method = Method::parse(&a.method).with_context(|| format!("unknown method `{}` (fused-ray, paper-3d, paper-2d)", a.method))?;
+    if a.smooth == 0 {
+        bail!("--smooth must be at least 1");
+    }
+    if !(a.window_s.is_finite() && a.window_s > 0.0) {
+        bail!("--window-s must be a positive number of seconds");
+    }
+    if let Some(h) = a.height_m {
+        if !(h.is_finite() && (0.5..=2.8).contains(&h)) {
+            bail!("--height-m must be a person's height in metres (0.5 to 2.8)");
+        }
+    }
+    let text = read(&a.log)?;
+    let log = read_log(&text).with_context(|| format!("{}", a.log.display()))?;
+    let calibration = match &a.calibration {
+        Some(p) => Calibration::from_json_str(&read(p)?).with_context(|| format!("{}", p.display()))?,
+        None => match &log.header.calibration {
+            Some(c) => c.clone(),
+            None => {
+                if method != Method::Paper2d {
+                    eprintln!(
+                        "deixis: note: no calibration in the log or given; using the general model (average adult{})",
+                        a.height_m.map_or(" of 1.70 m".to_string(), |h| format!(", {h} m tall"))
+                    );
+                }
+                Calibration::general(&log.header.camera, a.height_m)
+            }
+        },
+    };
+    let opts = SelectOptions { method, smooth: a.smooth, window_s: a.window_s };
+    // Everything is computed before anything is printed.
+    let out = std::cell::RefCell::new(String::new());
+    let per_frame = a.per_frame;
+    Engine::new(opts).run(
+        &log.header,
+        &calibration,
+        &log.frames,
+        |f: &FrameOut| {
+            if per_frame {
+                let mut o = out.borrow_mut();
+                o.push_str(&json!({"trial": f.trial, "t": f.t, "window": f.window, "target_px": f.target_px}).to_string());
+                o.push('\n');
+            }
+        },
+        |d| {
+            if !per_frame {
+                let mut o = out.borrow_mut();
+                o.push_str(&decision_to_json(&d));
+                o.push('\n');
+            }
+        },
+    );
+    let mut stdout = std::io::stdout().lock();
+    stdout.write_all(out.into_inner().as_bytes()).context("cannot write to standard output")?;
+    Ok(())
+}

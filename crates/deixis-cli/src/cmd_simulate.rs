@@ -1,0 +1,256 @@
+//! `deixis simulate`: the paper's experiments in our simulator.
+
+use crate::io::write_atomic;
+use crate::report::{fmt, metrics_json, table};
+use anyhow::{bail, Context, Result};
+use deixis_core::engine::SelectOptions;
+use deixis_core::log::{decision_to_json, truth_to_json, write_log, Decision};
+use deixis_core::metrics::Confusion;
+use deixis_core::select::Method;
+use deixis_sim::experiment::{decide, score, table2_columns, table3_columns, Column};
+use deixis_sim::protocol::{self, CalibrationMode, Protocol, SimRun};
+use std::path::PathBuf;
+use std::time::Instant;
+
+/// Reproduce the seed paper's Tables 2 and 3 in the simulator.
+///
+/// Example:
+///   deixis simulate                      # both tables, paper vs ours
+///   deixis simulate --protocol table3 --repeat 3 --json
+///   deixis simulate --write out/ && deixis select --log out/table2-gazebo.jsonl > d.jsonl
+#[derive(clap::Args)]
+#[command(verbatim_doc_comment)]
+pub struct Args {
+    /// Which protocol: table2, table3 or all.
+    #[arg(long, default_value = "all")]
+    protocol: String,
+    /// Methods to run, comma-separated (paper-2d, paper-3d, fused-ray).
+    #[arg(long, default_value = "paper-2d,paper-3d,fused-ray")]
+    methods: String,
+    /// Seed of every random draw.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Repeat every trial K times (new draws each time).
+    #[arg(long, default_value_t = 1)]
+    repeat: usize,
+    /// Print the numbers as JSON instead of tables.
+    #[arg(long)]
+    json: bool,
+    /// Write each protocol's observation logs and truth files into DIR.
+    #[arg(long, value_name = "DIR")]
+    write: Option<PathBuf>,
+    /// A scenario file (TOML) to run instead of the paper's protocols.
+    #[arg(long, value_name = "FILE")]
+    scenario: Option<PathBuf>,
+    /// The users' calibration: true (their own T-pose), general-height (the
+    /// general model with the user's height) or general (average adult).
+    #[arg(long, default_value = "true")]
+    calibration: String,
+    /// Keypoint smoothing window N.
+    #[arg(long, default_value_t = 10)]
+    smooth: usize,
+}
+
+fn methods(s: &str) -> Result<Vec<Method>> {
+    s.split(',')
+        .filter(|m| !m.trim().is_empty())
+        .map(|m| Method::parse(m.trim()).with_context(|| format!("unknown method `{m}` (paper-2d, paper-3d, fused-ray)")))
+        .collect()
+}
+
+pub(crate) fn calibration_mode(s: &str) -> Result<CalibrationMode> {
+    Ok(match s {
+        "true" => CalibrationMode::True,
+        "general-height" => CalibrationMode::GeneralWithHeight,
+        "general" => CalibrationMode::General,
+        other => bail!("unknown --calibration `{other}` (true, general-height, general)"),
+    })
+}
+
+struct Outcome {
+    protocol: Protocol,
+    run: SimRun,
+    decisions: Vec<(Method, Vec<Decision>)>,
+}
+
+fn progress_bar(total: usize, label: &str) -> indicatif::ProgressBar {
+    let pb = indicatif::ProgressBar::new(total as u64);
+    pb.set_draw_target(indicatif::ProgressDrawTarget::hidden());
+    if let Ok(style) = indicatif::ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} trials") {
+        pb.set_style(style.progress_chars("=> "));
+    }
+    pb.set_prefix(label.to_string());
+    pb
+}
+
+fn simulate(p: Protocol, seed: u64, mode: CalibrationMode, ms: &[Method], smooth: usize, started: Instant) -> Outcome {
+    let pb = progress_bar(p.trials.len(), &p.name);
+    let run = protocol::run(&p, seed, mode, |i, _| {
+        // Show the bar only when the run is slow enough to need it.
+        if started.elapsed().as_secs_f64() > 1.0 && pb.is_hidden() {
+            pb.set_draw_target(indicatif::ProgressDrawTarget::stderr());
+        }
+        pb.set_position(i as u64);
+    });
+    pb.finish_and_clear();
+    let decisions = ms.iter().map(|&m| (m, decide(&run, SelectOptions { method: m, smooth, window_s: 4.0 }))).collect();
+    Outcome { protocol: p, run, decisions }
+}
+
+fn columns_for(p: &Protocol) -> Vec<Column> {
+    match p.name.as_str() {
+        "table2" => table2_columns(),
+        "table3" => table3_columns(),
+        _ => {
+            let mut exps: Vec<String> = p.trials.iter().map(|t| t.0.experiment.clone()).collect();
+            exps.sort();
+            exps.dedup();
+            let mut cols: Vec<Column> = exps
+                .iter()
+                .map(|e| Column { label: e.clone(), paper_method: Method::Paper3d, paper: Default::default(), experiments: vec![e.clone()], row: None })
+                .collect();
+            cols.push(Column { label: "all".into(), paper_method: Method::Paper3d, paper: Default::default(), experiments: vec![], row: None });
+            cols
+        }
+    }
+}
+
+fn scores(o: &Outcome, col: &Column) -> Vec<(Method, Confusion)> {
+    o.decisions.iter().map(|(m, d)| (*m, score(&o.run.truth, d, |t| col.keeps(t)))).collect()
+}
+
+fn print_tables(o: &Outcome, ours: Method) -> String {
+    let cols = columns_for(&o.protocol);
+    let title = match o.protocol.name.as_str() {
+        "table2" => "Table 2 (simulation): paper's figure | paper's method as we run it | ours".to_string(),
+        "table3" => "Table 3 (real world, here simulated): paper's figure | paper's method as we run it | ours".to_string(),
+        n => format!("Scenario `{n}`"),
+    };
+    let mut s = format!("{title}\n");
+    let mut rows = vec![vec!["column".to_string(), "trials".into(), "method".into(), "F1".into(), "MCC".into(), "accuracy".into(), "precision".into(), "recall".into(), "TP/TN/FP/FN".into()]];
+    for col in &cols {
+        let sc = scores(o, col);
+        let trials = sc.first().map_or(0, |x| x.1.total());
+        let mut first = true;
+        let mut push = |method: String, f1: String, mcc: String, acc: String, pr: String, rc: String, counts: String| {
+            rows.push(vec![if first { col.label.clone() } else { String::new() }, if first { trials.to_string() } else { String::new() }, method, f1, mcc, acc, pr, rc, counts]);
+            first = false;
+        };
+        if o.protocol.name == "table2" || o.protocol.name == "table3" {
+            let p = &col.paper;
+            push("paper (published)".into(), fmt(p.f1), fmt(p.mcc), fmt(p.accuracy), fmt(p.precision), fmt(p.recall), String::new());
+        }
+        for (m, c) in &sc {
+            if *m != col.paper_method && *m != ours {
+                continue;
+            }
+            if o.protocol.name == "table3" && *m == ours && col.paper_method == Method::Paper2d {
+                continue;
+            }
+            push(m.name().to_string(), fmt(c.f1()), fmt(c.mcc()), fmt(c.accuracy()), fmt(c.precision()), fmt(c.recall()), format!("{}/{}/{}/{}", c.tp, c.tn, c.fp, c.fn_));
+        }
+    }
+    s.push_str(&table(&rows));
+    s.push_str(&verdict(o, &cols, ours));
+    s
+}
+
+fn verdict(o: &Outcome, cols: &[Column], ours: Method) -> String {
+    let pooled = match o.protocol.name.as_str() {
+        "table2" => cols.iter().find(|c| c.label == "Exp123"),
+        "table3" => cols.iter().find(|c| c.label == "3D AllRows"),
+        _ => cols.last(),
+    };
+    let Some(col) = pooled else { return String::new() };
+    let sc = scores(o, col);
+    let get = |m: Method| sc.iter().find(|x| x.0 == m).and_then(|x| x.1.f1());
+    let (Some(ourf), paper_run, paper_pub) = (get(ours), get(Method::Paper3d), col.paper.f1) else { return String::new() };
+    let mut v = format!("Verdict ({}, {} trials): {} reaches F1 {:.2}", col.label, sc.first().map_or(0, |x| x.1.total()), ours.name(), ourf);
+    if let Some(p) = paper_run {
+        v.push_str(&format!(", paper-3d as we run it {p:.2}"));
+    }
+    if let Some(p) = paper_pub {
+        v.push_str(&format!(", the paper published {p:.2}"));
+    }
+    v.push_str(".\n");
+    v
+}
+
+fn json(o: &Outcome) -> serde_json::Value {
+    let cols = columns_for(&o.protocol);
+    let cols: Vec<serde_json::Value> = cols
+        .iter()
+        .map(|c| {
+            let methods: serde_json::Map<String, serde_json::Value> = scores(o, c).iter().map(|(m, cf)| (m.name().to_string(), metrics_json(cf))).collect();
+            serde_json::json!({
+                "column": c.label,
+                "paper_method": c.paper_method.name(),
+                "paper": {"f1": c.paper.f1, "mcc": c.paper.mcc, "accuracy": c.paper.accuracy, "precision": c.paper.precision, "recall": c.paper.recall},
+                "methods": methods,
+            })
+        })
+        .collect();
+    serde_json::json!({"protocol": o.protocol.name, "trials": o.run.truth.len(), "columns": cols})
+}
+
+fn write_dir(dir: &std::path::Path, o: &Outcome) -> Result<()> {
+    std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    for (name, log) in &o.run.logs {
+        write_atomic(&dir.join(format!("{name}.jsonl")), &write_log(log))?;
+    }
+    let mut t = String::new();
+    for tr in &o.run.truth {
+        t.push_str(&truth_to_json(tr));
+        t.push('\n');
+    }
+    write_atomic(&dir.join(format!("{}-truth.jsonl", o.protocol.name)), &t)?;
+    for (m, ds) in &o.decisions {
+        let mut s = String::new();
+        for d in ds {
+            s.push_str(&decision_to_json(d));
+            s.push('\n');
+        }
+        write_atomic(&dir.join(format!("{}-decisions-{}.jsonl", o.protocol.name, m.name())), &s)?;
+    }
+    Ok(())
+}
+
+pub fn run(a: Args) -> Result<()> {
+    let started = Instant::now();
+    let ms = methods(&a.methods)?;
+    if ms.is_empty() {
+        bail!("--methods lists no method");
+    }
+    let mode = calibration_mode(&a.calibration)?;
+    let ours = if ms.contains(&Method::FusedRay) { Method::FusedRay } else { *ms.last().unwrap_or(&Method::Paper3d) };
+    let protocols: Vec<Protocol> = if let Some(path) = &a.scenario {
+        let text = crate::io::read(path)?;
+        vec![deixis_sim::scenario::parse(&text).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?.protocol(a.repeat)]
+    } else {
+        match a.protocol.as_str() {
+            "table2" => vec![protocol::table2(a.repeat)],
+            "table3" => vec![protocol::table3(a.repeat, a.seed)],
+            "all" => vec![protocol::table2(a.repeat), protocol::table3(a.repeat, a.seed)],
+            other => bail!("unknown --protocol `{other}` (table2, table3, all)"),
+        }
+    };
+    let mut outs = Vec::new();
+    for p in protocols {
+        outs.push(simulate(p, a.seed, mode, &ms, a.smooth, started));
+    }
+    if let Some(dir) = &a.write {
+        for o in &outs {
+            write_dir(dir, o)?;
+        }
+    }
+    if a.json {
+        let v: Vec<serde_json::Value> = outs.iter().map(json).collect();
+        println!("{}", serde_json::json!({"seed": a.seed, "repeat": a.repeat, "calibration": a.calibration, "protocols": v}));
+    } else {
+        for o in &outs {
+            println!("{}", print_tables(o, ours));
+        }
+        println!("seed {}, repeat {}, calibration {}; {:.2} s", a.seed, a.repeat, a.calibration, started.elapsed().as_secs_f64());
+    }
+    Ok(())
+}

@@ -1,0 +1,52 @@
+//! `deixis`: which window is the person pointing at?
+
+use clap::{Parser, Subcommand};
+use std::process::ExitCode;
+
+mod cmd_calibrate;
+mod cmd_eval;
+mod cmd_import;
+mod cmd_select;
+mod cmd_simulate;
+mod io;
+mod report;
+
+/// deixis: a drone sees a person point at a window of a building and says which.
+#[derive(Parser)]
+#[command(name = "deixis", version, about, long_about = None, propagate_version = true)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Reproduce the seed paper's Tables 2 and 3 in the simulator.
+    Simulate(cmd_simulate::Args),
+    /// Replay an observation log and print decisions as JSON Lines.
+    Select(cmd_select::Args),
+    /// Build a calibration file from the user's T-pose frames.
+    Calibrate(cmd_calibrate::Args),
+    /// Score decisions against ground truth with the paper's metrics.
+    Eval(cmd_eval::Args),
+    /// Import other tools' output into an observation log.
+    Import(cmd_import::Args),
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let r = match cli.command {
+        Command::Simulate(a) => cmd_simulate::run(a),
+        Command::Select(a) => cmd_select::run(a),
+        Command::Calibrate(a) => cmd_calibrate::run(a),
+        Command::Eval(a) => cmd_eval::run(a),
+        Command::Import(a) => cmd_import::run(a),
+    };
+    match r {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("deixis: error: {e:#}");
+            ExitCode::from(2)
+        }
+    }
+}

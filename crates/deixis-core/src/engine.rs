@@ -1,0 +1,294 @@
+//! Replays an observation log through tracking, smoothing, a selector and the
+//! temporal decision: what `deixis select` does.
+
+use crate::calibration::Calibration;
+use crate::decide::Votes;
+use crate::log::{Decision, Frame, Header, WindowBox};
+use crate::select::fused::{self, median, weighted_median, Ray};
+use crate::select::{box_containing, paper2d, paper3d, FrameInput, Method, Workspace};
+use crate::skeleton::Skeleton;
+use crate::tracking::{Smoother, UserTracker};
+use crate::windows::{Names, WindowAssociator};
+
+/// Options of a replay.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SelectOptions {
+    /// The selector.
+    pub method: Method,
+    /// Keypoint smoothing window N (1 = none). The paper uses 10.
+    pub smooth: usize,
+    /// Decision window, seconds, for frames without `trial`. The paper uses 4.
+    pub window_s: f64,
+}
+
+impl Default for SelectOptions {
+    fn default() -> Self {
+        SelectOptions { method: Method::DEFAULT, smooth: 10, window_s: 4.0 }
+    }
+}
+
+/// A window box must appear in at least this share of a trial's frames with
+/// boxes to take part in `fused-ray`'s decision: a false box of a frame or two
+/// must not catch the fused point.
+pub const MIN_BOX_PRESENCE: f64 = 0.3;
+
+/// One frame's output.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FrameOut<'a> {
+    /// Trial or window name.
+    pub trial: &'a str,
+    /// Time, s.
+    pub t: f64,
+    /// The frame's window, or none.
+    pub window: Option<&'a str>,
+    /// The pointed image point, when the method has one.
+    pub target_px: Option<[f64; 2]>,
+}
+
+/// The replay state. Reuse one engine for a whole log: per-frame work then
+/// allocates nothing once its buffers have grown.
+#[derive(Debug)]
+pub struct Engine {
+    opts: SelectOptions,
+    names: Names,
+    assoc: WindowAssociator,
+    tracker: UserTracker,
+    smoother: Smoother,
+    ws: Workspace,
+    ids: Vec<u32>,
+    votes: Votes,
+    // fused-ray evidence of the current trial
+    hits_u: Vec<(f64, f64)>,
+    hits_v: Vec<(f64, f64)>,
+    misses: usize,
+    boxes: Vec<(u32, [f64; 4])>,
+    frames_with_boxes: usize,
+    // paper-3d targets of the current trial
+    targets_u: Vec<f64>,
+    targets_v: Vec<f64>,
+    scratch: Vec<f64>,
+    group: Option<Group>,
+}
+
+#[derive(Debug, Clone)]
+struct Group {
+    name: String,
+    key: GroupKey,
+    frames: usize,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+enum GroupKey {
+    Trial(String),
+    Window(usize),
+}
+
+impl Engine {
+    /// A new engine.
+    pub fn new(opts: SelectOptions) -> Engine {
+        Engine {
+            opts,
+            names: Names::default(),
+            assoc: WindowAssociator::default(),
+            tracker: UserTracker::default(),
+            smoother: Smoother::new(opts.smooth),
+            ws: Workspace::default(),
+            ids: Vec::new(),
+            votes: Votes::default(),
+            hits_u: Vec::new(),
+            hits_v: Vec::new(),
+            misses: 0,
+            boxes: Vec::new(),
+            frames_with_boxes: 0,
+            targets_u: Vec::new(),
+            targets_v: Vec::new(),
+            scratch: Vec::new(),
+            group: None,
+        }
+    }
+
+    fn key_of(&self, f: &Frame, first_t: f64) -> GroupKey {
+        match &f.trial {
+            Some(t) => GroupKey::Trial(t.clone()),
+            None => {
+                let w = self.opts.window_s.max(1e-3);
+                GroupKey::Window(((f.t - first_t) / w).floor().max(0.0) as usize)
+            }
+        }
+    }
+
+    /// Replays every frame; calls `on_frame` per frame and `on_decision` per
+    /// trial (or per window of `window_s` seconds when frames have no trial).
+    pub fn run(
+        &mut self,
+        header: &Header,
+        calibration: &Calibration,
+        frames: &[Frame],
+        mut on_frame: impl FnMut(&FrameOut),
+        mut on_decision: impl FnMut(Decision),
+    ) {
+        let first_t = frames.first().map_or(0.0, |f| f.t);
+        for f in frames {
+            let same = match (&self.group, &f.trial) {
+                (Some(g), Some(t)) => matches!(&g.key, GroupKey::Trial(k) if k == t),
+                (Some(g), None) => g.key == self.key_of(f, first_t),
+                (None, _) => false,
+            };
+            if !same {
+                if let Some(d) = self.finish() {
+                    on_decision(d);
+                }
+                let key = self.key_of(f, first_t);
+                let name = match &key {
+                    GroupKey::Trial(t) => t.clone(),
+                    GroupKey::Window(k) => format!("window-{}", k + 1),
+                };
+                self.start(name, key);
+            }
+            let (window, target) = self.frame(header, calibration, f);
+            if let Some(g) = &self.group {
+                let w = window.map(|i| self.names.name(i));
+                on_frame(&FrameOut { trial: &g.name, t: f.t, window: w, target_px: target });
+            }
+        }
+        if let Some(d) = self.finish() {
+            on_decision(d);
+        }
+    }
+
+    fn start(&mut self, name: String, key: GroupKey) {
+        self.tracker.reset();
+        self.smoother.reset();
+        self.votes.reset();
+        self.hits_u.clear();
+        self.hits_v.clear();
+        self.misses = 0;
+        self.boxes.clear();
+        self.frames_with_boxes = 0;
+        self.targets_u.clear();
+        self.targets_v.clear();
+        self.group = Some(Group { name, key, frames: 0 });
+    }
+
+    /// One frame: its vote (a window id or none) and target.
+    fn frame(&mut self, header: &Header, calibration: &Calibration, f: &Frame) -> (Option<u32>, Option<[f64; 2]>) {
+        if let Some(g) = &mut self.group {
+            g.frames += 1;
+        }
+        self.assoc.assign(&f.windows, &mut self.names, &mut self.ids);
+        if !f.windows.is_empty() {
+            self.frames_with_boxes += 1;
+            for (b, &id) in f.windows.iter().zip(&self.ids) {
+                self.boxes.push((id, [b.x1, b.y1, b.x2, b.y2]));
+            }
+        }
+        let user: Option<Skeleton> = self.tracker.pick(&f.people).map(|i| self.smoother.push(&f.people[i]));
+        let (vote, target) = match user {
+            None => (None, None),
+            Some(user) => {
+                let input = FrameInput {
+                    camera: &header.camera,
+                    calibration,
+                    user: &user,
+                    windows: &f.windows,
+                    map_points: &f.map_points,
+                };
+                match self.opts.method {
+                    Method::Paper2d => match paper2d::select(&input) {
+                        Some(e) => (e.window.map(|i| self.ids[i]), None),
+                        None => (None, None),
+                    },
+                    Method::Paper3d => match paper3d::select(&input) {
+                        Some(e) => {
+                            if let Some(t) = e.target_px {
+                                self.targets_u.push(t[0]);
+                                self.targets_v.push(t[1]);
+                            }
+                            (e.window.map(|i| self.ids[i]), e.target_px)
+                        }
+                        None => (None, None),
+                    },
+                    Method::FusedRay => match fused::select(&input, &mut self.ws) {
+                        Some(Ray::Hit { target_px, weight, window }) => {
+                            self.hits_u.push((target_px[0], weight));
+                            self.hits_v.push((target_px[1], weight));
+                            (window.map(|i| self.ids[i]), Some(target_px))
+                        }
+                        Some(Ray::Miss) => {
+                            self.misses += 1;
+                            (None, None)
+                        }
+                        None => (None, None),
+                    },
+                }
+            }
+        };
+        self.votes.vote(vote);
+        (vote, target)
+    }
+
+    /// The fused decision of `fused-ray`: (window, fused point).
+    fn fused_decision(&mut self) -> (Option<u32>, Option<[f64; 2]>) {
+        let hits = self.hits_u.len();
+        if hits == 0 || self.misses > hits {
+            return (None, None);
+        }
+        let (Some(u), Some(v)) = (weighted_median(&mut self.hits_u), weighted_median(&mut self.hits_v)) else {
+            return (None, None);
+        };
+        // Per-window median boxes over the trial.
+        self.boxes.sort_by_key(|b| b.0);
+        let need = (MIN_BOX_PRESENCE * self.frames_with_boxes as f64).ceil().max(1.0) as usize;
+        let mut consolidated: Vec<(u32, WindowBox)> = Vec::new();
+        let mut i = 0;
+        while i < self.boxes.len() {
+            let id = self.boxes[i].0;
+            let mut j = i;
+            while j < self.boxes.len() && self.boxes[j].0 == id {
+                j += 1;
+            }
+            if j - i >= need {
+                let mut m = [0.0; 4];
+                for (k, slot) in m.iter_mut().enumerate() {
+                    self.scratch.clear();
+                    self.scratch.extend(self.boxes[i..j].iter().map(|b| b.1[k]));
+                    *slot = median(&mut self.scratch).unwrap_or(0.0);
+                }
+                consolidated.push((id, WindowBox { x1: m[0], y1: m[1], x2: m[2], y2: m[3], score: None, id: None }));
+            }
+            i = j;
+        }
+        let boxes: Vec<WindowBox> = consolidated.iter().map(|c| c.1.clone()).collect();
+        let w = box_containing(&boxes, u, v).map(|k| consolidated[k].0);
+        (w, Some([u, v]))
+    }
+
+    fn finish(&mut self) -> Option<Decision> {
+        let g = self.group.take()?;
+        let (window, target_px) = match self.opts.method {
+            Method::Paper2d => (self.votes.winner(), None),
+            Method::Paper3d => {
+                let t = match (median(&mut self.targets_u), median(&mut self.targets_v)) {
+                    (Some(u), Some(v)) => Some([u, v]),
+                    _ => None,
+                };
+                (self.votes.winner(), t)
+            }
+            Method::FusedRay => self.fused_decision(),
+        };
+        let mut votes: Vec<(String, usize)> = self
+            .votes
+            .counts()
+            .map(|(c, n)| (c.map_or_else(|| "none".to_string(), |i| self.names.name(i).to_string()), n))
+            .collect();
+        votes.sort();
+        Some(Decision {
+            trial: g.name,
+            method: self.opts.method.name().to_string(),
+            window: window.map(|i| self.names.name(i).to_string()),
+            frames: g.frames,
+            votes,
+            target_px,
+        })
+    }
+}

@@ -1,0 +1,97 @@
+//! Small helpers that pull typed fields out of a parsed JSON object and turn
+//! every mismatch into a [`FormatError`] naming the line and the field.
+
+use crate::error::FormatError;
+use serde_json::{Map, Value};
+
+/// Where a value sits: the line and the dotted field path.
+#[derive(Clone, Copy)]
+pub(crate) struct At<'a> {
+    pub line: usize,
+    pub field: &'a str,
+}
+
+impl At<'_> {
+    pub fn err(&self, message: impl Into<String>) -> FormatError {
+        FormatError::line(self.line, self.field, message)
+    }
+}
+
+pub(crate) fn kind(v: &Value) -> &'static str {
+    match v {
+        Value::Null => "null",
+        Value::Bool(_) => "a boolean",
+        Value::Number(_) => "a number",
+        Value::String(_) => "a string",
+        Value::Array(_) => "an array",
+        Value::Object(_) => "an object",
+    }
+}
+
+pub(crate) fn as_object<'v>(v: &'v Value, at: At) -> Result<&'v Map<String, Value>, FormatError> {
+    v.as_object()
+        .ok_or_else(|| at.err(format!("expected an object, found {}", kind(v))))
+}
+
+pub(crate) fn as_array<'v>(v: &'v Value, at: At) -> Result<&'v Vec<Value>, FormatError> {
+    v.as_array()
+        .ok_or_else(|| at.err(format!("expected an array, found {}", kind(v))))
+}
+
+/// A finite number. NaN and infinities cannot be written in JSON, but numbers
+/// too large for f64 can, and they are refused here.
+pub(crate) fn as_f64(v: &Value, at: At) -> Result<f64, FormatError> {
+    let x = v
+        .as_f64()
+        .ok_or_else(|| at.err(format!("expected a number, found {}", kind(v))))?;
+    if x.is_finite() {
+        Ok(x)
+    } else {
+        Err(at.err("expected a finite number"))
+    }
+}
+
+pub(crate) fn req<'v>(
+    obj: &'v Map<String, Value>,
+    key: &str,
+    line: usize,
+    prefix: &str,
+) -> Result<&'v Value, FormatError> {
+    obj.get(key)
+        .ok_or_else(|| FormatError::line(line, join(prefix, key), "missing required field"))
+}
+
+pub(crate) fn join(prefix: &str, key: &str) -> String {
+    if prefix.is_empty() {
+        key.to_string()
+    } else {
+        format!("{prefix}.{key}")
+    }
+}
+
+pub(crate) fn req_f64(
+    obj: &Map<String, Value>,
+    key: &str,
+    line: usize,
+    prefix: &str,
+) -> Result<f64, FormatError> {
+    let f = join(prefix, key);
+    as_f64(req(obj, key, line, prefix)?, At { line, field: &f })
+}
+
+pub(crate) fn opt_str(
+    obj: &Map<String, Value>,
+    key: &str,
+    line: usize,
+    prefix: &str,
+) -> Result<Option<String>, FormatError> {
+    match obj.get(key) {
+        None | Some(Value::Null) => Ok(None),
+        Some(Value::String(s)) => Ok(Some(s.clone())),
+        Some(v) => Err(FormatError::line(
+            line,
+            join(prefix, key),
+            format!("expected a string, found {}", kind(v)),
+        )),
+    }
+}

@@ -1,0 +1,438 @@
+//! The observation log (`deixis-observations`, version 1), ground truth and
+//! decision files, exactly as `spec/observation-log.md` defines them.
+//!
+//! Reading is strict: a malformed line is an error naming its line number and
+//! field, and nothing is dropped silently. Unknown fields are ignored.
+
+use crate::calibration::Calibration;
+use crate::camera::Camera;
+use crate::error::FormatError;
+use crate::json::{as_array, as_f64, as_object, join, opt_str, req, req_f64, At};
+use crate::skeleton::{Skeleton, JOINTS};
+use serde_json::{json, Map, Value};
+
+/// The format name on line 1.
+pub const FORMAT: &str = "deixis-observations";
+/// The format version this crate reads and writes.
+pub const VERSION: u64 = 1;
+
+/// Line 1 of a log.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Header {
+    /// Intrinsics of the image the keypoints refer to.
+    pub camera: Camera,
+    /// The user's calibration, when the log carries one.
+    pub calibration: Option<Calibration>,
+    /// Free-form metadata, kept as written.
+    pub meta: Option<Value>,
+}
+
+/// A detected window box in pixels, `x1 < x2`, `y1 < y2`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct WindowBox {
+    /// Left, px.
+    pub x1: f64,
+    /// Top, px.
+    pub y1: f64,
+    /// Right, px.
+    pub x2: f64,
+    /// Bottom, px.
+    pub y2: f64,
+    /// Detector score, when given.
+    pub score: Option<f64>,
+    /// Stable identity, when the producer knows it.
+    pub id: Option<String>,
+}
+
+impl WindowBox {
+    /// Whether (x, y) lies in the box (edges included).
+    #[inline]
+    pub fn contains(&self, x: f64, y: f64) -> bool {
+        x >= self.x1 && x <= self.x2 && y >= self.y1 && y <= self.y2
+    }
+    /// Centre, px.
+    #[inline]
+    pub fn centre(&self) -> [f64; 2] {
+        [(self.x1 + self.x2) * 0.5, (self.y1 + self.y2) * 0.5]
+    }
+    /// Intersection over union with another box.
+    pub fn iou(&self, o: &WindowBox) -> f64 {
+        let w = (self.x2.min(o.x2) - self.x1.max(o.x1)).max(0.0);
+        let h = (self.y2.min(o.y2) - self.y1.max(o.y1)).max(0.0);
+        let inter = w * h;
+        let union = (self.x2 - self.x1) * (self.y2 - self.y1) + (o.x2 - o.x1) * (o.y2 - o.y1) - inter;
+        if union > 0.0 {
+            inter / union
+        } else {
+            0.0
+        }
+    }
+}
+
+/// A SLAM map point seen in the frame: pixel position and camera-frame depth
+/// in the SLAM's own, unknown scale.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MapPoint {
+    /// u, px.
+    pub u: f64,
+    /// v, px.
+    pub v: f64,
+    /// Depth (camera z), SLAM units.
+    pub depth: f64,
+}
+
+/// One frame of a log.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Frame {
+    /// The trial (decision window) the frame belongs to.
+    pub trial: Option<String>,
+    /// Time, seconds.
+    pub t: f64,
+    /// Every skeleton the pose estimator saw.
+    pub people: Vec<Skeleton>,
+    /// Window boxes.
+    pub windows: Vec<WindowBox>,
+    /// Current-frame map points.
+    pub map_points: Vec<MapPoint>,
+}
+
+/// A whole observation log.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Log {
+    /// Line 1.
+    pub header: Header,
+    /// Lines 2..n.
+    pub frames: Vec<Frame>,
+}
+
+fn parse_line(line: &str, lineno: usize) -> Result<Value, FormatError> {
+    serde_json::from_str::<Value>(line).map_err(|e| FormatError::line(lineno, "-", format!("not valid JSON: {e}")))
+}
+
+/// Parses the header line.
+pub fn parse_header(line: &str, lineno: usize) -> Result<Header, FormatError> {
+    let v = parse_line(line, lineno)?;
+    let o = as_object(&v, At { line: lineno, field: "-" })?;
+    match o.get("format") {
+        Some(Value::String(s)) if s == FORMAT => {}
+        Some(other) => {
+            return Err(FormatError::line(lineno, "format", format!("expected \"{FORMAT}\", found {other}")));
+        }
+        None => {
+            return Err(FormatError::line(
+                lineno,
+                "format",
+                format!("missing: line 1 must be the header {{\"format\": \"{FORMAT}\", \"version\": 1, \"camera\": …}}"),
+            ))
+        }
+    }
+    match o.get("version").and_then(Value::as_u64) {
+        Some(VERSION) => {}
+        _ => return Err(FormatError::line(lineno, "version", format!("expected {VERSION}"))),
+    }
+    let cam = as_object(req(o, "camera", lineno, "")?, At { line: lineno, field: "camera" })?;
+    let camera = parse_camera(cam, lineno)?;
+    let calibration = match o.get("calibration") {
+        None | Some(Value::Null) => None,
+        Some(c) => Some(Calibration::from_json(c, lineno, "calibration")?),
+    };
+    Ok(Header { camera, calibration, meta: o.get("meta").cloned() })
+}
+
+fn parse_camera(cam: &Map<String, Value>, lineno: usize) -> Result<Camera, FormatError> {
+    let size = |k: &str| -> Result<u32, FormatError> {
+        let x = req_f64(cam, k, lineno, "camera")?;
+        if x < 1.0 || x > 1e6 || x.fract() != 0.0 {
+            return Err(FormatError::line(lineno, join("camera", k), format!("expected a positive whole number of pixels, found {x}")));
+        }
+        Ok(x as u32)
+    };
+    let camera = Camera {
+        width: size("width")?,
+        height: size("height")?,
+        fx: req_f64(cam, "fx", lineno, "camera")?,
+        fy: req_f64(cam, "fy", lineno, "camera")?,
+        cx: req_f64(cam, "cx", lineno, "camera")?,
+        cy: req_f64(cam, "cy", lineno, "camera")?,
+    };
+    camera.validate().map_err(|m| FormatError::line(lineno, "camera", m))?;
+    Ok(camera)
+}
+
+/// Parses a 75-number keypoint array at `field`.
+pub(crate) fn parse_keypoints(v: &Value, lineno: usize, field: &str) -> Result<Skeleton, FormatError> {
+    let at = At { line: lineno, field };
+    let arr = as_array(v, at)?;
+    if arr.len() != 3 * JOINTS {
+        return Err(at.err(format!("expected 75 numbers (x, y, c for 25 BODY_25 joints), found {}", arr.len())));
+    }
+    let mut flat = [0.0; 3 * JOINTS];
+    for (i, x) in arr.iter().enumerate() {
+        let f = format!("{field}[{i}]");
+        flat[i] = as_f64(x, At { line: lineno, field: &f })?;
+    }
+    Skeleton::from_flat(&flat).map_err(|e| at.err(e.to_string()))
+}
+
+/// Parses a frame line.
+pub fn parse_frame(line: &str, lineno: usize) -> Result<Frame, FormatError> {
+    let v = parse_line(line, lineno)?;
+    let o = as_object(&v, At { line: lineno, field: "-" })?;
+    let trial = opt_str(o, "trial", lineno, "")?;
+    let t = req_f64(o, "t", lineno, "")?;
+    let mut frame = Frame { trial, t, ..Frame::default() };
+    if let Some(p) = o.get("people") {
+        for (i, person) in as_array(p, At { line: lineno, field: "people" })?.iter().enumerate() {
+            let pf = format!("people[{i}]");
+            let po = as_object(person, At { line: lineno, field: &pf })?;
+            let kf = format!("{pf}.pose_keypoints_2d");
+            let k = po.get("pose_keypoints_2d").ok_or_else(|| FormatError::line(lineno, &kf, "missing required field"))?;
+            frame.people.push(parse_keypoints(k, lineno, &kf)?);
+        }
+    }
+    if let Some(w) = o.get("windows") {
+        for (i, b) in as_array(w, At { line: lineno, field: "windows" })?.iter().enumerate() {
+            let bf = format!("windows[{i}]");
+            let bo = as_object(b, At { line: lineno, field: &bf })?;
+            let x1 = req_f64(bo, "x1", lineno, &bf)?;
+            let y1 = req_f64(bo, "y1", lineno, &bf)?;
+            let x2 = req_f64(bo, "x2", lineno, &bf)?;
+            let y2 = req_f64(bo, "y2", lineno, &bf)?;
+            if x2 <= x1 {
+                return Err(FormatError::line(lineno, format!("{bf}.x2"), format!("x2 ({x2}) must be greater than x1 ({x1})")));
+            }
+            if y2 <= y1 {
+                return Err(FormatError::line(lineno, format!("{bf}.y2"), format!("y2 ({y2}) must be greater than y1 ({y1})")));
+            }
+            let score = match bo.get("score") {
+                None | Some(Value::Null) => None,
+                Some(s) => {
+                    let f = format!("{bf}.score");
+                    Some(as_f64(s, At { line: lineno, field: &f })?)
+                }
+            };
+            let id = opt_str(bo, "id", lineno, &bf)?;
+            frame.windows.push(WindowBox { x1, y1, x2, y2, score, id });
+        }
+    }
+    if let Some(m) = o.get("map_points") {
+        for (i, p) in as_array(m, At { line: lineno, field: "map_points" })?.iter().enumerate() {
+            let pf = format!("map_points[{i}]");
+            let a = as_array(p, At { line: lineno, field: &pf })?;
+            if a.len() != 3 {
+                return Err(FormatError::line(lineno, &pf, format!("expected [u, v, depth], found {} numbers", a.len())));
+            }
+            let mut x = [0.0; 3];
+            for (k, val) in a.iter().enumerate() {
+                let f = format!("{pf}[{k}]");
+                x[k] = as_f64(val, At { line: lineno, field: &f })?;
+            }
+            if x[2] <= 0.0 {
+                return Err(FormatError::line(lineno, format!("{pf}[2]"), format!("depth must be positive, found {}", x[2])));
+            }
+            frame.map_points.push(MapPoint { u: x[0], v: x[1], depth: x[2] });
+        }
+    }
+    Ok(frame)
+}
+
+/// Reads a whole log. An empty log, a missing header or a decreasing time
+/// within a trial are errors.
+pub fn read_log(text: &str) -> Result<Log, FormatError> {
+    let mut lines = text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty());
+    let (i, first) = lines.next().ok_or_else(|| FormatError::file("observation log", "the log is empty: line 1 must be the header"))?;
+    let header = parse_header(first, i + 1)?;
+    let mut frames: Vec<Frame> = Vec::new();
+    for (i, l) in lines {
+        let f = parse_frame(l, i + 1)?;
+        if let Some(prev) = frames.last() {
+            if prev.trial == f.trial && f.t < prev.t {
+                return Err(FormatError::line(i + 1, "t", format!("time goes backwards within a trial ({} after {})", f.t, prev.t)));
+            }
+        }
+        frames.push(f);
+    }
+    Ok(Log { header, frames })
+}
+
+fn finite(x: f64) -> Value {
+    // Our own writers never hold NaN (it never leaves a function), but a
+    // writer must not emit invalid JSON either.
+    if x.is_finite() {
+        json!(x)
+    } else {
+        Value::Null
+    }
+}
+
+/// The header as a JSON line (no trailing newline).
+pub fn header_to_json(h: &Header) -> String {
+    let c = &h.camera;
+    let mut o = Map::new();
+    o.insert("format".into(), json!(FORMAT));
+    o.insert("version".into(), json!(VERSION));
+    o.insert(
+        "camera".into(),
+        json!({"width": c.width, "height": c.height, "fx": finite(c.fx), "fy": finite(c.fy), "cx": finite(c.cx), "cy": finite(c.cy)}),
+    );
+    if let Some(cal) = &h.calibration {
+        o.insert("calibration".into(), cal.to_json());
+    }
+    if let Some(m) = &h.meta {
+        o.insert("meta".into(), m.clone());
+    }
+    Value::Object(o).to_string()
+}
+
+pub(crate) fn keypoints_json(s: &Skeleton) -> Value {
+    Value::Array(s.to_flat().iter().map(|&x| finite(x)).collect())
+}
+
+/// A frame as a JSON line (no trailing newline).
+pub fn frame_to_json(f: &Frame) -> String {
+    let mut o = Map::new();
+    if let Some(t) = &f.trial {
+        o.insert("trial".into(), json!(t));
+    }
+    o.insert("t".into(), finite(f.t));
+    o.insert(
+        "people".into(),
+        Value::Array(f.people.iter().map(|p| json!({"pose_keypoints_2d": keypoints_json(p)})).collect()),
+    );
+    o.insert(
+        "windows".into(),
+        Value::Array(
+            f.windows
+                .iter()
+                .map(|b| {
+                    let mut m = Map::new();
+                    m.insert("x1".into(), finite(b.x1));
+                    m.insert("y1".into(), finite(b.y1));
+                    m.insert("x2".into(), finite(b.x2));
+                    m.insert("y2".into(), finite(b.y2));
+                    if let Some(s) = b.score {
+                        m.insert("score".into(), finite(s));
+                    }
+                    if let Some(id) = &b.id {
+                        m.insert("id".into(), json!(id));
+                    }
+                    Value::Object(m)
+                })
+                .collect(),
+        ),
+    );
+    o.insert(
+        "map_points".into(),
+        Value::Array(f.map_points.iter().map(|p| json!([finite(p.u), finite(p.v), finite(p.depth)])).collect()),
+    );
+    Value::Object(o).to_string()
+}
+
+/// Writes a whole log as text.
+pub fn write_log(log: &Log) -> String {
+    let mut s = header_to_json(&log.header);
+    s.push('\n');
+    for f in &log.frames {
+        s.push_str(&frame_to_json(f));
+        s.push('\n');
+    }
+    s
+}
+
+/// One line of `truth.jsonl`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Truth {
+    /// Trial name.
+    pub trial: String,
+    /// The window pointed at, or `None`.
+    pub window: Option<String>,
+    /// Row label, when given.
+    pub row: Option<i64>,
+    /// Experiment label, when given.
+    pub experiment: Option<String>,
+}
+
+/// Reads a truth file.
+pub fn read_truth(text: &str) -> Result<Vec<Truth>, FormatError> {
+    let mut out = Vec::new();
+    for (i, l) in text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty()) {
+        let n = i + 1;
+        let v = parse_line(l, n)?;
+        let o = as_object(&v, At { line: n, field: "-" })?;
+        let trial = opt_str(o, "trial", n, "")?.ok_or_else(|| FormatError::line(n, "trial", "missing required field"))?;
+        if !o.contains_key("window") {
+            return Err(FormatError::line(n, "window", "missing required field (null for no window)"));
+        }
+        let window = opt_str(o, "window", n, "")?;
+        let row = match o.get("row") {
+            None | Some(Value::Null) => None,
+            Some(r) => Some(r.as_i64().ok_or_else(|| FormatError::line(n, "row", "expected a whole number"))?),
+        };
+        let experiment = opt_str(o, "experiment", n, "")?;
+        out.push(Truth { trial, window, row, experiment });
+    }
+    Ok(out)
+}
+
+/// A truth line as JSON.
+pub fn truth_to_json(t: &Truth) -> String {
+    let mut o = Map::new();
+    o.insert("trial".into(), json!(t.trial));
+    o.insert("window".into(), json!(t.window));
+    if let Some(r) = t.row {
+        o.insert("row".into(), json!(r));
+    }
+    if let Some(e) = &t.experiment {
+        o.insert("experiment".into(), json!(e));
+    }
+    Value::Object(o).to_string()
+}
+
+/// One decision, as `deixis select` prints it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Decision {
+    /// Trial (or window) name.
+    pub trial: String,
+    /// Method name.
+    pub method: String,
+    /// The selected window, or `None`.
+    pub window: Option<String>,
+    /// Frames in the decision window.
+    pub frames: usize,
+    /// Votes per candidate (`"none"` for none), sorted by name.
+    pub votes: Vec<(String, usize)>,
+    /// The method's pointed image point for the trial, when it has one.
+    pub target_px: Option<[f64; 2]>,
+}
+
+/// A decision as a JSON line.
+pub fn decision_to_json(d: &Decision) -> String {
+    let mut votes = Map::new();
+    for (k, v) in &d.votes {
+        votes.insert(k.clone(), json!(v));
+    }
+    let mut o = Map::new();
+    o.insert("trial".into(), json!(d.trial));
+    o.insert("method".into(), json!(d.method));
+    o.insert("window".into(), json!(d.window));
+    o.insert("frames".into(), json!(d.frames));
+    o.insert("votes".into(), Value::Object(votes));
+    o.insert("target_px".into(), d.target_px.map_or(Value::Null, |p| json!([finite(p[0]), finite(p[1])])));
+    Value::Object(o).to_string()
+}
+
+/// Reads a decisions file (only `trial` and `window` are needed).
+pub fn read_decisions(text: &str) -> Result<Vec<(String, Option<String>)>, FormatError> {
+    let mut out = Vec::new();
+    for (i, l) in text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty()) {
+        let n = i + 1;
+        let v = parse_line(l, n)?;
+        let o = as_object(&v, At { line: n, field: "-" })?;
+        let trial = opt_str(o, "trial", n, "")?.ok_or_else(|| FormatError::line(n, "trial", "missing required field"))?;
+        if !o.contains_key("window") {
+            return Err(FormatError::line(n, "window", "missing required field (null for none)"));
+        }
+        out.push((trial, opt_str(o, "window", n, "")?));
+    }
+    Ok(out)
+}

@@ -1,0 +1,206 @@
+//! The OpenPose BODY_25 skeleton. A joint with confidence 0 is missing, and
+//! is `None` here: no arithmetic can swallow it.
+
+/// Number of BODY_25 joints.
+pub const JOINTS: usize = 25;
+
+/// BODY_25 joint indices used by the selectors.
+pub mod joint {
+    /// Nose.
+    pub const NOSE: usize = 0;
+    /// Neck (P1 of the paper).
+    pub const NECK: usize = 1;
+    /// Right shoulder (P2).
+    pub const R_SHOULDER: usize = 2;
+    /// Right elbow (P3).
+    pub const R_ELBOW: usize = 3;
+    /// Right wrist (P4).
+    pub const R_WRIST: usize = 4;
+    /// Left shoulder (P5).
+    pub const L_SHOULDER: usize = 5;
+    /// Left elbow (P6).
+    pub const L_ELBOW: usize = 6;
+    /// Left wrist (P7).
+    pub const L_WRIST: usize = 7;
+    /// Mid-hip (P8).
+    pub const MID_HIP: usize = 8;
+    /// Right hip.
+    pub const R_HIP: usize = 9;
+    /// Left hip.
+    pub const L_HIP: usize = 12;
+    /// Right eye.
+    pub const R_EYE: usize = 15;
+    /// Left eye.
+    pub const L_EYE: usize = 16;
+}
+
+/// One detected joint: image position in pixels and the detector's confidence
+/// in (0, 1].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Keypoint {
+    /// u, pixels.
+    pub x: f64,
+    /// v, pixels.
+    pub y: f64,
+    /// Confidence, > 0.
+    pub c: f64,
+}
+
+impl Keypoint {
+    /// Euclidean pixel distance.
+    #[inline]
+    pub fn dist(&self, o: &Keypoint) -> f64 {
+        (self.x - o.x).hypot(self.y - o.y)
+    }
+}
+
+/// A BODY_25 skeleton.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Skeleton {
+    /// Joints 0..24; `None` where missing.
+    pub joints: [Option<Keypoint>; JOINTS],
+}
+
+/// Why 75 numbers do not make a skeleton.
+#[derive(Debug, Clone, PartialEq)]
+pub enum SkeletonError {
+    /// Not 75 numbers.
+    Length(usize),
+    /// Element i is not finite.
+    NotFinite(usize),
+    /// Confidence at element i is negative.
+    NegativeConfidence(usize),
+}
+
+impl std::fmt::Display for SkeletonError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            SkeletonError::Length(n) => write!(f, "expected 75 numbers (x, y, c for 25 joints), found {n}"),
+            SkeletonError::NotFinite(i) => write!(f, "element {i} is not a finite number"),
+            SkeletonError::NegativeConfidence(i) => write!(f, "element {i} is a negative confidence"),
+        }
+    }
+}
+
+impl Skeleton {
+    /// From OpenPose's flat `[x0, y0, c0, x1, …]` array.
+    pub fn from_flat(v: &[f64]) -> Result<Skeleton, SkeletonError> {
+        if v.len() != 3 * JOINTS {
+            return Err(SkeletonError::Length(v.len()));
+        }
+        let mut s = Skeleton::default();
+        for j in 0..JOINTS {
+            let (x, y, c) = (v[3 * j], v[3 * j + 1], v[3 * j + 2]);
+            for (k, val) in [x, y, c].iter().enumerate() {
+                if !val.is_finite() {
+                    return Err(SkeletonError::NotFinite(3 * j + k));
+                }
+            }
+            if c < 0.0 {
+                return Err(SkeletonError::NegativeConfidence(3 * j + 2));
+            }
+            if c > 0.0 {
+                s.joints[j] = Some(Keypoint { x, y, c });
+            }
+        }
+        Ok(s)
+    }
+
+    /// OpenPose's flat array; missing joints are written `0, 0, 0`.
+    pub fn to_flat(&self) -> [f64; 3 * JOINTS] {
+        let mut out = [0.0; 3 * JOINTS];
+        for (j, k) in self.joints.iter().enumerate() {
+            if let Some(k) = k {
+                out[3 * j] = k.x;
+                out[3 * j + 1] = k.y;
+                out[3 * j + 2] = k.c;
+            }
+        }
+        out
+    }
+
+    /// Joint j, if present.
+    #[inline]
+    pub fn get(&self, j: usize) -> Option<Keypoint> {
+        self.joints.get(j).copied().flatten()
+    }
+
+    /// Number of present joints.
+    pub fn present(&self) -> usize {
+        self.joints.iter().filter(|j| j.is_some()).count()
+    }
+
+    /// Axis-aligned bounding box of present joints: `[x1, y1, x2, y2]`.
+    pub fn bbox(&self) -> Option<[f64; 4]> {
+        let mut b: Option<[f64; 4]> = None;
+        for k in self.joints.iter().flatten() {
+            b = Some(match b {
+                None => [k.x, k.y, k.x, k.y],
+                Some(b) => [b[0].min(k.x), b[1].min(k.y), b[2].max(k.x), b[3].max(k.y)],
+            });
+        }
+        b
+    }
+
+    /// Area of [`Skeleton::bbox`], px².
+    pub fn bbox_area(&self) -> f64 {
+        self.bbox().map_or(0.0, |b| (b[2] - b[0]) * (b[3] - b[1]))
+    }
+
+    /// The point tracking follows: the neck, or when missing the mean of the
+    /// present joints.
+    pub fn anchor(&self) -> Option<[f64; 2]> {
+        if let Some(n) = self.get(joint::NECK) {
+            return Some([n.x, n.y]);
+        }
+        let (mut sx, mut sy, mut n) = (0.0, 0.0, 0usize);
+        for k in self.joints.iter().flatten() {
+            sx += k.x;
+            sy += k.y;
+            n += 1;
+        }
+        (n > 0).then(|| [sx / n as f64, sy / n as f64])
+    }
+}
+
+/// The joints of one arm: shoulder, elbow, wrist.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Arm {
+    /// Joints 2, 3, 4.
+    Right,
+    /// Joints 5, 6, 7.
+    Left,
+}
+
+impl Arm {
+    /// (shoulder, elbow, wrist) indices.
+    pub fn joints(self) -> [usize; 3] {
+        match self {
+            Arm::Right => [joint::R_SHOULDER, joint::R_ELBOW, joint::R_WRIST],
+            Arm::Left => [joint::L_SHOULDER, joint::L_ELBOW, joint::L_WRIST],
+        }
+    }
+}
+
+/// The pointing arm as `paper-methods.md` pins it: of the usable arms (its
+/// three joints, neck and mid-hip present), the one whose shoulder→wrist vector
+/// makes the larger angle with neck→mid-hip; ties go to the right arm.
+pub fn pointing_arm(s: &Skeleton) -> Option<Arm> {
+    let neck = s.get(joint::NECK)?;
+    let hip = s.get(joint::MID_HIP)?;
+    let torso = [hip.x - neck.x, hip.y - neck.y];
+    let angle = |arm: Arm| -> Option<f64> {
+        let [sh, el, wr] = arm.joints();
+        let (sh, _el, wr) = (s.get(sh)?, s.get(el)?, s.get(wr)?);
+        let a = [wr.x - sh.x, wr.y - sh.y];
+        let cross = a[0] * torso[1] - a[1] * torso[0];
+        let dot = a[0] * torso[0] + a[1] * torso[1];
+        Some(cross.abs().atan2(dot))
+    };
+    match (angle(Arm::Right), angle(Arm::Left)) {
+        (Some(r), Some(l)) => Some(if l > r { Arm::Left } else { Arm::Right }),
+        (Some(_), None) => Some(Arm::Right),
+        (None, Some(_)) => Some(Arm::Left),
+        (None, None) => None,
+    }
+}
