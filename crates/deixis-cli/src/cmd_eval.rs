@@ -1,4 +1,105 @@
-use anyhow::Result;
+//! `deixis eval`: the paper's metrics of decisions against ground truth.
+
+use crate::io::read;
+use crate::report::{fmt, metrics_json, pct, table};
+use anyhow::{bail, Context, Result};
+use deixis_core::log::{read_decisions, read_truth};
+use deixis_core::metrics::{outcome, Confusion};
+use std::collections::{BTreeMap, HashMap};
+use std::path::PathBuf;
+
+/// Score decisions against ground truth with the paper's metrics.
+///
+/// Per trial: TP (right window), FP (a window, but not the pointed one),
+/// FN (none, but a window was pointed at), TN (none, and none was pointed at).
+///
+/// Examples:
+///   deixis select --log run.jsonl > decisions.jsonl
+///   deixis eval --decisions decisions.jsonl --truth truth.jsonl
+///   deixis eval --decisions decisions.jsonl --truth truth.jsonl --by row --json
 #[derive(clap::Args)]
-pub struct Args {}
-pub fn run(_a: Args) -> Result<()> { Ok(()) }
+#[command(verbatim_doc_comment)]
+pub struct Args {
+    /// Decisions, as `deixis select` prints them (JSON Lines).
+    #[arg(long, value_name = "FILE")]
+    decisions: PathBuf,
+    /// Ground truth (JSON Lines: trial, window, row, experiment).
+    #[arg(long, value_name = "FILE")]
+    truth: PathBuf,
+    /// Group the metrics by `row` or `experiment` (besides the total).
+    #[arg(long, value_name = "row|experiment")]
+    by: Option<String>,
+    /// Print JSON instead of a table.
+    #[arg(long)]
+    json: bool,
+}
+
+pub fn run(a: Args) -> Result<()> {
+    if let Some(b) = &a.by {
+        if b != "row" && b != "experiment" {
+            bail!("--by must be `row` or `experiment`, found `{b}`");
+        }
+    }
+    let truth = read_truth(&read(&a.truth)?).with_context(|| format!("{}", a.truth.display()))?;
+    let decisions = read_decisions(&read(&a.decisions)?).with_context(|| format!("{}", a.decisions.display()))?;
+    let mut by_trial: HashMap<&str, Option<&str>> = HashMap::new();
+    for (t, w) in &decisions {
+        if by_trial.insert(t.as_str(), w.as_deref()).is_some() {
+            bail!("{}: trial `{t}` is decided twice", a.decisions.display());
+        }
+    }
+    let missing: Vec<&str> = truth.iter().filter(|t| !by_trial.contains_key(t.trial.as_str())).map(|t| t.trial.as_str()).collect();
+    if !missing.is_empty() {
+        bail!(
+            "{} of {} truth trials have no decision (first: `{}`); were the decisions made on the same logs?",
+            missing.len(),
+            truth.len(),
+            missing[0]
+        );
+    }
+    let mut groups: BTreeMap<String, Confusion> = BTreeMap::new();
+    let mut total = Confusion::default();
+    for t in &truth {
+        let o = outcome(t.window.as_deref(), by_trial.get(t.trial.as_str()).copied().flatten());
+        total.add(o);
+        let key = match a.by.as_deref() {
+            Some("row") => Some(t.row.map_or("(none)".to_string(), |r| format!("row {r}"))),
+            Some("experiment") => Some(t.experiment.clone().unwrap_or_else(|| "(none)".into())),
+            _ => None,
+        };
+        if let Some(k) = key {
+            groups.entry(k).or_default().add(o);
+        }
+    }
+    let extra = decisions.len() - truth.len().min(decisions.len());
+    if a.json {
+        let g: serde_json::Map<String, serde_json::Value> = groups.iter().map(|(k, c)| (k.clone(), metrics_json(c))).collect();
+        println!("{}", serde_json::json!({"all": metrics_json(&total), "groups": g}));
+    } else {
+        let mut rows = vec![["group", "trials", "TP", "TN", "FP", "FN", "accuracy", "precision", "recall", "F1", "MCC"].map(String::from).to_vec()];
+        let mut row = |name: &str, c: &Confusion| {
+            rows.push(vec![
+                name.to_string(),
+                c.total().to_string(),
+                pct(c.share(c.tp)),
+                pct(c.share(c.tn)),
+                pct(c.share(c.fp)),
+                pct(c.share(c.fn_)),
+                fmt(c.accuracy()),
+                fmt(c.precision()),
+                fmt(c.recall()),
+                fmt(c.f1()),
+                fmt(c.mcc()),
+            ]);
+        };
+        for (k, c) in &groups {
+            row(k, c);
+        }
+        row("all", &total);
+        print!("{}", table(&rows));
+        if extra > 0 {
+            eprintln!("deixis: note: {extra} decided trials are not in the truth file and were not scored");
+        }
+    }
+    Ok(())
+}

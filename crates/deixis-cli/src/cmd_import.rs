@@ -1,4 +1,93 @@
-use anyhow::Result;
+//! `deixis import`: other tools' output into an observation log.
+
+use crate::io::{read, write_atomic};
+use anyhow::{bail, Context, Result};
+use deixis_core::camera::Camera;
+use deixis_core::log::{write_log, Frame, Header, Log};
+use deixis_core::openpose::parse_people;
+use serde_json::json;
+use std::path::PathBuf;
+
+/// Import other tools' output into an observation log.
 #[derive(clap::Args)]
-pub struct Args {}
-pub fn run(_a: Args) -> Result<()> { Ok(()) }
+pub struct Args {
+    #[command(subcommand)]
+    what: What,
+}
+
+#[derive(clap::Subcommand)]
+enum What {
+    /// OpenPose BODY_25 JSON: a folder of `*_keypoints.json`, one per frame.
+    ///
+    /// Frames are taken in file-name order at --fps; keypoints are undistorted
+    /// with the camera file's distortion, if it has any.
+    ///
+    /// Example:
+    ///   deixis import openpose run/json --camera bebop2.yaml --fps 16 -o run.jsonl
+    #[command(verbatim_doc_comment)]
+    Openpose(OpenposeArgs),
+}
+
+#[derive(clap::Args)]
+struct OpenposeArgs {
+    /// Folder of OpenPose `*_keypoints.json` files.
+    dir: PathBuf,
+    /// Camera file: ROS camera_info YAML or ORB-SLAM2/3 settings YAML.
+    #[arg(long, value_name = "FILE")]
+    camera: PathBuf,
+    /// Frame rate of the recording, Hz.
+    #[arg(long)]
+    fps: f64,
+    /// Output log.
+    #[arg(short = 'o', long, value_name = "LOG")]
+    output: PathBuf,
+    /// Trial name to give every frame (default: none, so that decisions use
+    /// sliding windows of time).
+    #[arg(long)]
+    trial: Option<String>,
+}
+
+pub fn run(a: Args) -> Result<()> {
+    match a.what {
+        What::Openpose(o) => openpose(o),
+    }
+}
+
+fn openpose(a: OpenposeArgs) -> Result<()> {
+    if !(a.fps.is_finite() && a.fps > 0.0) {
+        bail!("--fps must be a positive frame rate");
+    }
+    let cam = Camera::from_yaml_str(&read(&a.camera)?).with_context(|| format!("{}", a.camera.display()))?;
+    let mut files: Vec<PathBuf> = std::fs::read_dir(&a.dir)
+        .with_context(|| format!("cannot read folder {}", a.dir.display()))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.file_name().and_then(|n| n.to_str()).is_some_and(|n| n.ends_with("_keypoints.json")))
+        .collect();
+    files.sort();
+    if files.is_empty() {
+        bail!("{} holds no OpenPose `*_keypoints.json` file", a.dir.display());
+    }
+    let mut frames = Vec::with_capacity(files.len());
+    for (i, f) in files.iter().enumerate() {
+        let mut people = parse_people(&read(f)?, &f.display().to_string())?;
+        if !cam.distortion.is_zero() {
+            for p in &mut people {
+                for k in p.joints.iter_mut().flatten() {
+                    let (u, v) = cam.distortion.undistort_pixel(&cam.camera, k.x, k.y);
+                    k.x = u;
+                    k.y = v;
+                }
+            }
+        }
+        frames.push(Frame { trial: a.trial.clone(), t: i as f64 / a.fps, people, ..Frame::default() });
+    }
+    let header = Header {
+        camera: cam.camera,
+        calibration: None,
+        meta: Some(json!({"source": "openpose", "dir": a.dir.display().to_string(), "frames": files.len(), "fps": a.fps})),
+    };
+    let n = frames.len();
+    write_atomic(&a.output, &write_log(&Log { header, frames }))?;
+    eprintln!("deixis: wrote {n} frames to {}", a.output.display());
+    Ok(())
+}

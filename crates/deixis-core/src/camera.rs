@@ -41,6 +41,44 @@ pub struct CameraFile {
     pub distortion: Distortion,
 }
 
+impl Distortion {
+    /// Whether every coefficient is zero.
+    pub fn is_zero(&self) -> bool {
+        self.coeffs.iter().all(|&c| c == 0.0)
+    }
+
+    /// Applies the plumb_bob model to normalised coordinates (x, y).
+    pub fn distort(&self, x: f64, y: f64) -> (f64, f64) {
+        let [k1, k2, p1, p2, k3] = self.coeffs;
+        let r2 = x * x + y * y;
+        let radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3));
+        (x * radial + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x), y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y)
+    }
+
+    /// The undistorted pixel of a distorted pixel (u, v) of `camera`, by the
+    /// fixed-point iteration OpenCV's `undistortPoints` uses.
+    pub fn undistort_pixel(&self, camera: &Camera, u: f64, v: f64) -> (f64, f64) {
+        if self.is_zero() {
+            return (u, v);
+        }
+        let (xd, yd) = ((u - camera.cx) / camera.fx, (v - camera.cy) / camera.fy);
+        let (mut x, mut y) = (xd, yd);
+        for _ in 0..20 {
+            let (dx, dy) = self.distort(x, y);
+            let (ex, ey) = (dx - xd, dy - yd);
+            x -= ex;
+            y -= ey;
+            if !(x.is_finite() && y.is_finite()) {
+                return (u, v);
+            }
+            if ex.abs() < 1e-12 && ey.abs() < 1e-12 {
+                break;
+            }
+        }
+        (camera.cx + camera.fx * x, camera.cy + camera.fy * y)
+    }
+}
+
 impl Camera {
     /// The Parrot Bebop 2 at 856×480 as published in the `bebop_autonomy`
     /// driver's calibration: the camera of the seed paper.

@@ -21,6 +21,14 @@ pub struct SelectOptions {
     pub window_s: f64,
 }
 
+/// `fused-ray` takes a window whose box the fused point misses by at most
+/// this many standard errors of the fused point (estimated from the scatter
+/// of the trial's hits and their autocorrelation): about the 95% region of
+/// where the user pointed. Measured on the simulated Tables 2 and 3 (4
+/// repeats, seed 1) against 0, 1 and 3: it gains 0.11 F1 on Table 3 and
+/// keeps Table 2's MCC.
+pub const SNAP_SIGMAS: f64 = 2.0;
+
 impl Default for SelectOptions {
     fn default() -> Self {
         SelectOptions { method: Method::DEFAULT, smooth: 10, window_s: 4.0 }
@@ -31,6 +39,33 @@ impl Default for SelectOptions {
 /// boxes to take part in `fused-ray`'s decision: a false box of a frame or two
 /// must not catch the fused point.
 pub const MIN_BOX_PRESENCE: f64 = 0.3;
+
+/// Standard error of the median of a time series of (value, weight) pairs,
+/// px: robust spread (MAD) over the square root of the effective sample size,
+/// which the lag-1 autocorrelation shrinks (N·(1−ρ)/(1+ρ)).
+pub fn fused_sigma(series: &[(f64, f64)], scratch: &mut Vec<f64>) -> f64 {
+    let n = series.len();
+    if n < 2 {
+        return f64::INFINITY;
+    }
+    scratch.clear();
+    scratch.extend(series.iter().map(|p| p.0));
+    let Some(m) = median(scratch) else { return f64::INFINITY };
+    scratch.clear();
+    scratch.extend(series.iter().map(|p| (p.0 - m).abs()));
+    let mad = 1.4826 * median(scratch).unwrap_or(0.0);
+    let (mut num, mut den) = (0.0, 0.0);
+    for i in 0..n {
+        let d = series[i].0 - m;
+        den += d * d;
+        if i + 1 < n {
+            num += d * (series[i + 1].0 - m);
+        }
+    }
+    let rho = if den > 0.0 { (num / den).clamp(0.0, 0.99) } else { 0.0 };
+    let n_eff = (n as f64 * (1.0 - rho) / (1.0 + rho)).max(1.0);
+    1.2533 * mad / n_eff.sqrt()
+}
 
 /// One frame's output.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -233,6 +268,8 @@ impl Engine {
         if hits == 0 || self.misses > hits {
             return (None, None);
         }
+        let su = fused_sigma(&self.hits_u, &mut self.scratch);
+        let sv = fused_sigma(&self.hits_v, &mut self.scratch);
         let (Some(u), Some(v)) = (weighted_median(&mut self.hits_u), weighted_median(&mut self.hits_v)) else {
             return (None, None);
         };
@@ -259,7 +296,20 @@ impl Engine {
             i = j;
         }
         let boxes: Vec<WindowBox> = consolidated.iter().map(|c| c.1.clone()).collect();
-        let w = box_containing(&boxes, u, v).map(|k| consolidated[k].0);
+        let mut w = box_containing(&boxes, u, v).map(|k| consolidated[k].0);
+        let snap = SNAP_SIGMAS;
+        if w.is_none() {
+            let mut best: Option<(u32, f64)> = None;
+            for (id, b) in &consolidated {
+                let dx = (b.x1 - u).max(u - b.x2).max(0.0) / su.max(0.5);
+                let dy = (b.y1 - v).max(v - b.y2).max(0.0) / sv.max(0.5);
+                let d = dx.hypot(dy);
+                if d <= snap && best.is_none_or(|bb| d < bb.1) {
+                    best = Some((*id, d));
+                }
+            }
+            w = best.map(|b| b.0);
+        }
         (w, Some([u, v]))
     }
 
