@@ -197,19 +197,28 @@ fn lsq_plane(points: &[[f64; 3]], keep: impl Fn(usize) -> bool, resid: &mut Vec<
     Some(Plane { a, b, c })
 }
 
-/// Robust facade plane from facade points: median depth first, gate,
-/// least squares, gate again, refit. Fronto-parallel at the median depth when
-/// the points do not support a tilted fit.
+/// Robust facade plane from facade points. Two starts, the fronto-parallel
+/// plane at the median depth and the least-squares plane of every point; the
+/// one with more points within the gate is refined twice on its inliers
+/// (gate, then half the gate). Fronto-parallel at the median depth when the
+/// points do not support a tilted fit.
 pub fn facade_plane(points: &[[f64; 3]], resid: &mut Vec<f64>) -> Option<Plane> {
     resid.clear();
     resid.extend(points.iter().map(|p| p[2]));
     let z0 = median(resid)?;
     let flat = Plane { a: 0.0, b: 0.0, c: z0 };
     let gate = PLANE_GATE * z0;
-    let Some(p1) = lsq_plane(points, |i| (points[i][2] - z0).abs() <= gate, resid) else {
-        return Some(flat);
-    };
     let res = |pl: &Plane, p: &[f64; 3]| p[2] - (pl.a * p[0] + pl.b * p[1] + pl.c);
+    let inliers = |pl: &Plane, g: f64| points.iter().filter(|p| res(pl, p).abs() <= g).count();
+    let mut start = flat;
+    if let Some(all) = lsq_plane(points, |_| true, resid) {
+        if inliers(&all, gate) > inliers(&flat, gate) {
+            start = all;
+        }
+    }
+    let Some(p1) = lsq_plane(points, |i| res(&start, &points[i]).abs() <= gate, resid) else {
+        return Some(start);
+    };
     Some(lsq_plane(points, |i| res(&p1, &points[i]).abs() <= gate * 0.5, resid).unwrap_or(p1))
 }
 
