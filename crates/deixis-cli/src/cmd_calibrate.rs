@@ -9,16 +9,16 @@ use deixis_core::tracking::UserTracker;
 use std::path::PathBuf;
 
 /// Build a calibration file from the user's T-pose frames.
-///
-/// Record a few seconds of the user standing with both arms straight out to
-/// the sides, facing the UAV at a known distance, then:
-///   deixis calibrate --log tpose.jsonl --distance-m 3 --torso-m 0.52 --height-m 1.78 -o me.json
-///   deixis select --log flight.jsonl --calibration me.json
-///
-/// Frames where both arms stand 60°–120° out from the torso count as T-pose;
-/// each joint is the mean of its present values over them.
 #[derive(clap::Args)]
-#[command(verbatim_doc_comment)]
+#[command(
+    after_help = "Example: record a few seconds of the user standing with both arms straight out to
+the sides, facing the UAV at a known distance, then:
+  deixis calibrate --log tpose.jsonl --distance-m 3 --torso-m 0.52 --height-m 1.78 -o me.json
+  deixis select --log flight.jsonl --calibration me.json
+
+Frames where both arms stand 60°–120° out from the torso count as T-pose;
+each joint is the mean of its present values over them."
+)]
 pub struct Args {
     /// The observation log of the calibration recording.
     #[arg(long, value_name = "FILE")]
@@ -38,7 +38,11 @@ pub struct Args {
 }
 
 pub fn run(a: Args) -> Result<()> {
-    for (name, v, lo, hi) in [("--distance-m", a.distance_m, 0.3, 100.0), ("--torso-m", a.torso_m, 0.1, 1.5), ("--height-m", a.height_m, 0.5, 2.8)] {
+    for (name, v, lo, hi) in [
+        ("--distance-m", a.distance_m, 0.3, 100.0),
+        ("--torso-m", a.torso_m, 0.1, 1.5),
+        ("--height-m", a.height_m, 0.5, 2.8),
+    ] {
         if !(v.is_finite() && v >= lo && v <= hi) {
             bail!("{name} must be between {lo} and {hi} metres, found {v}");
         }
@@ -63,7 +67,10 @@ pub fn run(a: Args) -> Result<()> {
             user.len()
         );
     };
-    eprintln!("deixis: calibration averaged over {used} T-pose frames of {} with a user", user.len());
+    eprintln!(
+        "deixis: calibration averaged over {used} T-pose frames of {} with a user",
+        user.len()
+    );
     let text = format!("{}\n", cal.to_json());
     match &a.output {
         Some(p) => write_atomic(p, &text)?,

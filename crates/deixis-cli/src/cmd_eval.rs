@@ -9,16 +9,14 @@ use std::collections::{BTreeMap, HashMap};
 use std::path::PathBuf;
 
 /// Score decisions against ground truth with the paper's metrics.
-///
-/// Per trial: TP (right window), FP (a window, but not the pointed one),
-/// FN (none, but a window was pointed at), TN (none, and none was pointed at).
-///
-/// Examples:
-///   deixis select --log run.jsonl > decisions.jsonl
-///   deixis eval --decisions decisions.jsonl --truth truth.jsonl
-///   deixis eval --decisions decisions.jsonl --truth truth.jsonl --by row --json
 #[derive(clap::Args)]
-#[command(verbatim_doc_comment)]
+#[command(after_help = "Per trial: TP (right window), FP (a window, but not the pointed one),
+FN (none, but a window was pointed at), TN (none, and none was pointed at).
+
+Examples:
+  deixis select --log run.jsonl > decisions.jsonl
+  deixis eval --decisions decisions.jsonl --truth truth.jsonl
+  deixis eval --decisions decisions.jsonl --truth truth.jsonl --by row --json")]
 pub struct Args {
     /// Decisions, as `deixis select` prints them (JSON Lines).
     #[arg(long, value_name = "FILE")]
@@ -48,7 +46,11 @@ pub fn run(a: Args) -> Result<()> {
             bail!("{}: trial `{t}` is decided twice", a.decisions.display());
         }
     }
-    let missing: Vec<&str> = truth.iter().filter(|t| !by_trial.contains_key(t.trial.as_str())).map(|t| t.trial.as_str()).collect();
+    let missing: Vec<&str> = truth
+        .iter()
+        .filter(|t| !by_trial.contains_key(t.trial.as_str()))
+        .map(|t| t.trial.as_str())
+        .collect();
     if !missing.is_empty() {
         bail!(
             "{} of {} truth trials have no decision (first: `{}`); were the decisions made on the same logs?",
@@ -73,10 +75,25 @@ pub fn run(a: Args) -> Result<()> {
     }
     let extra = decisions.len() - truth.len().min(decisions.len());
     if a.json {
-        let g: serde_json::Map<String, serde_json::Value> = groups.iter().map(|(k, c)| (k.clone(), metrics_json(c))).collect();
+        let g: serde_json::Map<String, serde_json::Value> =
+            groups.iter().map(|(k, c)| (k.clone(), metrics_json(c))).collect();
         println!("{}", serde_json::json!({"all": metrics_json(&total), "groups": g}));
     } else {
-        let mut rows = vec![["group", "trials", "TP", "TN", "FP", "FN", "accuracy", "precision", "recall", "F1", "MCC"].map(String::from).to_vec()];
+        let mut rows = vec![[
+            "group",
+            "trials",
+            "TP",
+            "TN",
+            "FP",
+            "FN",
+            "accuracy",
+            "precision",
+            "recall",
+            "F1",
+            "MCC",
+        ]
+        .map(String::from)
+        .to_vec()];
         let mut row = |name: &str, c: &Confusion| {
             rows.push(vec![
                 name.to_string(),

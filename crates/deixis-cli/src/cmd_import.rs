@@ -61,7 +61,11 @@ fn openpose(a: OpenposeArgs) -> Result<()> {
     let mut files: Vec<PathBuf> = std::fs::read_dir(&a.dir)
         .with_context(|| format!("cannot read folder {}", a.dir.display()))?
         .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p.file_name().and_then(|n| n.to_str()).is_some_and(|n| n.ends_with("_keypoints.json")))
+        .filter(|p| {
+            p.file_name()
+                .and_then(|n| n.to_str())
+                .is_some_and(|n| n.ends_with("_keypoints.json"))
+        })
         .collect();
     files.sort();
     if files.is_empty() {
@@ -79,12 +83,19 @@ fn openpose(a: OpenposeArgs) -> Result<()> {
                 }
             }
         }
-        frames.push(Frame { trial: a.trial.clone(), t: i as f64 / a.fps, people, ..Frame::default() });
+        frames.push(Frame {
+            trial: a.trial.clone(),
+            t: i as f64 / a.fps,
+            people,
+            ..Frame::default()
+        });
     }
     let header = Header {
         camera: cam.camera,
         calibration: None,
-        meta: Some(json!({"source": "openpose", "dir": a.dir.display().to_string(), "frames": files.len(), "fps": a.fps})),
+        meta: Some(
+            json!({"source": "openpose", "dir": a.dir.display().to_string(), "frames": files.len(), "fps": a.fps}),
+        ),
     };
     let n = frames.len();
     write_atomic(&a.output, &write_log(&Log { header, frames }))?;

@@ -11,18 +11,18 @@ use std::io::Write;
 use std::path::PathBuf;
 
 /// Replay an observation log and print decisions as JSON Lines.
-///
-/// One line per trial (frames sharing `trial`), or per window of --window-s
-/// seconds when frames carry no trial:
-///   {"trial": "exp1-p3-a2", "method": "fused-ray", "window": "w3", "frames": 64,
-///    "votes": {"none": 23, "w3": 41}, "target_px": [180.2, 300.7]}
-///
-/// Examples:
-///   deixis select --log flight.jsonl
-///   deixis select --log flight.jsonl --method paper-3d --per-frame --smooth 1
-///   deixis select --log flight.jsonl --height-m 1.82      # no calibration: general model
 #[derive(clap::Args)]
-#[command(verbatim_doc_comment)]
+#[command(
+    after_help = "Prints one line per trial (frames sharing `trial`), or per window of --window-s
+seconds when frames carry no trial:
+  {\"trial\": \"exp1-p3-a2\", \"method\": \"fused-ray\", \"window\": \"w3\", \"frames\": 64,
+   \"votes\": {\"none\": 23, \"w3\": 41}, \"target_px\": [180.2, 300.7]}
+
+Examples:
+  deixis select --log flight.jsonl
+  deixis select --log flight.jsonl --method paper-3d --per-frame --smooth 1
+  deixis select --log flight.jsonl --height-m 1.82      # no calibration: general model"
+)]
 pub struct Args {
     /// The observation log (JSON Lines, format deixis-observations v1).
     #[arg(long, value_name = "FILE")]
@@ -49,7 +49,8 @@ pub struct Args {
 }
 
 pub fn run(a: Args) -> Result<()> {
-    let method = Method::parse(&a.method).with_context(|| format!("unknown method `{}` (fused-ray, paper-3d, paper-2d)", a.method))?;
+    let method = Method::parse(&a.method)
+        .with_context(|| format!("unknown method `{}` (fused-ray, paper-3d, paper-2d)", a.method))?;
     if a.smooth == 0 {
         bail!("--smooth must be at least 1");
     }
@@ -78,7 +79,11 @@ pub fn run(a: Args) -> Result<()> {
             }
         },
     };
-    let opts = SelectOptions { method, smooth: a.smooth, window_s: a.window_s };
+    let opts = SelectOptions {
+        method,
+        smooth: a.smooth,
+        window_s: a.window_s,
+    };
     // Everything is computed before anything is printed.
     let out = std::cell::RefCell::new(String::new());
     let per_frame = a.per_frame;
@@ -89,7 +94,9 @@ pub fn run(a: Args) -> Result<()> {
         |f: &FrameOut| {
             if per_frame {
                 let mut o = out.borrow_mut();
-                o.push_str(&json!({"trial": f.trial, "t": f.t, "window": f.window, "target_px": f.target_px}).to_string());
+                o.push_str(
+                    &json!({"trial": f.trial, "t": f.t, "window": f.window, "target_px": f.target_px}).to_string(),
+                );
                 o.push('\n');
             }
         },
@@ -102,6 +109,8 @@ pub fn run(a: Args) -> Result<()> {
         },
     );
     let mut stdout = std::io::stdout().lock();
-    stdout.write_all(out.into_inner().as_bytes()).context("cannot write to standard output")?;
+    stdout
+        .write_all(out.into_inner().as_bytes())
+        .context("cannot write to standard output")?;
     Ok(())
 }

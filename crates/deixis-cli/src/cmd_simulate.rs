@@ -13,13 +13,11 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 /// Reproduce the seed paper's Tables 2 and 3 in the simulator.
-///
-/// Example:
-///   deixis simulate                      # both tables, paper vs ours
-///   deixis simulate --protocol table3 --repeat 3 --json
-///   deixis simulate --write out/ && deixis select --log out/table2-gazebo.jsonl > d.jsonl
 #[derive(clap::Args)]
-#[command(verbatim_doc_comment)]
+#[command(after_help = "Example:
+  deixis simulate                      # both tables, paper vs ours
+  deixis simulate --protocol table3 --repeat 3 --json
+  deixis simulate --write out/ && deixis select --log out/table2-gazebo.jsonl > d.jsonl")]
 pub struct Args {
     /// Which protocol: table2, table3 or all.
     #[arg(long, default_value = "all")]
@@ -54,7 +52,9 @@ pub struct Args {
 fn methods(s: &str) -> Result<Vec<Method>> {
     s.split(',')
         .filter(|m| !m.trim().is_empty())
-        .map(|m| Method::parse(m.trim()).with_context(|| format!("unknown method `{m}` (paper-2d, paper-3d, fused-ray)")))
+        .map(|m| {
+            Method::parse(m.trim()).with_context(|| format!("unknown method `{m}` (paper-2d, paper-3d, fused-ray)"))
+        })
         .collect()
 }
 
@@ -93,8 +93,27 @@ fn simulate(p: Protocol, seed: u64, mode: CalibrationMode, ms: &[Method], smooth
         pb.set_position(i as u64);
     });
     pb.finish_and_clear();
-    let decisions = ms.iter().map(|&m| (m, decide(&run, SelectOptions { method: m, smooth, window_s: 4.0 }))).collect();
-    Outcome { protocol: p, run, decisions }
+    let decisions = ms
+        .iter()
+        .map(|&m| {
+            (
+                m,
+                decide(
+                    &run,
+                    SelectOptions {
+                        method: m,
+                        smooth,
+                        window_s: 4.0,
+                    },
+                ),
+            )
+        })
+        .collect();
+    Outcome {
+        protocol: p,
+        run,
+        decisions,
+    }
 }
 
 fn columns_for(p: &Protocol) -> Vec<Column> {
@@ -107,38 +126,84 @@ fn columns_for(p: &Protocol) -> Vec<Column> {
             exps.dedup();
             let mut cols: Vec<Column> = exps
                 .iter()
-                .map(|e| Column { label: e.clone(), paper_method: Method::Paper3d, paper: Default::default(), experiments: vec![e.clone()], row: None })
+                .map(|e| Column {
+                    label: e.clone(),
+                    paper_method: Method::Paper3d,
+                    paper: Default::default(),
+                    experiments: vec![e.clone()],
+                    row: None,
+                })
                 .collect();
-            cols.push(Column { label: "all".into(), paper_method: Method::Paper3d, paper: Default::default(), experiments: vec![], row: None });
+            cols.push(Column {
+                label: "all".into(),
+                paper_method: Method::Paper3d,
+                paper: Default::default(),
+                experiments: vec![],
+                row: None,
+            });
             cols
         }
     }
 }
 
 fn scores(o: &Outcome, col: &Column) -> Vec<(Method, Confusion)> {
-    o.decisions.iter().map(|(m, d)| (*m, score(&o.run.truth, d, |t| col.keeps(t)))).collect()
+    o.decisions
+        .iter()
+        .map(|(m, d)| (*m, score(&o.run.truth, d, |t| col.keeps(t))))
+        .collect()
 }
 
 fn print_tables(o: &Outcome, ours: Method) -> String {
     let cols = columns_for(&o.protocol);
     let title = match o.protocol.name.as_str() {
         "table2" => "Table 2 (simulation): paper's figure | paper's method as we run it | ours".to_string(),
-        "table3" => "Table 3 (real world, here simulated): paper's figure | paper's method as we run it | ours".to_string(),
+        "table3" => {
+            "Table 3 (real world, here simulated): paper's figure | paper's method as we run it | ours".to_string()
+        }
         n => format!("Scenario `{n}`"),
     };
     let mut s = format!("{title}\n");
-    let mut rows = vec![vec!["column".to_string(), "trials".into(), "method".into(), "F1".into(), "MCC".into(), "accuracy".into(), "precision".into(), "recall".into(), "TP/TN/FP/FN".into()]];
+    let mut rows = vec![vec![
+        "column".to_string(),
+        "trials".into(),
+        "method".into(),
+        "F1".into(),
+        "MCC".into(),
+        "accuracy".into(),
+        "precision".into(),
+        "recall".into(),
+        "TP/TN/FP/FN".into(),
+    ]];
     for col in &cols {
         let sc = scores(o, col);
         let trials = sc.first().map_or(0, |x| x.1.total());
         let mut first = true;
-        let mut push = |method: String, f1: String, mcc: String, acc: String, pr: String, rc: String, counts: String| {
-            rows.push(vec![if first { col.label.clone() } else { String::new() }, if first { trials.to_string() } else { String::new() }, method, f1, mcc, acc, pr, rc, counts]);
-            first = false;
-        };
+        let mut push =
+            |method: String, f1: String, mcc: String, acc: String, pr: String, rc: String, counts: String| {
+                rows.push(vec![
+                    if first { col.label.clone() } else { String::new() },
+                    if first { trials.to_string() } else { String::new() },
+                    method,
+                    f1,
+                    mcc,
+                    acc,
+                    pr,
+                    rc,
+                    counts,
+                ]);
+                first = false;
+            };
         if o.protocol.name == "table2" || o.protocol.name == "table3" {
             let p = &col.paper;
-            push("paper (published)".into(), fmt(p.f1), fmt(p.mcc), fmt(p.accuracy), fmt(p.precision), fmt(p.recall), String::new());
+            push(
+                "paper (published)".into(),
+                fmt(p.f1),
+                fmt(p.mcc),
+                fmt(p.accuracy),
+                fmt(p.precision),
+                fmt(p.recall),
+                String::new(),
+            );
         }
         for (m, c) in &sc {
             if *m != col.paper_method && *m != ours {
@@ -147,7 +212,15 @@ fn print_tables(o: &Outcome, ours: Method) -> String {
             if o.protocol.name == "table3" && *m == ours && col.paper_method == Method::Paper2d {
                 continue;
             }
-            push(m.name().to_string(), fmt(c.f1()), fmt(c.mcc()), fmt(c.accuracy()), fmt(c.precision()), fmt(c.recall()), format!("{}/{}/{}/{}", c.tp, c.tn, c.fp, c.fn_));
+            push(
+                m.name().to_string(),
+                fmt(c.f1()),
+                fmt(c.mcc()),
+                fmt(c.accuracy()),
+                fmt(c.precision()),
+                fmt(c.recall()),
+                format!("{}/{}/{}/{}", c.tp, c.tn, c.fp, c.fn_),
+            );
         }
     }
     s.push_str(&table(&rows));
@@ -164,8 +237,16 @@ fn verdict(o: &Outcome, cols: &[Column], ours: Method) -> String {
     let Some(col) = pooled else { return String::new() };
     let sc = scores(o, col);
     let get = |m: Method| sc.iter().find(|x| x.0 == m).and_then(|x| x.1.f1());
-    let (Some(ourf), paper_run, paper_pub) = (get(ours), get(Method::Paper3d), col.paper.f1) else { return String::new() };
-    let mut v = format!("Verdict ({}, {} trials): {} reaches F1 {:.2}", col.label, sc.first().map_or(0, |x| x.1.total()), ours.name(), ourf);
+    let (Some(ourf), paper_run, paper_pub) = (get(ours), get(Method::Paper3d), col.paper.f1) else {
+        return String::new();
+    };
+    let mut v = format!(
+        "Verdict ({}, {} trials): {} reaches F1 {:.2}",
+        col.label,
+        sc.first().map_or(0, |x| x.1.total()),
+        ours.name(),
+        ourf
+    );
     if let Some(p) = paper_run {
         v.push_str(&format!(", paper-3d as we run it {p:.2}"));
     }
@@ -210,7 +291,10 @@ fn write_dir(dir: &std::path::Path, o: &Outcome) -> Result<()> {
             s.push_str(&decision_to_json(d));
             s.push('\n');
         }
-        write_atomic(&dir.join(format!("{}-decisions-{}.jsonl", o.protocol.name, m.name())), &s)?;
+        write_atomic(
+            &dir.join(format!("{}-decisions-{}.jsonl", o.protocol.name, m.name())),
+            &s,
+        )?;
     }
     Ok(())
 }
@@ -222,10 +306,16 @@ pub fn run(a: Args) -> Result<()> {
         bail!("--methods lists no method");
     }
     let mode = calibration_mode(&a.calibration)?;
-    let ours = if ms.contains(&Method::FusedRay) { Method::FusedRay } else { *ms.last().unwrap_or(&Method::Paper3d) };
+    let ours = if ms.contains(&Method::FusedRay) {
+        Method::FusedRay
+    } else {
+        *ms.last().unwrap_or(&Method::Paper3d)
+    };
     let protocols: Vec<Protocol> = if let Some(path) = &a.scenario {
         let text = crate::io::read(path)?;
-        vec![deixis_sim::scenario::parse(&text).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?.protocol(a.repeat)]
+        vec![deixis_sim::scenario::parse(&text)
+            .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?
+            .protocol(a.repeat)]
     } else {
         match a.protocol.as_str() {
             "table2" => vec![protocol::table2(a.repeat)],
@@ -245,12 +335,21 @@ pub fn run(a: Args) -> Result<()> {
     }
     if a.json {
         let v: Vec<serde_json::Value> = outs.iter().map(json).collect();
-        println!("{}", serde_json::json!({"seed": a.seed, "repeat": a.repeat, "calibration": a.calibration, "protocols": v}));
+        println!(
+            "{}",
+            serde_json::json!({"seed": a.seed, "repeat": a.repeat, "calibration": a.calibration, "protocols": v})
+        );
     } else {
         for o in &outs {
             println!("{}", print_tables(o, ours));
         }
-        println!("seed {}, repeat {}, calibration {}; {:.2} s", a.seed, a.repeat, a.calibration, started.elapsed().as_secs_f64());
+        println!(
+            "seed {}, repeat {}, calibration {}; {:.2} s",
+            a.seed,
+            a.repeat,
+            a.calibration,
+            started.elapsed().as_secs_f64()
+        );
     }
     Ok(())
 }

@@ -39,7 +39,11 @@ pub fn table(rows: &[Vec<String>]) -> String {
     }
     let mut s = String::new();
     for r in rows {
-        let line: Vec<String> = r.iter().enumerate().map(|(i, c)| format!("{c:<width$}", width = w[i])).collect();
+        let line: Vec<String> = r
+            .iter()
+            .enumerate()
+            .map(|(i, c)| format!("{c:<width$}", width = w[i]))
+            .collect();
         s.push_str(line.join("  ").trim_end());
         s.push('\n');
     }

@@ -105,7 +105,11 @@ pub fn pose_arm(joints: &mut [[f64; 3]; JOINTS], right: bool, dir: [f64; 3], hei
     let up = UPPER_ARM * height_m;
     let fo = FOREARM * height_m;
     joints[e] = [sh[0] + up * dir[0], sh[1] + up * dir[1], sh[2] + up * dir[2]];
-    joints[w] = [sh[0] + (up + fo) * dir[0], sh[1] + (up + fo) * dir[1], sh[2] + (up + fo) * dir[2]];
+    joints[w] = [
+        sh[0] + (up + fo) * dir[0],
+        sh[1] + (up + fo) * dir[1],
+        sh[2] + (up + fo) * dir[2],
+    ];
 }
 
 /// The T-pose: both arms straight out to the sides, in the frontal plane.

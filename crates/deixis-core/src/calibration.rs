@@ -36,19 +36,29 @@ impl Calibration {
         let height_m = req_f64(o, "height_m", line, prefix)?;
         for (k, x) in [("distance_m", distance_m), ("torso_m", torso_m), ("height_m", height_m)] {
             if x <= 0.0 {
-                return Err(FormatError::line(line, format!("{prefix}.{k}"), format!("must be positive, found {x}")));
+                return Err(FormatError::line(
+                    line,
+                    format!("{prefix}.{k}"),
+                    format!("must be positive, found {x}"),
+                ));
             }
         }
         let kf = format!("{prefix}.pose_keypoints_2d");
         let keypoints = parse_keypoints(req(o, "pose_keypoints_2d", line, prefix)?, line, &kf)?;
-        let cal = Calibration { distance_m, torso_m, height_m, keypoints };
+        let cal = Calibration {
+            distance_m,
+            torso_m,
+            height_m,
+            keypoints,
+        };
         cal.check().map_err(|m| FormatError::line(line, kf, m))?;
         Ok(cal)
     }
 
     /// Reads a calibration JSON file.
     pub fn from_json_str(text: &str) -> Result<Calibration, FormatError> {
-        let v: Value = serde_json::from_str(text).map_err(|e| FormatError::file("calibration file", format!("not valid JSON: {e}")))?;
+        let v: Value = serde_json::from_str(text)
+            .map_err(|e| FormatError::file("calibration file", format!("not valid JSON: {e}")))?;
         Calibration::from_json(&v, 1, "calibration")
     }
 
@@ -125,13 +135,23 @@ impl Calibration {
                 keypoints.joints[j] = Some(Keypoint { x: u, y: v, c: 1.0 });
             }
         }
-        Calibration { distance_m: d, torso_m: anthropometry::TORSO * h, height_m: h, keypoints }
+        Calibration {
+            distance_m: d,
+            torso_m: anthropometry::TORSO * h,
+            height_m: h,
+            keypoints,
+        }
     }
 
     /// Averages the T-pose frames of the tracked user: frames whose both arms
     /// are usable and stand out from the torso by 60°–120°. Each joint is the
     /// mean of its present values. `None` when no frame is a T-pose.
-    pub fn from_tpose(frames: &[Skeleton], distance_m: f64, torso_m: f64, height_m: f64) -> Option<(Calibration, usize)> {
+    pub fn from_tpose(
+        frames: &[Skeleton],
+        distance_m: f64,
+        torso_m: f64,
+        height_m: f64,
+    ) -> Option<(Calibration, usize)> {
         let mut sum = [[0.0f64; 3]; JOINTS];
         let mut n = [0usize; JOINTS];
         let mut used = 0;
@@ -153,10 +173,19 @@ impl Calibration {
         for j in 0..JOINTS {
             if n[j] > 0 {
                 let m = n[j] as f64;
-                keypoints.joints[j] = Some(Keypoint { x: sum[j][0] / m, y: sum[j][1] / m, c: sum[j][2] / m });
+                keypoints.joints[j] = Some(Keypoint {
+                    x: sum[j][0] / m,
+                    y: sum[j][1] / m,
+                    c: sum[j][2] / m,
+                });
             }
         }
-        let cal = Calibration { distance_m, torso_m, height_m, keypoints };
+        let cal = Calibration {
+            distance_m,
+            torso_m,
+            height_m,
+            keypoints,
+        };
         cal.check().ok()?;
         Some((cal, used))
     }
@@ -173,7 +202,9 @@ pub fn is_tpose(s: &Skeleton) -> bool {
             return false;
         };
         let v = [b.x - a.x, b.y - a.y];
-        let ang = (v[0] * torso[1] - v[1] * torso[0]).abs().atan2(v[0] * torso[0] + v[1] * torso[1]);
+        let ang = (v[0] * torso[1] - v[1] * torso[0])
+            .abs()
+            .atan2(v[0] * torso[0] + v[1] * torso[1]);
         (60f64.to_radians()..=120f64.to_radians()).contains(&ang)
     };
     pointing_arm(s).is_some() && ok(joint::R_SHOULDER, joint::R_WRIST) && ok(joint::L_SHOULDER, joint::L_WRIST)

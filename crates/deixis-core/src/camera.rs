@@ -52,7 +52,10 @@ impl Distortion {
         let [k1, k2, p1, p2, k3] = self.coeffs;
         let r2 = x * x + y * y;
         let radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3));
-        (x * radial + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x), y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y)
+        (
+            x * radial + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x),
+            y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y,
+        )
     }
 
     /// The undistorted pixel of a distorted pixel (u, v) of `camera`, by the
@@ -102,7 +105,10 @@ impl Camera {
             }
         }
         if self.fx <= 0.0 || self.fy <= 0.0 {
-            return Err(format!("focal lengths must be positive, found fx {} fy {}", self.fx, self.fy));
+            return Err(format!(
+                "focal lengths must be positive, found fx {} fy {}",
+                self.fx, self.fy
+            ));
         }
         Ok(())
     }
@@ -136,8 +142,8 @@ impl Camera {
             .filter(|l| !l.trim_start().starts_with("%YAML"))
             .map(|l| format!("{l}\n"))
             .collect();
-        let doc: Yaml = serde_yaml::from_str(&cleaned)
-            .map_err(|e| FormatError::file("camera file", format!("not YAML: {e}")))?;
+        let doc: Yaml =
+            serde_yaml::from_str(&cleaned).map_err(|e| FormatError::file("camera file", format!("not YAML: {e}")))?;
         let map = doc
             .as_mapping()
             .ok_or_else(|| FormatError::file("camera file", "expected a mapping at the top level"))?;
@@ -169,16 +175,27 @@ fn num(v: Option<&Yaml>, key: &str) -> Result<f64, FormatError> {
     };
     match x {
         Some(x) if x.is_finite() => Ok(x),
-        _ => Err(FormatError::file("camera file", format!("`{key}` must be a finite number"))),
+        _ => Err(FormatError::file(
+            "camera file",
+            format!("`{key}` must be a finite number"),
+        )),
     }
+}
+
+/// An image dimension: a whole number of pixels from 1 to 10⁶.
+pub(crate) fn pixel_size(x: f64) -> Option<u32> {
+    ((1.0..=1e6).contains(&x) && x.fract() == 0.0).then_some(x as u32)
 }
 
 fn size(v: Option<&Yaml>, key: &str) -> Result<u32, FormatError> {
     let x = num(v, key)?;
-    if x < 1.0 || x > 1e6 || x.fract() != 0.0 {
-        return Err(FormatError::file("camera file", format!("`{key}` must be a positive whole number of pixels, found {x}")));
-    }
-    Ok(x as u32)
+    let Some(n) = pixel_size(x) else {
+        return Err(FormatError::file(
+            "camera file",
+            format!("`{key}` must be a positive whole number of pixels, found {x}"),
+        ));
+    };
+    Ok(n)
 }
 
 fn numbers(v: Option<&Yaml>, key: &str) -> Result<Vec<f64>, FormatError> {
@@ -193,9 +210,19 @@ fn numbers(v: Option<&Yaml>, key: &str) -> Result<Vec<f64>, FormatError> {
         Yaml::Sequence(s) => s,
         Yaml::Mapping(m) => match m.get(Yaml::String("data".into())) {
             Some(Yaml::Sequence(s)) => s,
-            _ => return Err(FormatError::file("camera file", format!("`{key}.data` must be a list of numbers"))),
+            _ => {
+                return Err(FormatError::file(
+                    "camera file",
+                    format!("`{key}.data` must be a list of numbers"),
+                ))
+            }
         },
-        _ => return Err(FormatError::file("camera file", format!("`{key}` must be a list of numbers"))),
+        _ => {
+            return Err(FormatError::file(
+                "camera file",
+                format!("`{key}` must be a list of numbers"),
+            ))
+        }
     };
     list.iter()
         .enumerate()
@@ -205,9 +232,19 @@ fn numbers(v: Option<&Yaml>, key: &str) -> Result<Vec<f64>, FormatError> {
 
 fn from_k(k: &[f64], key: &str, width: u32, height: u32) -> Result<Camera, FormatError> {
     if k.len() != 9 {
-        return Err(FormatError::file("camera file", format!("`{key}` must have 9 numbers (3x3 row-major), found {}", k.len())));
+        return Err(FormatError::file(
+            "camera file",
+            format!("`{key}` must have 9 numbers (3x3 row-major), found {}", k.len()),
+        ));
     }
-    Ok(Camera { width, height, fx: k[0], fy: k[4], cx: k[2], cy: k[5] })
+    Ok(Camera {
+        width,
+        height,
+        fx: k[0],
+        fy: k[4],
+        cx: k[2],
+        cy: k[5],
+    })
 }
 
 fn distortion(d: &[f64]) -> Distortion {
@@ -220,12 +257,20 @@ fn distortion(d: &[f64]) -> Distortion {
 
 fn ros_calibration<'a>(get: &dyn Fn(&str) -> Option<&'a Yaml>) -> Result<CameraFile, FormatError> {
     let k = numbers(get("camera_matrix"), "camera_matrix")?;
-    let camera = from_k(&k, "camera_matrix", size(get("image_width"), "image_width")?, size(get("image_height"), "image_height")?)?;
+    let camera = from_k(
+        &k,
+        "camera_matrix",
+        size(get("image_width"), "image_width")?,
+        size(get("image_height"), "image_height")?,
+    )?;
     let d = match get("distortion_coefficients") {
         Some(v) => numbers(Some(v), "distortion_coefficients")?,
         None => vec![],
     };
-    Ok(CameraFile { camera, distortion: distortion(&d) })
+    Ok(CameraFile {
+        camera,
+        distortion: distortion(&d),
+    })
 }
 
 fn ros_message<'a>(get: &dyn Fn(&str) -> Option<&'a Yaml>) -> Result<CameraFile, FormatError> {
@@ -235,12 +280,19 @@ fn ros_message<'a>(get: &dyn Fn(&str) -> Option<&'a Yaml>) -> Result<CameraFile,
         Some(v) => numbers(Some(v), "D")?,
         None => vec![],
     };
-    Ok(CameraFile { camera, distortion: distortion(&d) })
+    Ok(CameraFile {
+        camera,
+        distortion: distortion(&d),
+    })
 }
 
 fn orbslam<'a>(get: &dyn Fn(&str) -> Option<&'a Yaml>) -> Result<CameraFile, FormatError> {
     // ORB-SLAM3 names the first camera `Camera1.*`; ORB-SLAM2 `Camera.*`.
-    let p = if get("Camera1.fx").is_some() { "Camera1" } else { "Camera" };
+    let p = if get("Camera1.fx").is_some() {
+        "Camera1"
+    } else {
+        "Camera"
+    };
     let k = |n: &str| format!("{p}.{n}");
     let width = size(get("Camera.width").or_else(|| get(&k("width"))), "Camera.width")?;
     let height = size(get("Camera.height").or_else(|| get(&k("height"))), "Camera.height")?;
@@ -258,5 +310,8 @@ fn orbslam<'a>(get: &dyn Fn(&str) -> Option<&'a Yaml>) -> Result<CameraFile, For
             d[i] = num(Some(v), &k(n))?;
         }
     }
-    Ok(CameraFile { camera, distortion: Distortion { coeffs: d } })
+    Ok(CameraFile {
+        camera,
+        distortion: Distortion { coeffs: d },
+    })
 }

@@ -31,7 +31,11 @@ pub const SNAP_SIGMAS: f64 = 2.0;
 
 impl Default for SelectOptions {
     fn default() -> Self {
-        SelectOptions { method: Method::DEFAULT, smooth: 10, window_s: 4.0 }
+        SelectOptions {
+            method: Method::DEFAULT,
+            smooth: 10,
+            window_s: 4.0,
+        }
     }
 }
 
@@ -183,7 +187,12 @@ impl Engine {
             let (window, target) = self.frame(header, calibration, f);
             if let Some(g) = &self.group {
                 let w = window.map(|i| self.names.name(i));
-                on_frame(&FrameOut { trial: &g.name, t: f.t, window: w, target_px: target });
+                on_frame(&FrameOut {
+                    trial: &g.name,
+                    t: f.t,
+                    window: w,
+                    target_px: target,
+                });
             }
         }
         if let Some(d) = self.finish() {
@@ -244,7 +253,11 @@ impl Engine {
                         None => (None, None),
                     },
                     Method::FusedRay => match fused::select(&input, &mut self.ws) {
-                        Some(Ray::Hit { target_px, weight, window }) => {
+                        Some(Ray::Hit {
+                            target_px,
+                            weight,
+                            window,
+                        }) => {
                             self.hits_u.push((target_px[0], weight));
                             self.hits_v.push((target_px[1], weight));
                             (window.map(|i| self.ids[i]), Some(target_px))
@@ -274,7 +287,7 @@ impl Engine {
             return (None, None);
         };
         // Per-window median boxes over the trial.
-        self.boxes.sort_by_key(|b| b.0);
+        self.boxes.sort_unstable_by_key(|b| b.0);
         let need = (MIN_BOX_PRESENCE * self.frames_with_boxes as f64).ceil().max(1.0) as usize;
         let mut consolidated: Vec<(u32, WindowBox)> = Vec::new();
         let mut i = 0;
@@ -291,7 +304,17 @@ impl Engine {
                     self.scratch.extend(self.boxes[i..j].iter().map(|b| b.1[k]));
                     *slot = median(&mut self.scratch).unwrap_or(0.0);
                 }
-                consolidated.push((id, WindowBox { x1: m[0], y1: m[1], x2: m[2], y2: m[3], score: None, id: None }));
+                consolidated.push((
+                    id,
+                    WindowBox {
+                        x1: m[0],
+                        y1: m[1],
+                        x2: m[2],
+                        y2: m[3],
+                        score: None,
+                        id: None,
+                    },
+                ));
             }
             i = j;
         }
@@ -329,7 +352,12 @@ impl Engine {
         let mut votes: Vec<(String, usize)> = self
             .votes
             .counts()
-            .map(|(c, n)| (c.map_or_else(|| "none".to_string(), |i| self.names.name(i).to_string()), n))
+            .map(|(c, n)| {
+                (
+                    c.map_or_else(|| "none".to_string(), |i| self.names.name(i).to_string()),
+                    n,
+                )
+            })
             .collect();
         votes.sort();
         Some(Decision {

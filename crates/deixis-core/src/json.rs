@@ -69,12 +69,7 @@ pub(crate) fn join(prefix: &str, key: &str) -> String {
     }
 }
 
-pub(crate) fn req_f64(
-    obj: &Map<String, Value>,
-    key: &str,
-    line: usize,
-    prefix: &str,
-) -> Result<f64, FormatError> {
+pub(crate) fn req_f64(obj: &Map<String, Value>, key: &str, line: usize, prefix: &str) -> Result<f64, FormatError> {
     let f = join(prefix, key);
     as_f64(req(obj, key, line, prefix)?, At { line, field: &f })
 }

@@ -112,17 +112,29 @@ fn parse_line(line: &str, lineno: usize) -> Result<Value, FormatError> {
 /// Parses the header line.
 pub fn parse_header(line: &str, lineno: usize) -> Result<Header, FormatError> {
     let v = parse_line(line, lineno)?;
-    let o = as_object(&v, At { line: lineno, field: "-" })?;
+    let o = as_object(
+        &v,
+        At {
+            line: lineno,
+            field: "-",
+        },
+    )?;
     match o.get("format") {
         Some(Value::String(s)) if s == FORMAT => {}
         Some(other) => {
-            return Err(FormatError::line(lineno, "format", format!("expected \"{FORMAT}\", found {other}")));
+            return Err(FormatError::line(
+                lineno,
+                "format",
+                format!("expected \"{FORMAT}\", found {other}"),
+            ));
         }
         None => {
             return Err(FormatError::line(
                 lineno,
                 "format",
-                format!("missing: line 1 must be the header {{\"format\": \"{FORMAT}\", \"version\": 1, \"camera\": …}}"),
+                format!(
+                    "missing: line 1 must be the header {{\"format\": \"{FORMAT}\", \"version\": 1, \"camera\": …}}"
+                ),
             ))
         }
     }
@@ -130,22 +142,35 @@ pub fn parse_header(line: &str, lineno: usize) -> Result<Header, FormatError> {
         Some(VERSION) => {}
         _ => return Err(FormatError::line(lineno, "version", format!("expected {VERSION}"))),
     }
-    let cam = as_object(req(o, "camera", lineno, "")?, At { line: lineno, field: "camera" })?;
+    let cam = as_object(
+        req(o, "camera", lineno, "")?,
+        At {
+            line: lineno,
+            field: "camera",
+        },
+    )?;
     let camera = parse_camera(cam, lineno)?;
     let calibration = match o.get("calibration") {
         None | Some(Value::Null) => None,
         Some(c) => Some(Calibration::from_json(c, lineno, "calibration")?),
     };
-    Ok(Header { camera, calibration, meta: o.get("meta").cloned() })
+    Ok(Header {
+        camera,
+        calibration,
+        meta: o.get("meta").cloned(),
+    })
 }
 
 fn parse_camera(cam: &Map<String, Value>, lineno: usize) -> Result<Camera, FormatError> {
     let size = |k: &str| -> Result<u32, FormatError> {
         let x = req_f64(cam, k, lineno, "camera")?;
-        if x < 1.0 || x > 1e6 || x.fract() != 0.0 {
-            return Err(FormatError::line(lineno, join("camera", k), format!("expected a positive whole number of pixels, found {x}")));
-        }
-        Ok(x as u32)
+        crate::camera::pixel_size(x).ok_or_else(|| {
+            FormatError::line(
+                lineno,
+                join("camera", k),
+                format!("expected a positive whole number of pixels, found {x}"),
+            )
+        })
     };
     let camera = Camera {
         width: size("width")?,
@@ -164,12 +189,21 @@ pub(crate) fn parse_keypoints(v: &Value, lineno: usize, field: &str) -> Result<S
     let at = At { line: lineno, field };
     let arr = as_array(v, at)?;
     if arr.len() != 3 * JOINTS {
-        return Err(at.err(format!("expected 75 numbers (x, y, c for 25 BODY_25 joints), found {}", arr.len())));
+        return Err(at.err(format!(
+            "expected 75 numbers (x, y, c for 25 BODY_25 joints), found {}",
+            arr.len()
+        )));
     }
     let mut flat = [0.0; 3 * JOINTS];
     for (i, x) in arr.iter().enumerate() {
         let f = format!("{field}[{i}]");
-        flat[i] = as_f64(x, At { line: lineno, field: &f })?;
+        flat[i] = as_f64(
+            x,
+            At {
+                line: lineno,
+                field: &f,
+            },
+        )?;
     }
     Skeleton::from_flat(&flat).map_err(|e| at.err(e.to_string()))
 }
@@ -177,60 +211,156 @@ pub(crate) fn parse_keypoints(v: &Value, lineno: usize, field: &str) -> Result<S
 /// Parses a frame line.
 pub fn parse_frame(line: &str, lineno: usize) -> Result<Frame, FormatError> {
     let v = parse_line(line, lineno)?;
-    let o = as_object(&v, At { line: lineno, field: "-" })?;
+    let o = as_object(
+        &v,
+        At {
+            line: lineno,
+            field: "-",
+        },
+    )?;
     let trial = opt_str(o, "trial", lineno, "")?;
     let t = req_f64(o, "t", lineno, "")?;
-    let mut frame = Frame { trial, t, ..Frame::default() };
+    let mut frame = Frame {
+        trial,
+        t,
+        ..Frame::default()
+    };
     if let Some(p) = o.get("people") {
-        for (i, person) in as_array(p, At { line: lineno, field: "people" })?.iter().enumerate() {
+        for (i, person) in as_array(
+            p,
+            At {
+                line: lineno,
+                field: "people",
+            },
+        )?
+        .iter()
+        .enumerate()
+        {
             let pf = format!("people[{i}]");
-            let po = as_object(person, At { line: lineno, field: &pf })?;
+            let po = as_object(
+                person,
+                At {
+                    line: lineno,
+                    field: &pf,
+                },
+            )?;
             let kf = format!("{pf}.pose_keypoints_2d");
-            let k = po.get("pose_keypoints_2d").ok_or_else(|| FormatError::line(lineno, &kf, "missing required field"))?;
+            let k = po
+                .get("pose_keypoints_2d")
+                .ok_or_else(|| FormatError::line(lineno, &kf, "missing required field"))?;
             frame.people.push(parse_keypoints(k, lineno, &kf)?);
         }
     }
     if let Some(w) = o.get("windows") {
-        for (i, b) in as_array(w, At { line: lineno, field: "windows" })?.iter().enumerate() {
+        for (i, b) in as_array(
+            w,
+            At {
+                line: lineno,
+                field: "windows",
+            },
+        )?
+        .iter()
+        .enumerate()
+        {
             let bf = format!("windows[{i}]");
-            let bo = as_object(b, At { line: lineno, field: &bf })?;
+            let bo = as_object(
+                b,
+                At {
+                    line: lineno,
+                    field: &bf,
+                },
+            )?;
             let x1 = req_f64(bo, "x1", lineno, &bf)?;
             let y1 = req_f64(bo, "y1", lineno, &bf)?;
             let x2 = req_f64(bo, "x2", lineno, &bf)?;
             let y2 = req_f64(bo, "y2", lineno, &bf)?;
             if x2 <= x1 {
-                return Err(FormatError::line(lineno, format!("{bf}.x2"), format!("x2 ({x2}) must be greater than x1 ({x1})")));
+                return Err(FormatError::line(
+                    lineno,
+                    format!("{bf}.x2"),
+                    format!("x2 ({x2}) must be greater than x1 ({x1})"),
+                ));
             }
             if y2 <= y1 {
-                return Err(FormatError::line(lineno, format!("{bf}.y2"), format!("y2 ({y2}) must be greater than y1 ({y1})")));
+                return Err(FormatError::line(
+                    lineno,
+                    format!("{bf}.y2"),
+                    format!("y2 ({y2}) must be greater than y1 ({y1})"),
+                ));
             }
             let score = match bo.get("score") {
                 None | Some(Value::Null) => None,
                 Some(s) => {
                     let f = format!("{bf}.score");
-                    Some(as_f64(s, At { line: lineno, field: &f })?)
+                    Some(as_f64(
+                        s,
+                        At {
+                            line: lineno,
+                            field: &f,
+                        },
+                    )?)
                 }
             };
             let id = opt_str(bo, "id", lineno, &bf)?;
-            frame.windows.push(WindowBox { x1, y1, x2, y2, score, id });
+            frame.windows.push(WindowBox {
+                x1,
+                y1,
+                x2,
+                y2,
+                score,
+                id,
+            });
         }
     }
     if let Some(m) = o.get("map_points") {
-        for (i, p) in as_array(m, At { line: lineno, field: "map_points" })?.iter().enumerate() {
+        for (i, p) in as_array(
+            m,
+            At {
+                line: lineno,
+                field: "map_points",
+            },
+        )?
+        .iter()
+        .enumerate()
+        {
             let pf = format!("map_points[{i}]");
-            let a = as_array(p, At { line: lineno, field: &pf })?;
+            let a = as_array(
+                p,
+                At {
+                    line: lineno,
+                    field: &pf,
+                },
+            )?;
             if a.len() != 3 {
-                return Err(FormatError::line(lineno, &pf, format!("expected [u, v, depth], found {} numbers", a.len())));
+                return Err(FormatError::line(
+                    lineno,
+                    &pf,
+                    format!("expected [u, v, depth], found {} numbers", a.len()),
+                ));
             }
             let mut x = [0.0; 3];
             for (k, val) in a.iter().enumerate() {
                 let f = format!("{pf}[{k}]");
-                x[k] = as_f64(val, At { line: lineno, field: &f })?;
+                x[k] = as_f64(
+                    val,
+                    At {
+                        line: lineno,
+                        field: &f,
+                    },
+                )?;
             }
             if x[2] <= 0.0 {
-                return Err(FormatError::line(lineno, format!("{pf}[2]"), format!("depth must be positive, found {}", x[2])));
+                return Err(FormatError::line(
+                    lineno,
+                    format!("{pf}[2]"),
+                    format!("depth must be positive, found {}", x[2]),
+                ));
             }
-            frame.map_points.push(MapPoint { u: x[0], v: x[1], depth: x[2] });
+            frame.map_points.push(MapPoint {
+                u: x[0],
+                v: x[1],
+                depth: x[2],
+            });
         }
     }
     Ok(frame)
@@ -240,14 +370,20 @@ pub fn parse_frame(line: &str, lineno: usize) -> Result<Frame, FormatError> {
 /// within a trial are errors.
 pub fn read_log(text: &str) -> Result<Log, FormatError> {
     let mut lines = text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty());
-    let (i, first) = lines.next().ok_or_else(|| FormatError::file("observation log", "the log is empty: line 1 must be the header"))?;
+    let (i, first) = lines
+        .next()
+        .ok_or_else(|| FormatError::file("observation log", "the log is empty: line 1 must be the header"))?;
     let header = parse_header(first, i + 1)?;
     let mut frames: Vec<Frame> = Vec::new();
     for (i, l) in lines {
         let f = parse_frame(l, i + 1)?;
         if let Some(prev) = frames.last() {
             if prev.trial == f.trial && f.t < prev.t {
-                return Err(FormatError::line(i + 1, "t", format!("time goes backwards within a trial ({} after {})", f.t, prev.t)));
+                return Err(FormatError::line(
+                    i + 1,
+                    "t",
+                    format!("time goes backwards within a trial ({} after {})", f.t, prev.t),
+                ));
             }
         }
         frames.push(f);
@@ -297,7 +433,12 @@ pub fn frame_to_json(f: &Frame) -> String {
     o.insert("t".into(), finite(f.t));
     o.insert(
         "people".into(),
-        Value::Array(f.people.iter().map(|p| json!({"pose_keypoints_2d": keypoints_json(p)})).collect()),
+        Value::Array(
+            f.people
+                .iter()
+                .map(|p| json!({"pose_keypoints_2d": keypoints_json(p)}))
+                .collect(),
+        ),
     );
     o.insert(
         "windows".into(),
@@ -323,7 +464,12 @@ pub fn frame_to_json(f: &Frame) -> String {
     );
     o.insert(
         "map_points".into(),
-        Value::Array(f.map_points.iter().map(|p| json!([finite(p.u), finite(p.v), finite(p.depth)])).collect()),
+        Value::Array(
+            f.map_points
+                .iter()
+                .map(|p| json!([finite(p.u), finite(p.v), finite(p.depth)]))
+                .collect(),
+        ),
     );
     Value::Object(o).to_string()
 }
@@ -359,17 +505,30 @@ pub fn read_truth(text: &str) -> Result<Vec<Truth>, FormatError> {
         let n = i + 1;
         let v = parse_line(l, n)?;
         let o = as_object(&v, At { line: n, field: "-" })?;
-        let trial = opt_str(o, "trial", n, "")?.ok_or_else(|| FormatError::line(n, "trial", "missing required field"))?;
+        let trial =
+            opt_str(o, "trial", n, "")?.ok_or_else(|| FormatError::line(n, "trial", "missing required field"))?;
         if !o.contains_key("window") {
-            return Err(FormatError::line(n, "window", "missing required field (null for no window)"));
+            return Err(FormatError::line(
+                n,
+                "window",
+                "missing required field (null for no window)",
+            ));
         }
         let window = opt_str(o, "window", n, "")?;
         let row = match o.get("row") {
             None | Some(Value::Null) => None,
-            Some(r) => Some(r.as_i64().ok_or_else(|| FormatError::line(n, "row", "expected a whole number"))?),
+            Some(r) => Some(
+                r.as_i64()
+                    .ok_or_else(|| FormatError::line(n, "row", "expected a whole number"))?,
+            ),
         };
         let experiment = opt_str(o, "experiment", n, "")?;
-        out.push(Truth { trial, window, row, experiment });
+        out.push(Truth {
+            trial,
+            window,
+            row,
+            experiment,
+        });
     }
     Ok(out)
 }
@@ -417,7 +576,10 @@ pub fn decision_to_json(d: &Decision) -> String {
     o.insert("window".into(), json!(d.window));
     o.insert("frames".into(), json!(d.frames));
     o.insert("votes".into(), Value::Object(votes));
-    o.insert("target_px".into(), d.target_px.map_or(Value::Null, |p| json!([finite(p[0]), finite(p[1])])));
+    o.insert(
+        "target_px".into(),
+        d.target_px.map_or(Value::Null, |p| json!([finite(p[0]), finite(p[1])])),
+    );
     Value::Object(o).to_string()
 }
 
@@ -428,7 +590,8 @@ pub fn read_decisions(text: &str) -> Result<Vec<(String, Option<String>)>, Forma
         let n = i + 1;
         let v = parse_line(l, n)?;
         let o = as_object(&v, At { line: n, field: "-" })?;
-        let trial = opt_str(o, "trial", n, "")?.ok_or_else(|| FormatError::line(n, "trial", "missing required field"))?;
+        let trial =
+            opt_str(o, "trial", n, "")?.ok_or_else(|| FormatError::line(n, "trial", "missing required field"))?;
         if !o.contains_key("window") {
             return Err(FormatError::line(n, "window", "missing required field (null for none)"));
         }

@@ -16,13 +16,27 @@ pub fn parse_people(text: &str, what: &str) -> Result<Vec<Skeleton>, FormatError
         other => other,
     };
     let o = as_object(&v, At { line: 1, field: "-" }).map_err(wrap)?;
-    let people = o.get("people").ok_or_else(|| FormatError::file(what, "missing field `people`"))?;
+    let people = o
+        .get("people")
+        .ok_or_else(|| FormatError::file(what, "missing field `people`"))?;
     let mut out = Vec::new();
-    for (i, p) in as_array(people, At { line: 1, field: "people" }).map_err(wrap)?.iter().enumerate() {
+    for (i, p) in as_array(
+        people,
+        At {
+            line: 1,
+            field: "people",
+        },
+    )
+    .map_err(wrap)?
+    .iter()
+    .enumerate()
+    {
         let f = format!("people[{i}]");
         let po = as_object(p, At { line: 1, field: &f }).map_err(wrap)?;
         let kf = format!("{f}.pose_keypoints_2d");
-        let k = po.get("pose_keypoints_2d").ok_or_else(|| FormatError::file(what, format!("missing field `{kf}`")))?;
+        let k = po
+            .get("pose_keypoints_2d")
+            .ok_or_else(|| FormatError::file(what, format!("missing field `{kf}`")))?;
         // OpenPose writes an empty array for a person without body keypoints.
         if k.as_array().is_some_and(Vec::is_empty) {
             continue;

@@ -101,7 +101,11 @@ impl Smoother {
                 sc += v.c;
             }
             let m = m as f64;
-            out.joints[j] = Some(Keypoint { x: sx / m, y: sy / m, c: sc / m });
+            out.joints[j] = Some(Keypoint {
+                x: sx / m,
+                y: sy / m,
+                c: sc / m,
+            });
         }
         out
     }

@@ -70,7 +70,14 @@ impl WindowAssociator {
                 continue;
             }
             for (ti, t) in self.tracks.iter().enumerate() {
-                let tb = WindowBox { x1: t.last[0], y1: t.last[1], x2: t.last[2], y2: t.last[3], score: None, id: None };
+                let tb = WindowBox {
+                    x1: t.last[0],
+                    y1: t.last[1],
+                    x2: t.last[2],
+                    y2: t.last[3],
+                    score: None,
+                    id: None,
+                };
                 let iou = b.iou(&tb);
                 if iou >= TRACK_IOU {
                     self.cand.push((iou, bi, ti));
@@ -78,7 +85,8 @@ impl WindowAssociator {
             }
         }
         // Greedy: best overlaps first; ties by box then track order.
-        self.cand.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)).then(a.2.cmp(&b.2)));
+        self.cand
+            .sort_unstable_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)).then(a.2.cmp(&b.2)));
         for &(_, bi, ti) in &self.cand {
             if self.box_done[bi] || self.track_done[ti] {
                 continue;
@@ -97,7 +105,11 @@ impl WindowAssociator {
             self.next += 1;
             let id = names.intern(&format!("t{}", self.next));
             ids[bi] = id;
-            self.tracks.push(Track { id, last: [b.x1, b.y1, b.x2, b.y2], seen_frame: self.frame });
+            self.tracks.push(Track {
+                id,
+                last: [b.x1, b.y1, b.x2, b.y2],
+                seen_frame: self.frame,
+            });
         }
     }
 }

@@ -17,7 +17,11 @@ fn person(cx: f64, cy: f64, size: f64) -> Skeleton {
     let mut s = Skeleton::default();
     for j in 0..25 {
         let a = j as f64;
-        s.joints[j] = Some(Keypoint { x: cx + size * (a * 0.37).sin(), y: cy + size * (a * 0.71).cos(), c: 0.8 });
+        s.joints[j] = Some(Keypoint {
+            x: cx + size * (a * 0.37).sin(),
+            y: cy + size * (a * 0.71).cos(),
+            c: 0.8,
+        });
     }
     s.joints[1] = Some(Keypoint { x: cx, y: cy, c: 0.8 });
     s
@@ -71,7 +75,14 @@ fn smoother_means_last_n_present_values() {
 }
 
 fn b(x1: f64, y1: f64, x2: f64, y2: f64) -> WindowBox {
-    WindowBox { x1, y1, x2, y2, score: None, id: None }
+    WindowBox {
+        x1,
+        y1,
+        x2,
+        y2,
+        score: None,
+        id: None,
+    }
 }
 
 #[test]
@@ -79,10 +90,18 @@ fn window_tracks_by_overlap() {
     let mut a = WindowAssociator::default();
     let mut names = Names::default();
     let mut ids = Vec::new();
-    a.assign(&[b(0.0, 0.0, 10.0, 10.0), b(50.0, 50.0, 60.0, 60.0)], &mut names, &mut ids);
+    a.assign(
+        &[b(0.0, 0.0, 10.0, 10.0), b(50.0, 50.0, 60.0, 60.0)],
+        &mut names,
+        &mut ids,
+    );
     assert_eq!((names.name(ids[0]), names.name(ids[1])), ("t1", "t2"));
     // Shifted a little and in the other order: same names.
-    a.assign(&[b(51.0, 50.0, 61.0, 60.0), b(1.0, 0.0, 11.0, 10.0)], &mut names, &mut ids);
+    a.assign(
+        &[b(51.0, 50.0, 61.0, 60.0), b(1.0, 0.0, 11.0, 10.0)],
+        &mut names,
+        &mut ids,
+    );
     assert_eq!((names.name(ids[0]), names.name(ids[1])), ("t2", "t1"));
     // A new box far away gets a new name; a box with an id keeps it.
     let mut with_id = b(200.0, 0.0, 210.0, 10.0);
@@ -118,39 +137,67 @@ fn metrics_and_not_applicable() {
     assert_eq!(outcome(None, None), Outcome::Tn);
     // TP 6, FP 2, FN 1, TN 3: accuracy 9/12 = 0.75, precision 6/8, recall 6/7,
     // F1 12/15 = 0.8, MCC (18 − 2)/√(8·7·5·4) = 16/√1120 = 0.478091444.
-    let c = Confusion { tp: 6, fp: 2, fn_: 1, tn: 3 };
+    let c = Confusion {
+        tp: 6,
+        fp: 2,
+        fn_: 1,
+        tn: 3,
+    };
     assert_eq!(c.accuracy(), Some(0.75));
     assert_eq!(c.precision(), Some(0.75));
     assert!((c.recall().unwrap() - 6.0 / 7.0).abs() < 1e-12);
     assert!((c.f1().unwrap() - 0.8).abs() < 1e-12);
     assert!((c.mcc().unwrap() - 0.478_091_444).abs() < 1e-9);
     // The paper's Exp0: no negatives decided, MCC N/A, precision defined.
-    let e = Confusion { tp: 5, fp: 19, fn_: 0, tn: 0 };
+    let e = Confusion {
+        tp: 5,
+        fp: 19,
+        fn_: 0,
+        tn: 0,
+    };
     assert_eq!(e.mcc(), None);
     assert!(e.precision().is_some());
     let empty = Confusion::default();
-    assert_eq!((empty.accuracy(), empty.f1(), empty.precision(), empty.recall()), (None, None, None, None));
+    assert_eq!(
+        (empty.accuracy(), empty.f1(), empty.precision(), empty.recall()),
+        (None, None, None, None)
+    );
 }
 
 fn header() -> Header {
-    Header { camera: Camera::BEBOP2, calibration: None, meta: None }
+    Header {
+        camera: Camera::BEBOP2,
+        calibration: None,
+        meta: None,
+    }
 }
 
 #[test]
 fn engine_groups_by_trial_and_by_time() {
     let cal = Calibration::general(&Camera::BEBOP2, None);
-    let f = |trial: Option<&str>, t: f64| Frame { trial: trial.map(String::from), t, ..Frame::default() };
+    let f = |trial: Option<&str>, t: f64| Frame {
+        trial: trial.map(String::from),
+        t,
+        ..Frame::default()
+    };
     let frames = vec![f(Some("a"), 0.0), f(Some("a"), 0.1), f(Some("b"), 0.0)];
     let mut ds = Vec::new();
     let mut n = 0;
     Engine::new(SelectOptions::default()).run(&header(), &cal, &frames, |_| n += 1, |d| ds.push(d));
     assert_eq!(n, 3);
-    assert_eq!(ds.iter().map(|d| (d.trial.as_str(), d.frames)).collect::<Vec<_>>(), vec![("a", 2), ("b", 1)]);
+    assert_eq!(
+        ds.iter().map(|d| (d.trial.as_str(), d.frames)).collect::<Vec<_>>(),
+        vec![("a", 2), ("b", 1)]
+    );
     assert_eq!(ds[0].votes, vec![("none".to_string(), 2)]);
     // Without trials: windows of 4 s from the first frame.
     let frames: Vec<Frame> = (0..100).map(|i| f(None, 10.0 + i as f64 * 0.1)).collect();
     let mut ds = Vec::new();
-    Engine::new(SelectOptions { method: Method::Paper3d, ..SelectOptions::default() }).run(&header(), &cal, &frames, |_| {}, |d| ds.push(d));
+    Engine::new(SelectOptions {
+        method: Method::Paper3d,
+        ..SelectOptions::default()
+    })
+    .run(&header(), &cal, &frames, |_| {}, |d| ds.push(d));
     assert_eq!(ds.iter().map(|d| d.frames).collect::<Vec<_>>(), vec![40, 40, 20]);
     assert_eq!(ds[0].trial, "window-1");
 }

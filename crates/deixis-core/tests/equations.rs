@@ -20,10 +20,24 @@ fn skel(points: &[(usize, f64, f64)]) -> Skeleton {
 }
 
 fn wbox(x1: f64, y1: f64, x2: f64, y2: f64, id: &str) -> WindowBox {
-    WindowBox { x1, y1, x2, y2, score: None, id: Some(id.into()) }
+    WindowBox {
+        x1,
+        y1,
+        x2,
+        y2,
+        score: None,
+        id: Some(id.into()),
+    }
 }
 
-const CAM: Camera = Camera { width: 800, height: 600, fx: 500.0, fy: 500.0, cx: 400.0, cy: 300.0 };
+const CAM: Camera = Camera {
+    width: 800,
+    height: 600,
+    fx: 500.0,
+    fy: 500.0,
+    cx: 400.0,
+    cy: 300.0,
+};
 
 /// Calibration: neck (100,100), mid-hip (100,200) → d_f18 = 100 px at
 /// D_f = 3 m; right shoulder at (60,100): d_f12 = 40; elbow (0,100):
@@ -33,7 +47,16 @@ fn calibration() -> Calibration {
         distance_m: 3.0,
         torso_m: 0.5,
         height_m: 1.75,
-        keypoints: skel(&[(1, 100.0, 100.0), (8, 100.0, 200.0), (2, 60.0, 100.0), (3, 0.0, 100.0), (4, -50.0, 100.0), (5, 140.0, 100.0), (6, 200.0, 100.0), (7, 250.0, 100.0)]),
+        keypoints: skel(&[
+            (1, 100.0, 100.0),
+            (8, 100.0, 200.0),
+            (2, 60.0, 100.0),
+            (3, 0.0, 100.0),
+            (4, -50.0, 100.0),
+            (5, 140.0, 100.0),
+            (6, 200.0, 100.0),
+            (7, 250.0, 100.0),
+        ]),
     }
 }
 
@@ -48,10 +71,28 @@ fn pointing_arm_rule() {
     // Torso neck (0,0) → hip (0,100) points down. Right arm hangs: shoulder
     // (-20,0) → wrist (-20,60) is parallel to the torso, angle 0. Left arm:
     // shoulder (20,0) → wrist (80,0), angle 90°. The left arm points.
-    let s = skel(&[(1, 0.0, 0.0), (8, 0.0, 100.0), (2, -20.0, 0.0), (3, -20.0, 30.0), (4, -20.0, 60.0), (5, 20.0, 0.0), (6, 50.0, 0.0), (7, 80.0, 0.0)]);
+    let s = skel(&[
+        (1, 0.0, 0.0),
+        (8, 0.0, 100.0),
+        (2, -20.0, 0.0),
+        (3, -20.0, 30.0),
+        (4, -20.0, 60.0),
+        (5, 20.0, 0.0),
+        (6, 50.0, 0.0),
+        (7, 80.0, 0.0),
+    ]);
     assert_eq!(pointing_arm(&s), Some(Arm::Left));
     // Mirror both arms to equal angles: the tie goes to the right arm.
-    let t = skel(&[(1, 0.0, 0.0), (8, 0.0, 100.0), (2, -20.0, 0.0), (3, -50.0, 0.0), (4, -80.0, 0.0), (5, 20.0, 0.0), (6, 50.0, 0.0), (7, 80.0, 0.0)]);
+    let t = skel(&[
+        (1, 0.0, 0.0),
+        (8, 0.0, 100.0),
+        (2, -20.0, 0.0),
+        (3, -50.0, 0.0),
+        (4, -80.0, 0.0),
+        (5, 20.0, 0.0),
+        (6, 50.0, 0.0),
+        (7, 80.0, 0.0),
+    ]);
     assert_eq!(pointing_arm(&t), Some(Arm::Right));
     // Without a mid-hip no arm is usable.
     let u = skel(&[(1, 0.0, 0.0), (2, -20.0, 0.0), (3, -50.0, 0.0), (4, -80.0, 0.0)]);
@@ -68,16 +109,38 @@ fn eq1_paper2d_line_crossing() {
     // the image at y ≥ 0 it still holds (200,0); centre (230,0) is
     // |−230 − 0 + 200|/√2 = 21.213 px away. Box C [0,150]-[50,190] lies
     // behind the elbow (t < 0): not crossed. A wins.
-    let user = skel(&[(1, 300.0, 100.0), (8, 300.0, 200.0), (2, 150.0, 100.0), (3, 100.0, 100.0), (4, 110.0, 90.0), (5, 320.0, 100.0), (6, 320.0, 130.0), (7, 320.0, 160.0)]);
+    let user = skel(&[
+        (1, 300.0, 100.0),
+        (8, 300.0, 200.0),
+        (2, 150.0, 100.0),
+        (3, 100.0, 100.0),
+        (4, 110.0, 90.0),
+        (5, 320.0, 100.0),
+        (6, 320.0, 130.0),
+        (7, 320.0, 160.0),
+    ]);
     let cal = calibration();
-    let windows = [wbox(200.0, -20.0, 260.0, 20.0, "B"), wbox(150.0, 30.0, 190.0, 70.0, "A"), wbox(0.0, 150.0, 50.0, 190.0, "C")];
-    let input = FrameInput { camera: &CAM, calibration: &cal, user: &user, windows: &windows, map_points: &[] };
+    let windows = [
+        wbox(200.0, -20.0, 260.0, 20.0, "B"),
+        wbox(150.0, 30.0, 190.0, 70.0, "A"),
+        wbox(0.0, 150.0, 50.0, 190.0, "C"),
+    ];
+    let input = FrameInput {
+        camera: &CAM,
+        calibration: &cal,
+        user: &user,
+        windows: &windows,
+        map_points: &[],
+    };
     let e = paper2d::select(&input).unwrap();
     assert_eq!(e.window, Some(1));
     assert_eq!(e.target_px, None);
     // Only C: nothing crossed, none.
     let only_c = [wbox(0.0, 150.0, 50.0, 190.0, "C")];
-    let input = FrameInput { windows: &only_c, ..input };
+    let input = FrameInput {
+        windows: &only_c,
+        ..input
+    };
     assert_eq!(paper2d::select(&input).unwrap().window, None);
 }
 
@@ -85,7 +148,16 @@ fn eq1_paper2d_line_crossing() {
 /// D_c = 3·100/50 = 6 m (Eq. 3), ratio = 0.5. Right shoulder (380,300):
 /// d_c12 = 20; elbow (360,300): d_c23 = 20; wrist (350,300): d_c34 = 10.
 fn frame_user() -> Skeleton {
-    skel(&[(1, 400.0, 300.0), (8, 400.0, 350.0), (2, 380.0, 300.0), (3, 360.0, 300.0), (4, 350.0, 300.0), (5, 420.0, 300.0), (6, 420.0, 320.0), (7, 420.0, 340.0)])
+    skel(&[
+        (1, 400.0, 300.0),
+        (8, 400.0, 350.0),
+        (2, 380.0, 300.0),
+        (3, 360.0, 300.0),
+        (4, 350.0, 300.0),
+        (5, 420.0, 300.0),
+        (6, 420.0, 320.0),
+        (7, 420.0, 340.0),
+    ])
 }
 
 #[test]
@@ -108,7 +180,11 @@ fn eq12_negative_radicand_counts_as_zero() {
     // Shoulder observed 30 px from the neck but expected 20: 400 − 900 < 0 → +0.
     let cal = calibration();
     let mut u = frame_user();
-    u.joints[2] = Some(Keypoint { x: 370.0, y: 300.0, c: 0.9 });
+    u.joints[2] = Some(Keypoint {
+        x: 370.0,
+        y: 300.0,
+        c: 0.9,
+    });
     let z = paper3d::depth_chain(&u, &cal.keypoints, Arm::Right, 6.0, 100.0, 0.5, 0.5).unwrap();
     assert_eq!(z[1], z[0]);
 }
@@ -125,15 +201,44 @@ fn eq15_eq20_eq21_target() {
     // k = 0.3·(4000 − 1222.360679775)/(1245.273558250 − 1222.360679775) (Eq. 15)
     //   = 833.291796068 / 22.912878475 = 36.367835538.
     // T_P = (360 + k·(350 − 360), 300 + k·0) = (−3.678355378, 300) (Eq. 21).
-    let windows = [wbox(-10.0, 250.0, 30.0, 350.0, "w1"), wbox(500.0, 500.0, 600.0, 590.0, "w2")];
-    let map = [
-        MapPoint { u: 380.0, v: 320.0, depth: 2.0 },
-        MapPoint { u: 410.0, v: 330.0, depth: 4.0 },
-        MapPoint { u: 0.0, v: 300.0, depth: 9.0 },
-        MapPoint { u: 550.0, v: 550.0, depth: 11.0 },
-        MapPoint { u: 700.0, v: 100.0, depth: 100.0 }, // in neither region
+    let windows = [
+        wbox(-10.0, 250.0, 30.0, 350.0, "w1"),
+        wbox(500.0, 500.0, 600.0, 590.0, "w2"),
     ];
-    let input = FrameInput { camera: &CAM, calibration: &cal, user: &u, windows: &windows, map_points: &map };
+    let map = [
+        MapPoint {
+            u: 380.0,
+            v: 320.0,
+            depth: 2.0,
+        },
+        MapPoint {
+            u: 410.0,
+            v: 330.0,
+            depth: 4.0,
+        },
+        MapPoint {
+            u: 0.0,
+            v: 300.0,
+            depth: 9.0,
+        },
+        MapPoint {
+            u: 550.0,
+            v: 550.0,
+            depth: 11.0,
+        },
+        MapPoint {
+            u: 700.0,
+            v: 100.0,
+            depth: 100.0,
+        }, // in neither region
+    ];
+    let input = FrameInput {
+        camera: &CAM,
+        calibration: &cal,
+        user: &u,
+        windows: &windows,
+        map_points: &map,
+    };
     let t = paper3d::trace(&input).unwrap();
     assert!((t.d_c - 6.0).abs() < EPS);
     assert!((t.scale - 2.0).abs() < EPS);
@@ -154,8 +259,18 @@ fn paper3d_needs_map_points_in_both_regions() {
     let cal = calibration();
     let u = frame_user();
     let windows = [wbox(0.0, 0.0, 50.0, 50.0, "w1")];
-    let map = [MapPoint { u: 380.0, v: 320.0, depth: 2.0 }];
-    let input = FrameInput { camera: &CAM, calibration: &cal, user: &u, windows: &windows, map_points: &map };
+    let map = [MapPoint {
+        u: 380.0,
+        v: 320.0,
+        depth: 2.0,
+    }];
+    let input = FrameInput {
+        camera: &CAM,
+        calibration: &cal,
+        user: &u,
+        windows: &windows,
+        map_points: &map,
+    };
     assert!(paper3d::select(&input).is_none());
 }
 
@@ -163,9 +278,35 @@ fn paper3d_needs_map_points_in_both_regions() {
 fn paper3d_equal_depths_give_no_estimate() {
     // Every arm segment at its expected length: all depths equal, P4z = P3z.
     let cal = calibration();
-    let u = skel(&[(1, 400.0, 300.0), (8, 400.0, 350.0), (2, 380.0, 300.0), (3, 350.0, 300.0), (4, 325.0, 300.0), (5, 420.0, 300.0), (6, 420.0, 320.0), (7, 420.0, 340.0)]);
+    let u = skel(&[
+        (1, 400.0, 300.0),
+        (8, 400.0, 350.0),
+        (2, 380.0, 300.0),
+        (3, 350.0, 300.0),
+        (4, 325.0, 300.0),
+        (5, 420.0, 300.0),
+        (6, 420.0, 320.0),
+        (7, 420.0, 340.0),
+    ]);
     let windows = [wbox(0.0, 0.0, 50.0, 50.0, "w1")];
-    let map = [MapPoint { u: 380.0, v: 320.0, depth: 2.0 }, MapPoint { u: 10.0, v: 10.0, depth: 9.0 }];
-    let input = FrameInput { camera: &CAM, calibration: &cal, user: &u, windows: &windows, map_points: &map };
+    let map = [
+        MapPoint {
+            u: 380.0,
+            v: 320.0,
+            depth: 2.0,
+        },
+        MapPoint {
+            u: 10.0,
+            v: 10.0,
+            depth: 9.0,
+        },
+    ];
+    let input = FrameInput {
+        camera: &CAM,
+        calibration: &cal,
+        user: &u,
+        windows: &windows,
+        map_points: &map,
+    };
     assert!(paper3d::select(&input).is_none());
 }

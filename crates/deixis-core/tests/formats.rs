@@ -12,13 +12,27 @@ use std::path::PathBuf;
 const HEADER: &str = r#"{"format":"deixis-observations","version":1,"camera":{"width":856,"height":480,"fx":537.29,"fy":527.0,"cx":427.33,"cy":240.23}}"#;
 
 fn data(rel: &str) -> PathBuf {
-    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data").join(rel);
-    assert!(p.exists(), "test data {} is missing: the tests need ../shared/data beside the project (see shared/data/README.md)", p.display());
+    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../../../shared/data")
+        .join(rel);
+    assert!(
+        p.exists(),
+        "test data {} is missing: the tests need ../shared/data beside the project (see shared/data/README.md)",
+        p.display()
+    );
     p
 }
 
 fn kp75(fill: f64) -> String {
-    let v: Vec<String> = (0..75).map(|i| if i % 3 == 2 { "0.9".into() } else { format!("{}", fill + i as f64) }).collect();
+    let v: Vec<String> = (0..75)
+        .map(|i| {
+            if i % 3 == 2 {
+                "0.9".into()
+            } else {
+                format!("{}", fill + i as f64)
+            }
+        })
+        .collect();
     format!("[{}]", v.join(","))
 }
 
@@ -32,14 +46,43 @@ fn err_of(text: &str) -> (usize, String, String) {
 #[test]
 fn round_trip() {
     let mut s = Skeleton::default();
-    s.joints[1] = Some(Keypoint { x: 10.5, y: 20.25, c: 0.8 });
-    s.joints[4] = Some(Keypoint { x: 1e-3, y: 479.0, c: 1.0 });
+    s.joints[1] = Some(Keypoint {
+        x: 10.5,
+        y: 20.25,
+        c: 0.8,
+    });
+    s.joints[4] = Some(Keypoint {
+        x: 1e-3,
+        y: 479.0,
+        c: 1.0,
+    });
     let f = Frame {
         trial: Some("exp1-p3-a2".into()),
         t: 0.0625,
         people: vec![s],
-        windows: vec![WindowBox { x1: 154.0, y1: 247.5, x2: 218.2, y2: 321.0, score: Some(0.91), id: Some("w3".into()) }, WindowBox { x1: 1.0, y1: 2.0, x2: 3.0, y2: 4.0, score: None, id: None }],
-        map_points: vec![MapPoint { u: 412.5, v: 120.0, depth: 6.93 }],
+        windows: vec![
+            WindowBox {
+                x1: 154.0,
+                y1: 247.5,
+                x2: 218.2,
+                y2: 321.0,
+                score: Some(0.91),
+                id: Some("w3".into()),
+            },
+            WindowBox {
+                x1: 1.0,
+                y1: 2.0,
+                x2: 3.0,
+                y2: 4.0,
+                score: None,
+                id: None,
+            },
+        ],
+        map_points: vec![MapPoint {
+            u: 412.5,
+            v: 120.0,
+            depth: 6.93,
+        }],
     };
     let text = format!("{HEADER}\n{}\n", log::frame_to_json(&f));
     let l = read_log(&text).unwrap();
@@ -54,7 +97,10 @@ fn round_trip() {
 fn missing_keypoint_is_none_not_zero() {
     let mut v = vec!["1".to_string(); 75];
     v[3 * 4 + 2] = "0".into(); // wrist confidence 0
-    let text = format!("{HEADER}\n{{\"t\":0,\"people\":[{{\"pose_keypoints_2d\":[{}]}}]}}\n", v.join(","));
+    let text = format!(
+        "{HEADER}\n{{\"t\":0,\"people\":[{{\"pose_keypoints_2d\":[{}]}}]}}\n",
+        v.join(",")
+    );
     let l = read_log(&text).unwrap();
     assert!(l.frames[0].people[0].joints[4].is_none());
     assert!(l.frames[0].people[0].joints[3].is_some());
@@ -64,10 +110,14 @@ fn missing_keypoint_is_none_not_zero() {
 fn errors_name_line_and_field() {
     let (line, field, _) = err_of(&format!("{HEADER}\n{{\"t\":0}}\nnot json\n"));
     assert_eq!((line, field.as_str()), (3, "-"));
-    let (line, field, msg) = err_of(&format!("{HEADER}\n{{\"t\":0,\"people\":[{{\"pose_keypoints_2d\":[1,2,3]}}]}}\n"));
+    let (line, field, msg) = err_of(&format!(
+        "{HEADER}\n{{\"t\":0,\"people\":[{{\"pose_keypoints_2d\":[1,2,3]}}]}}\n"
+    ));
     assert_eq!((line, field.as_str()), (2, "people[0].pose_keypoints_2d"));
     assert!(msg.contains("75"), "{msg}");
-    let (_, field, _) = err_of(&format!("{HEADER}\n{{\"t\":0,\"windows\":[{{\"x1\":10,\"y1\":0,\"x2\":5,\"y2\":9}}]}}\n"));
+    let (_, field, _) = err_of(&format!(
+        "{HEADER}\n{{\"t\":0,\"windows\":[{{\"x1\":10,\"y1\":0,\"x2\":5,\"y2\":9}}]}}\n"
+    ));
     assert_eq!(field, "windows[0].x2");
     let (_, field, _) = err_of(&format!("{HEADER}\n{{\"t\":1e999}}\n"));
     assert_eq!(field, "-"); // serde_json refuses the number itself
@@ -77,9 +127,14 @@ fn errors_name_line_and_field() {
     assert_eq!(field, "map_points[0]");
     let (_, field, _) = err_of(&format!("{HEADER}\n{{\"t\":0,\"map_points\":[[1,2,-3]]}}\n"));
     assert_eq!(field, "map_points[0][2]");
-    let (line, field, _) = err_of(&format!("{HEADER}\n{{\"trial\":\"a\",\"t\":1}}\n{{\"trial\":\"a\",\"t\":0.5}}\n"));
+    let (line, field, _) = err_of(&format!(
+        "{HEADER}\n{{\"trial\":\"a\",\"t\":1}}\n{{\"trial\":\"a\",\"t\":0.5}}\n"
+    ));
     assert_eq!((line, field.as_str()), (3, "t"));
-    let (_, field, _) = err_of(&format!("{HEADER}\n{{\"t\":0,\"people\":[{{\"pose_keypoints_2d\":{}}}]}}\n", kp75(0.0).replacen("0.9", "-0.5", 1)));
+    let (_, field, _) = err_of(&format!(
+        "{HEADER}\n{{\"t\":0,\"people\":[{{\"pose_keypoints_2d\":{}}}]}}\n",
+        kp75(0.0).replacen("0.9", "-0.5", 1)
+    ));
     assert!(field.starts_with("people[0].pose_keypoints_2d"), "{field}");
 }
 
@@ -89,7 +144,9 @@ fn header_errors() {
     assert!(matches!(read_log("\n\n"), Err(FormatError::File { .. })));
     let (line, field, _) = err_of(r#"{"format":"deixis-observations","version":1}"#);
     assert_eq!((line, field.as_str()), (1, "camera"));
-    let (_, field, _) = err_of(r#"{"format":"deixis-observations","version":1,"camera":{"width":856,"height":480,"fx":-5,"fy":527.0,"cx":427.33,"cy":240.23}}"#);
+    let (_, field, _) = err_of(
+        r#"{"format":"deixis-observations","version":1,"camera":{"width":856,"height":480,"fx":-5,"fy":527.0,"cx":427.33,"cy":240.23}}"#,
+    );
     assert_eq!(field, "camera");
     let (_, field, _) = err_of(r#"{"format":"other","version":1}"#);
     assert_eq!(field, "format");
@@ -107,22 +164,44 @@ fn unknown_fields_are_ignored() {
 
 #[test]
 fn truth_and_decisions() {
-    let t = log::read_truth("{\"trial\":\"a\",\"window\":\"w3\",\"row\":1,\"experiment\":\"exp1\"}\n{\"trial\":\"b\",\"window\":null}\n").unwrap();
+    let t = log::read_truth(
+        "{\"trial\":\"a\",\"window\":\"w3\",\"row\":1,\"experiment\":\"exp1\"}\n{\"trial\":\"b\",\"window\":null}\n",
+    )
+    .unwrap();
     assert_eq!(t[0].window.as_deref(), Some("w3"));
     assert_eq!(t[1].window, None);
     assert_eq!(t[1].row, None);
-    assert!(matches!(log::read_truth("{\"trial\":\"a\"}\n"), Err(FormatError::Line { line: 1, .. })));
-    let d = log::Decision { trial: "a".into(), method: "paper-3d".into(), window: Some("w3".into()), frames: 64, votes: vec![("none".into(), 23), ("w3".into(), 41)], target_px: Some([180.2, 300.7]) };
+    assert!(matches!(
+        log::read_truth("{\"trial\":\"a\"}\n"),
+        Err(FormatError::Line { line: 1, .. })
+    ));
+    let d = log::Decision {
+        trial: "a".into(),
+        method: "paper-3d".into(),
+        window: Some("w3".into()),
+        frames: 64,
+        votes: vec![("none".into(), 23), ("w3".into(), 41)],
+        target_px: Some([180.2, 300.7]),
+    };
     let line = log::decision_to_json(&d);
-    assert_eq!(line, r#"{"trial":"a","method":"paper-3d","window":"w3","frames":64,"votes":{"none":23,"w3":41},"target_px":[180.2,300.7]}"#);
-    assert_eq!(log::read_decisions(&line).unwrap(), vec![("a".to_string(), Some("w3".to_string()))]);
+    assert_eq!(
+        line,
+        r#"{"trial":"a","method":"paper-3d","window":"w3","frames":64,"votes":{"none":23,"w3":41},"target_px":[180.2,300.7]}"#
+    );
+    assert_eq!(
+        log::read_decisions(&line).unwrap(),
+        vec![("a".to_string(), Some("w3".to_string()))]
+    );
 }
 
 #[test]
 fn ros_camera_info_file() {
     let f = Camera::from_yaml_str(&std::fs::read_to_string(data("slam/herz-jesu-p8/camera.yaml")).unwrap()).unwrap();
     assert_eq!((f.camera.width, f.camera.height), (1536, 1024));
-    assert_eq!((f.camera.fx, f.camera.fy, f.camera.cx, f.camera.cy), (1379.74, 1382.08, 760.345, 503.405));
+    assert_eq!(
+        (f.camera.fx, f.camera.fy, f.camera.cx, f.camera.cy),
+        (1379.74, 1382.08, 760.345, 503.405)
+    );
     assert!(f.distortion.is_zero());
 }
 
@@ -130,7 +209,17 @@ fn ros_camera_info_file() {
 fn ros_camera_info_message() {
     let text = "header:\n  frame_id: camera_optical\nheight: 480\nwidth: 856\ndistortion_model: plumb_bob\nD: [0.004974, -0.00013, -0.001212, 0.002192, 0.0]\nK: [537.292878, 0.0, 427.331854, 0.0, 527.000348, 240.226888, 0.0, 0.0, 1.0]\nR: [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]\nP: [539.403503, 0.0, 429.275072, 0.0, 0.0, 529.838562, 238.941372, 0.0, 0.0, 0.0, 1.0, 0.0]\n";
     let f = Camera::from_yaml_str(text).unwrap();
-    assert_eq!(f.camera, Camera { width: 856, height: 480, fx: 537.292878, fy: 527.000348, cx: 427.331854, cy: 240.226888 });
+    assert_eq!(
+        f.camera,
+        Camera {
+            width: 856,
+            height: 480,
+            fx: 537.292878,
+            fy: 527.000348,
+            cx: 427.331854,
+            cy: 240.226888
+        }
+    );
     assert_eq!(f.distortion.coeffs[0], 0.004974);
 }
 
@@ -138,32 +227,59 @@ fn ros_camera_info_message() {
 fn orbslam_settings() {
     let v2 = "%YAML:1.0\nCamera.fx: 517.306408\nCamera.fy: 516.469215\nCamera.cx: 318.643040\nCamera.cy: 255.313989\nCamera.k1: 0.262383\nCamera.k2: -0.953104\nCamera.p1: -0.005358\nCamera.p2: 0.002628\nCamera.k3: 1.163314\nCamera.width: 640\nCamera.height: 480\nCamera.fps: 30.0\n";
     let f = Camera::from_yaml_str(v2).unwrap();
-    assert_eq!((f.camera.width, f.camera.fx, f.camera.cy), (640, 517.306408, 255.313989));
-    assert_eq!(f.distortion.coeffs, [0.262383, -0.953104, -0.005358, 0.002628, 1.163314]);
+    assert_eq!(
+        (f.camera.width, f.camera.fx, f.camera.cy),
+        (640, 517.306408, 255.313989)
+    );
+    assert_eq!(
+        f.distortion.coeffs,
+        [0.262383, -0.953104, -0.005358, 0.002628, 1.163314]
+    );
     let v3 = "%YAML:1.0\nFile.version: \"1.0\"\nCamera.type: \"PinHole\"\nCamera1.fx: 458.654\nCamera1.fy: 457.296\nCamera1.cx: 367.215\nCamera1.cy: 248.375\nCamera1.k1: -0.28340811\nCamera.width: 752\nCamera.height: 480\n";
     let f = Camera::from_yaml_str(v3).unwrap();
     assert_eq!((f.camera.width, f.camera.fx), (752, 458.654));
     let no_size = "%YAML:1.0\nCamera.fx: 1\nCamera.fy: 1\nCamera.cx: 1\nCamera.cy: 1\n";
-    assert!(Camera::from_yaml_str(no_size).unwrap_err().to_string().contains("Camera.width"));
+    assert!(Camera::from_yaml_str(no_size)
+        .unwrap_err()
+        .to_string()
+        .contains("Camera.width"));
 }
 
 #[test]
 fn camera_file_errors() {
-    assert!(Camera::from_yaml_str("foo: bar\n").unwrap_err().to_string().contains("no intrinsics"));
-    assert!(Camera::from_yaml_str("K: [1, 2]\nwidth: 10\nheight: 10\n").unwrap_err().to_string().contains("9 numbers"));
+    assert!(Camera::from_yaml_str("foo: bar\n")
+        .unwrap_err()
+        .to_string()
+        .contains("no intrinsics"));
+    assert!(Camera::from_yaml_str("K: [1, 2]\nwidth: 10\nheight: 10\n")
+        .unwrap_err()
+        .to_string()
+        .contains("9 numbers"));
     assert!(Camera::from_yaml_str(": : :\n\t- [").is_err());
     assert!(Camera::from_yaml_str("K: [0, 0, 5, 0, 0, 5, 0, 0, 1]\nwidth: 10\nheight: 10\n").is_err());
 }
 
 #[test]
 fn undistortion_inverts_distortion() {
-    let d = deixis_core::camera::Distortion { coeffs: [0.26, -0.95, -0.005, 0.0026, 1.16] };
-    let cam = Camera { width: 640, height: 480, fx: 517.3, fy: 516.5, cx: 318.6, cy: 255.3 };
+    let d = deixis_core::camera::Distortion {
+        coeffs: [0.26, -0.95, -0.005, 0.0026, 1.16],
+    };
+    let cam = Camera {
+        width: 640,
+        height: 480,
+        fx: 517.3,
+        fy: 516.5,
+        cx: 318.6,
+        cy: 255.3,
+    };
     for &(x, y) in &[(0.1, -0.2), (-0.3, 0.25), (0.0, 0.0), (0.4, 0.3)] {
         let (xd, yd) = d.distort(x, y);
         let (u, v) = d.undistort_pixel(&cam, cam.cx + cam.fx * xd, cam.cy + cam.fy * yd);
         // Sub-micropixel after convergence.
-        assert!((u - (cam.cx + cam.fx * x)).abs() < 1e-6 && (v - (cam.cy + cam.fy * y)).abs() < 1e-6, "({x},{y})");
+        assert!(
+            (u - (cam.cx + cam.fx * x)).abs() < 1e-6 && (v - (cam.cy + cam.fy * y)).abs() < 1e-6,
+            "({x},{y})"
+        );
     }
 }
 
@@ -183,7 +299,11 @@ fn openpose_photo() {
 #[test]
 fn openpose_video_frames() {
     let dir = data("openpose/sign-video/json");
-    let mut files: Vec<_> = std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().path()).filter(|p| p.to_string_lossy().ends_with("_keypoints.json")).collect();
+    let mut files: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.to_string_lossy().ends_with("_keypoints.json"))
+        .collect();
     files.sort();
     assert_eq!(files.len(), 9);
     for f in files {
@@ -199,6 +319,14 @@ fn openpose_video_frames() {
 #[test]
 fn openpose_errors() {
     assert!(parse_people("{}", "x").unwrap_err().to_string().contains("people"));
-    assert!(parse_people("{\"people\":[{\"pose_keypoints_2d\":[1,2]}]}", "f.json").unwrap_err().to_string().contains("75"));
-    assert_eq!(parse_people("{\"people\":[{\"pose_keypoints_2d\":[]}]}", "x").unwrap().len(), 0);
+    assert!(parse_people("{\"people\":[{\"pose_keypoints_2d\":[1,2]}]}", "f.json")
+        .unwrap_err()
+        .to_string()
+        .contains("75"));
+    assert_eq!(
+        parse_people("{\"people\":[{\"pose_keypoints_2d\":[]}]}", "x")
+            .unwrap()
+            .len(),
+        0
+    );
 }

@@ -15,7 +15,14 @@ use proptest::prelude::*;
 const HEADER: &str = r#"{"format":"deixis-observations","version":1,"camera":{"width":856,"height":480,"fx":537.29,"fy":527.0,"cx":427.33,"cy":240.23}}"#;
 
 fn any_f64() -> impl Strategy<Value = f64> {
-    prop_oneof![-1e4..1e4f64, Just(0.0), Just(1e300), Just(-1e300), Just(f64::MIN_POSITIVE), -2.0..2.0f64]
+    prop_oneof![
+        -1e4..1e4f64,
+        Just(0.0),
+        Just(1e300),
+        Just(-1e300),
+        Just(f64::MIN_POSITIVE),
+        -2.0..2.0f64
+    ]
 }
 
 fn skeleton() -> impl Strategy<Value = Skeleton> {
@@ -31,12 +38,24 @@ fn skeleton() -> impl Strategy<Value = Skeleton> {
 }
 
 fn boxes() -> impl Strategy<Value = Vec<WindowBox>> {
-    proptest::collection::vec((any_f64(), any_f64(), 0.001..500.0f64, 0.001..500.0f64), 0..6)
-        .prop_map(|v| v.into_iter().map(|(x, y, w, h)| WindowBox { x1: x, y1: y, x2: x + w, y2: y + h, score: None, id: None }).filter(|b| b.x2 > b.x1 && b.y2 > b.y1).collect())
+    proptest::collection::vec((any_f64(), any_f64(), 0.001..500.0f64, 0.001..500.0f64), 0..6).prop_map(|v| {
+        v.into_iter()
+            .map(|(x, y, w, h)| WindowBox {
+                x1: x,
+                y1: y,
+                x2: x + w,
+                y2: y + h,
+                score: None,
+                id: None,
+            })
+            .filter(|b| b.x2 > b.x1 && b.y2 > b.y1)
+            .collect()
+    })
 }
 
 fn points() -> impl Strategy<Value = Vec<MapPoint>> {
-    proptest::collection::vec((any_f64(), any_f64(), 1e-6..1e6f64), 0..40).prop_map(|v| v.into_iter().map(|(u, v, depth)| MapPoint { u, v, depth }).collect())
+    proptest::collection::vec((any_f64(), any_f64(), 1e-6..1e6f64), 0..40)
+        .prop_map(|v| v.into_iter().map(|(u, v, depth)| MapPoint { u, v, depth }).collect())
 }
 
 proptest! {

@@ -13,7 +13,11 @@ use std::collections::HashMap;
 pub fn decide(run: &SimRun, opts: SelectOptions) -> Vec<Decision> {
     let mut out = Vec::new();
     for (_, log) in &run.logs {
-        let cal = log.header.calibration.clone().unwrap_or_else(|| Calibration::general(&log.header.camera, None));
+        let cal = log
+            .header
+            .calibration
+            .clone()
+            .unwrap_or_else(|| Calibration::general(&log.header.camera, None));
         Engine::new(opts).run(&log.header, &cal, &log.frames, |_| {}, |d| out.push(d));
     }
     out
@@ -21,7 +25,10 @@ pub fn decide(run: &SimRun, opts: SelectOptions) -> Vec<Decision> {
 
 /// Counts the outcomes of the trials `keep` accepts.
 pub fn score(truth: &[Truth], decisions: &[Decision], keep: impl Fn(&Truth) -> bool) -> Confusion {
-    let by: HashMap<&str, Option<&str>> = decisions.iter().map(|d| (d.trial.as_str(), d.window.as_deref())).collect();
+    let by: HashMap<&str, Option<&str>> = decisions
+        .iter()
+        .map(|d| (d.trial.as_str(), d.window.as_deref()))
+        .collect();
     let mut c = Confusion::default();
     for t in truth.iter().filter(|t| keep(t)) {
         let d = by.get(t.trial.as_str()).copied().flatten();
@@ -65,12 +72,19 @@ pub struct Column {
 impl Column {
     /// Whether the column pools this trial.
     pub fn keeps(&self, t: &Truth) -> bool {
-        (self.experiments.is_empty() || t.experiment.as_ref().is_some_and(|e| self.experiments.contains(e))) && self.row.is_none_or(|r| t.row == Some(r))
+        (self.experiments.is_empty() || t.experiment.as_ref().is_some_and(|e| self.experiments.contains(e)))
+            && self.row.is_none_or(|r| t.row == Some(r))
     }
 }
 
 fn pf(mcc: Option<f64>, f1: f64, acc: f64, prec: Option<f64>, rec: Option<f64>) -> PaperFigures {
-    PaperFigures { mcc, f1: Some(f1), accuracy: Some(acc), precision: prec, recall: rec }
+    PaperFigures {
+        mcc,
+        f1: Some(f1),
+        accuracy: Some(acc),
+        precision: prec,
+        recall: rec,
+    }
 }
 
 /// Table 2 of the seed paper (Medeiros et al., Robomech J 8:14, 2021,
@@ -79,14 +93,62 @@ pub fn table2_columns() -> Vec<Column> {
     let e = |v: &[&str]| v.iter().map(|s| s.to_string()).collect::<Vec<_>>();
     let exp123 = e(&["exp1", "exp2", "exp3"]);
     vec![
-        Column { label: "Exp0 (2D)".into(), paper_method: Method::Paper2d, paper: pf(None, 0.344, 0.20, Some(0.20), Some(1.0)), experiments: e(&["exp0"]), row: None },
-        Column { label: "Exp1".into(), paper_method: Method::Paper3d, paper: pf(Some(0.639), 0.75, 0.83, Some(0.66), Some(0.85)), experiments: e(&["exp1"]), row: None },
-        Column { label: "Exp2".into(), paper_method: Method::Paper3d, paper: pf(Some(0.683), 0.75, 0.83, Some(1.0), Some(0.66)), experiments: e(&["exp2"]), row: None },
-        Column { label: "Exp3".into(), paper_method: Method::Paper3d, paper: pf(None, 0.933, 0.875, Some(1.0), Some(0.87)), experiments: e(&["exp3"]), row: None },
-        Column { label: "Row1 (3 m)".into(), paper_method: Method::Paper3d, paper: pf(Some(0.891), 0.952, 0.94, Some(1.0), Some(0.90)), experiments: exp123.clone(), row: Some(1) },
-        Column { label: "Row2 (5 m)".into(), paper_method: Method::Paper3d, paper: pf(Some(0.631), 0.814, 0.81, Some(0.84), Some(0.78)), experiments: exp123.clone(), row: Some(2) },
-        Column { label: "Row3 (7 m)".into(), paper_method: Method::Paper3d, paper: pf(Some(0.500), 0.740, 0.74, Some(0.83), Some(0.66)), experiments: exp123.clone(), row: Some(3) },
-        Column { label: "Exp123".into(), paper_method: Method::Paper3d, paper: pf(Some(0.701), 0.857, 0.84, Some(0.91), Some(0.80)), experiments: exp123, row: None },
+        Column {
+            label: "Exp0 (2D)".into(),
+            paper_method: Method::Paper2d,
+            paper: pf(None, 0.344, 0.20, Some(0.20), Some(1.0)),
+            experiments: e(&["exp0"]),
+            row: None,
+        },
+        Column {
+            label: "Exp1".into(),
+            paper_method: Method::Paper3d,
+            paper: pf(Some(0.639), 0.75, 0.83, Some(0.66), Some(0.85)),
+            experiments: e(&["exp1"]),
+            row: None,
+        },
+        Column {
+            label: "Exp2".into(),
+            paper_method: Method::Paper3d,
+            paper: pf(Some(0.683), 0.75, 0.83, Some(1.0), Some(0.66)),
+            experiments: e(&["exp2"]),
+            row: None,
+        },
+        Column {
+            label: "Exp3".into(),
+            paper_method: Method::Paper3d,
+            paper: pf(None, 0.933, 0.875, Some(1.0), Some(0.87)),
+            experiments: e(&["exp3"]),
+            row: None,
+        },
+        Column {
+            label: "Row1 (3 m)".into(),
+            paper_method: Method::Paper3d,
+            paper: pf(Some(0.891), 0.952, 0.94, Some(1.0), Some(0.90)),
+            experiments: exp123.clone(),
+            row: Some(1),
+        },
+        Column {
+            label: "Row2 (5 m)".into(),
+            paper_method: Method::Paper3d,
+            paper: pf(Some(0.631), 0.814, 0.81, Some(0.84), Some(0.78)),
+            experiments: exp123.clone(),
+            row: Some(2),
+        },
+        Column {
+            label: "Row3 (7 m)".into(),
+            paper_method: Method::Paper3d,
+            paper: pf(Some(0.500), 0.740, 0.74, Some(0.83), Some(0.66)),
+            experiments: exp123.clone(),
+            row: Some(3),
+        },
+        Column {
+            label: "Exp123".into(),
+            paper_method: Method::Paper3d,
+            paper: pf(Some(0.701), 0.857, 0.84, Some(0.91), Some(0.80)),
+            experiments: exp123,
+            row: None,
+        },
     ]
 }
 
@@ -95,13 +157,35 @@ pub fn table2_columns() -> Vec<Column> {
 pub fn table3_columns() -> Vec<Column> {
     let t3 = vec!["table3".to_string()];
     let mut cols = Vec::new();
-    let d2 = [(0.39, 0.65, 0.49), (0.23, 0.48, 0.33), (0.09, 0.39, 0.25), (-0.26, 0.28, 0.16), (0.1, 0.45, 0.3)];
-    let d3 = [(0.53, 0.81, 0.73), (0.19, 0.78, 0.65), (0.1, 0.70, 0.55), (-0.003, 0.58, 0.41), (0.26, 0.73, 0.59)];
+    let d2 = [
+        (0.39, 0.65, 0.49),
+        (0.23, 0.48, 0.33),
+        (0.09, 0.39, 0.25),
+        (-0.26, 0.28, 0.16),
+        (0.1, 0.45, 0.3),
+    ];
+    let d3 = [
+        (0.53, 0.81, 0.73),
+        (0.19, 0.78, 0.65),
+        (0.1, 0.70, 0.55),
+        (-0.003, 0.58, 0.41),
+        (0.26, 0.73, 0.59),
+    ];
     for (m, figs) in [(Method::Paper2d, d2), (Method::Paper3d, d3)] {
         let tag = if m == Method::Paper2d { "2D" } else { "3D" };
         for (i, &(mcc, f1, acc)) in figs.iter().enumerate() {
-            let (label, row) = if i < 4 { (format!("{tag} R{} ({} m)", i + 1, 10 + 5 * i), Some(i as i64 + 1)) } else { (format!("{tag} AllRows"), None) };
-            cols.push(Column { label, paper_method: m, paper: pf(Some(mcc), f1, acc, None, None), experiments: t3.clone(), row });
+            let (label, row) = if i < 4 {
+                (format!("{tag} R{} ({} m)", i + 1, 10 + 5 * i), Some(i as i64 + 1))
+            } else {
+                (format!("{tag} AllRows"), None)
+            };
+            cols.push(Column {
+                label,
+                paper_method: m,
+                paper: pf(Some(mcc), f1, acc, None, None),
+                experiments: t3.clone(),
+                row,
+            });
         }
     }
     cols

@@ -23,7 +23,11 @@ pub fn dot(a: V3, b: V3) -> f64 {
 }
 /// a × b.
 pub fn cross(a: V3, b: V3) -> V3 {
-    [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
 }
 /// a / |a| (a itself when zero).
 pub fn unit(a: V3) -> V3 {
@@ -76,6 +80,9 @@ impl UavCamera {
 
     /// Whether a pixel lies in the image.
     pub fn in_image(&self, uv: [f64; 2]) -> bool {
-        uv[0] >= 0.0 && uv[1] >= 0.0 && uv[0] < f64::from(self.intrinsics.width) && uv[1] < f64::from(self.intrinsics.height)
+        uv[0] >= 0.0
+            && uv[1] >= 0.0
+            && uv[0] < f64::from(self.intrinsics.width)
+            && uv[1] < f64::from(self.intrinsics.height)
     }
 }

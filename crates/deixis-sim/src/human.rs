@@ -42,7 +42,11 @@ impl Human {
     fn body_to_world(&self, p: V3) -> V3 {
         let (s, c) = self.heading_rad.sin_cos();
         // body x (right) → (c, −s, 0); body y (forward) → (s, c, 0).
-        [self.position_m[0] + p[0] * c + p[1] * s, self.position_m[1] - p[0] * s + p[1] * c, p[2]]
+        [
+            self.position_m[0] + p[0] * c + p[1] * s,
+            self.position_m[1] - p[0] * s + p[1] * c,
+            p[2],
+        ]
     }
 
     fn dir_to_body(&self, d: V3) -> V3 {
@@ -101,6 +105,13 @@ impl Human {
         let rel = crate::geom::sub(target, add([self.position_m[0], self.position_m[1], 0.0], [0.0; 3]));
         let body = self.dir_to_body(rel);
         let right = body[0] >= 0.0;
-        (if right { j[joint::R_SHOULDER] } else { j[joint::L_SHOULDER] }, right)
+        (
+            if right {
+                j[joint::R_SHOULDER]
+            } else {
+                j[joint::L_SHOULDER]
+            },
+            right,
+        )
     }
 }

@@ -146,7 +146,10 @@ impl KeypointNoise {
     fn new(rng: &mut ChaCha8Rng, n: &Noise) -> Self {
         let mut corr = [[0.0; 2]; JOINTS];
         for c in corr.iter_mut() {
-            *c = [normal(rng) * n.keypoint_corr_sigma_px, normal(rng) * n.keypoint_corr_sigma_px];
+            *c = [
+                normal(rng) * n.keypoint_corr_sigma_px,
+                normal(rng) * n.keypoint_corr_sigma_px,
+            ];
         }
         let mut conf = [0.0; JOINTS];
         for c in conf.iter_mut() {
@@ -173,7 +176,11 @@ impl KeypointNoise {
             if drop || !cam.in_image(uv) {
                 continue;
             }
-            s.joints[j] = Some(Keypoint { x: uv[0], y: uv[1], c: self.conf[j] });
+            s.joints[j] = Some(Keypoint {
+                x: uv[0],
+                y: uv[1],
+                c: self.conf[j],
+            });
         }
         (!missing_all && s.present() > 0).then_some(s)
     }
@@ -186,7 +193,14 @@ struct MapSeed {
     on_user: bool,
 }
 
-fn sample_map(rng: &mut ChaCha8Rng, n: &Noise, b: &Building, windows: &[Window], cam: &UavCamera, user: &Human) -> Vec<MapSeed> {
+fn sample_map(
+    rng: &mut ChaCha8Rng,
+    n: &Noise,
+    b: &Building,
+    windows: &[Window],
+    cam: &UavCamera,
+    user: &Human,
+) -> Vec<MapSeed> {
     let mut out = Vec::new();
     let err = |rng: &mut ChaCha8Rng| n.map_depth_sigma * normal(rng);
     let (wx0, wx1) = b.wall_x();
@@ -206,12 +220,20 @@ fn sample_map(rng: &mut ChaCha8Rng, n: &Noise, b: &Building, windows: &[Window],
                 _ => [w.x1, b.distance_m, w.z0 + t * (w.z1 - w.z0)],
             }
         } else {
-            [wx0 + rng.gen::<f64>() * (wx1 - wx0), b.distance_m, rng.gen::<f64>() * top]
+            [
+                wx0 + rng.gen::<f64>() * (wx1 - wx0),
+                b.distance_m,
+                rng.gen::<f64>() * top,
+            ]
         };
         if let Some((uv, _)) = cam.project(p) {
             if cam.in_image(uv) {
                 got += 1;
-                out.push(MapSeed { p, err: err(rng), on_user: false });
+                out.push(MapSeed {
+                    p,
+                    err: err(rng),
+                    on_user: false,
+                });
             }
         }
     }
@@ -219,11 +241,19 @@ fn sample_map(rng: &mut ChaCha8Rng, n: &Noise, b: &Building, windows: &[Window],
     got = 0;
     while got < n.map_ground_points && tries < 40 * n.map_ground_points.max(1) {
         tries += 1;
-        let p = [cam.position_m[0] + (rng.gen::<f64>() - 0.5) * 30.0, cam.position_m[1] + rng.gen::<f64>() * (b.distance_m - cam.position_m[1]), 0.0];
+        let p = [
+            cam.position_m[0] + (rng.gen::<f64>() - 0.5) * 30.0,
+            cam.position_m[1] + rng.gen::<f64>() * (b.distance_m - cam.position_m[1]),
+            0.0,
+        ];
         if let Some((uv, _)) = cam.project(p) {
             if cam.in_image(uv) {
                 got += 1;
-                out.push(MapSeed { p, err: err(rng), on_user: false });
+                out.push(MapSeed {
+                    p,
+                    err: err(rng),
+                    on_user: false,
+                });
             }
         }
     }
@@ -239,7 +269,10 @@ fn sample_map(rng: &mut ChaCha8Rng, n: &Noise, b: &Building, windows: &[Window],
         }
     };
     // Bodies differ: ±30% around the average surface offset.
-    let surface = mul(toward, deixis_core::anthropometry::SURFACE_OFFSET * user.height_m * (0.7 + 0.6 * rng.gen::<f64>()));
+    let surface = mul(
+        toward,
+        deixis_core::anthropometry::SURFACE_OFFSET * user.height_m * (0.7 + 0.6 * rng.gen::<f64>()),
+    );
     for _ in 0..n.map_user_points {
         let p = if rng.gen::<f64>() < 0.7 {
             let a: f64 = rng.gen::<f64>() * 0.8 + 0.1;
@@ -248,11 +281,19 @@ fn sample_map(rng: &mut ChaCha8Rng, n: &Noise, b: &Building, windows: &[Window],
             let bottom = add(mul(j[joint::R_HIP], a), mul(j[joint::L_HIP], 1.0 - a));
             add(add(mul(top, 1.0 - t), mul(bottom, t)), surface)
         } else {
-            let (hip, ankle) = if rng.gen::<bool>() { (j[9], j[11]) } else { (j[12], j[14]) };
+            let (hip, ankle) = if rng.gen::<bool>() {
+                (j[9], j[11])
+            } else {
+                (j[12], j[14])
+            };
             let t: f64 = rng.gen();
             add(add(mul(hip, 1.0 - t), mul(ankle, t)), mul(surface, 0.6))
         };
-        out.push(MapSeed { p, err: err(rng), on_user: true });
+        out.push(MapSeed {
+            p,
+            err: err(rng),
+            on_user: true,
+        });
     }
     out
 }
@@ -284,10 +325,17 @@ pub fn simulate_trial(spec: &TrialSpec, n: &Noise, seed: u64) -> (Vec<Frame>, Tr
         human.pose = crate::human::Pose::Point { right, dir: d };
     }
     let truth_window = match human.pose {
-        crate::human::Pose::Point { .. } => human.arm_ray().and_then(|(o, d)| ground_truth(b, windows, &spec.camera, o, d)),
+        crate::human::Pose::Point { .. } => human
+            .arm_ray()
+            .and_then(|(o, d)| ground_truth(b, windows, &spec.camera, o, d)),
         _ => None,
     };
-    let truth = Truth { trial: spec.name.clone(), window: truth_window, row: Some(spec.row), experiment: Some(spec.experiment.clone()) };
+    let truth = Truth {
+        trial: spec.name.clone(),
+        window: truth_window,
+        row: Some(spec.row),
+        experiment: Some(spec.experiment.clone()),
+    };
 
     let by = (rng.gen::<f64>() < n.bystander_prob).then(|| bystander(&mut rng, &human, b, &spec.camera));
     let slam_scale = (rng.gen::<f64>() * (5.0f64.ln() - 0.2f64.ln()) + 0.2f64.ln()).exp();
@@ -313,20 +361,41 @@ pub fn simulate_trial(spec: &TrialSpec, n: &Noise, seed: u64) -> (Vec<Frame>, Tr
         let by_obs = by_joints.and_then(|j| by_noise.observe(&mut rng, n, &cam, &j));
         // The order of OpenPose's people carries no meaning.
         let user_first = rng.gen::<bool>();
-        for s in if user_first { [user_obs, by_obs] } else { [by_obs, user_obs] }.into_iter().flatten() {
+        for s in if user_first {
+            [user_obs, by_obs]
+        } else {
+            [by_obs, user_obs]
+        }
+        .into_iter()
+        .flatten()
+        {
             people.push(s);
         }
 
         let mut boxes = Vec::new();
         for w in windows {
-            let Some((bx, vis)) = window_box(&cam, w, b.distance_m) else { continue };
+            let Some((bx, vis)) = window_box(&cam, w, b.distance_m) else {
+                continue;
+            };
             if vis < MIN_VISIBLE || rng.gen::<f64>() < n.box_miss {
                 continue;
             }
             let j = |rng: &mut ChaCha8Rng| n.box_sigma_px * normal(rng);
-            let (x1, y1, x2, y2) = (bx[0] + j(&mut rng), bx[1] + j(&mut rng), bx[2] + j(&mut rng), bx[3] + j(&mut rng));
+            let (x1, y1, x2, y2) = (
+                bx[0] + j(&mut rng),
+                bx[1] + j(&mut rng),
+                bx[2] + j(&mut rng),
+                bx[3] + j(&mut rng),
+            );
             let (x2, y2) = (x2.max(x1 + 1.0), y2.max(y1 + 1.0));
-            boxes.push(WindowBox { x1, y1, x2, y2, score: Some((0.85 + 0.05 * normal(&mut rng)).clamp(0.3, 0.99)), id: Some(w.id.clone()) });
+            boxes.push(WindowBox {
+                x1,
+                y1,
+                x2,
+                y2,
+                score: Some((0.85 + 0.05 * normal(&mut rng)).clamp(0.3, 0.99)),
+                id: Some(w.id.clone()),
+            });
         }
         let mut fb = n.false_box_rate;
         while fb > 0.0 && rng.gen::<f64>() < fb.min(1.0) {
@@ -336,7 +405,14 @@ pub fn simulate_trial(spec: &TrialSpec, n: &Noise, seed: u64) -> (Vec<Frame>, Tr
             let x1 = rng.gen::<f64>() * (iw - w);
             let y1 = rng.gen::<f64>() * (ih - h);
             false_boxes += 1;
-            boxes.push(WindowBox { x1, y1, x2: x1 + w, y2: y1 + h, score: Some(0.5 + 0.2 * rng.gen::<f64>()), id: Some(format!("false{false_boxes}")) });
+            boxes.push(WindowBox {
+                x1,
+                y1,
+                x2: x1 + w,
+                y2: y1 + h,
+                score: Some(0.5 + 0.2 * rng.gen::<f64>()),
+                id: Some(format!("false{false_boxes}")),
+            });
         }
 
         // The user hides what is behind their body.
@@ -356,18 +432,36 @@ pub fn simulate_trial(spec: &TrialSpec, n: &Noise, seed: u64) -> (Vec<Frame>, Tr
                 continue;
             }
             let Some((uv, z)) = cam.project(m.p) else { continue };
-            let uv = [uv[0] + n.map_px_sigma * normal(&mut rng), uv[1] + n.map_px_sigma * normal(&mut rng)];
+            let uv = [
+                uv[0] + n.map_px_sigma * normal(&mut rng),
+                uv[1] + n.map_px_sigma * normal(&mut rng),
+            ];
             if !cam.in_image(uv) {
                 continue;
             }
-            let behind_user = !m.on_user && z > user_depth && uv[0] >= body_box[0] && uv[0] <= body_box[2] && uv[1] >= body_box[1] && uv[1] <= body_box[3];
+            let behind_user = !m.on_user
+                && z > user_depth
+                && uv[0] >= body_box[0]
+                && uv[0] <= body_box[2]
+                && uv[1] >= body_box[1]
+                && uv[1] <= body_box[3];
             if behind_user {
                 continue;
             }
             let depth = z * slam_scale * (1.0 + m.err).max(0.05);
-            map_points.push(MapPoint { u: uv[0], v: uv[1], depth });
+            map_points.push(MapPoint {
+                u: uv[0],
+                v: uv[1],
+                depth,
+            });
         }
-        frames.push(Frame { trial: Some(spec.name.clone()), t: spec.t0 + k as f64 / spec.fps, people, windows: boxes, map_points });
+        frames.push(Frame {
+            trial: Some(spec.name.clone()),
+            t: spec.t0 + k as f64 / spec.fps,
+            people,
+            windows: boxes,
+            map_points,
+        });
     }
     (frames, truth)
 }

@@ -48,8 +48,16 @@ pub const TABLE2_ANGLES_DEG: [(f64, f64); 3] = [(-20.0, 8.0), (12.0, 28.0), (48.
 
 /// Table 2's user positions (x, distance from the UAV), m: 8 positions in 3
 /// rows at 3, 5 and 7 m (the paper's Fig. 8), spread across the view.
-pub const TABLE2_POSITIONS: [(f64, f64, i64); 8] =
-    [(-1.0, 3.0, 1), (0.0, 3.0, 1), (1.0, 3.0, 1), (-1.6, 5.0, 2), (0.0, 5.0, 2), (1.6, 5.0, 2), (-2.2, 7.0, 3), (2.2, 7.0, 3)];
+pub const TABLE2_POSITIONS: [(f64, f64, i64); 8] = [
+    (-1.0, 3.0, 1),
+    (0.0, 3.0, 1),
+    (1.0, 3.0, 1),
+    (-1.6, 5.0, 2),
+    (0.0, 5.0, 2),
+    (1.6, 5.0, 2),
+    (-2.2, 7.0, 3),
+    (2.2, 7.0, 3),
+];
 
 /// Direction of (azimuth, elevation) relative to a person facing +y.
 pub fn angles_dir(az_deg: f64, el_deg: f64) -> V3 {
@@ -63,9 +71,16 @@ pub fn point_at(h: &Human, target: V3, right: Option<bool>) -> Pose {
     let (sh, r) = h.shoulder_for(target);
     let right = right.unwrap_or(r);
     let j = h.joints();
-    let s = if right { j[deixis_core::skeleton::joint::R_SHOULDER] } else { j[deixis_core::skeleton::joint::L_SHOULDER] };
+    let s = if right {
+        j[deixis_core::skeleton::joint::R_SHOULDER]
+    } else {
+        j[deixis_core::skeleton::joint::L_SHOULDER]
+    };
     let _ = sh;
-    Pose::Point { right, dir: unit(sub(target, s)) }
+    Pose::Point {
+        right,
+        dir: unit(sub(target, s)),
+    }
 }
 
 /// Table 2, as the paper describes its Gazebo runs: the UAV 2.5 m high, 8
@@ -74,16 +89,36 @@ pub fn point_at(h: &Human, target: V3, right: Option<bool>) -> Pose {
 /// bottom windows; 4 s at 16 fps.
 pub fn table2(repeat: usize) -> Protocol {
     let camera = Camera::BEBOP2;
-    let uav = |_: f64| UavCamera { intrinsics: camera, position_m: [0.0, 0.0, 2.5], yaw_rad: 0.0, pitch_rad: 8f64.to_radians() };
-    let user = User { name: "gazebo".into(), height_m: 1.75 };
+    let uav = |_: f64| UavCamera {
+        intrinsics: camera,
+        position_m: [0.0, 0.0, 2.5],
+        yaw_rad: 0.0,
+        pitch_rad: 8f64.to_radians(),
+    };
+    let user = User {
+        name: "gazebo".into(),
+        height_m: 1.75,
+    };
     let mut trials = Vec::new();
     let frames = (4.0 * PAPER_FPS) as usize;
     for rep in 0..repeat.max(1) {
-        let suffix = if rep == 0 { String::new() } else { format!("-r{}", rep + 1) };
+        let suffix = if rep == 0 {
+            String::new()
+        } else {
+            format!("-r{}", rep + 1)
+        };
         for (exp, dist) in [("exp0", 10.0), ("exp1", 10.0), ("exp2", 20.0), ("exp3", 10.0)] {
-            let building = Building { distance_m: dist, ..Building::default() };
+            let building = Building {
+                distance_m: dist,
+                ..Building::default()
+            };
             for (pi, &(x, y, row)) in TABLE2_POSITIONS.iter().enumerate() {
-                let base = Human { position_m: [x, y], heading_rad: 0.0, height_m: user.height_m, pose: Pose::Hanging };
+                let base = Human {
+                    position_m: [x, y],
+                    heading_rad: 0.0,
+                    height_m: user.height_m,
+                    pose: Pose::Hanging,
+                };
                 let poses: Vec<(String, Pose)> = if exp == "exp3" {
                     building
                         .windows()
@@ -95,7 +130,15 @@ pub fn table2(repeat: usize) -> Protocol {
                     TABLE2_ANGLES_DEG
                         .iter()
                         .enumerate()
-                        .map(|(ai, &(az, el))| (format!("a{}", ai + 1), Pose::Point { right: az >= 0.0, dir: angles_dir(az, el) }))
+                        .map(|(ai, &(az, el))| {
+                            (
+                                format!("a{}", ai + 1),
+                                Pose::Point {
+                                    right: az >= 0.0,
+                                    dir: angles_dir(az, el),
+                                },
+                            )
+                        })
                         .collect()
                 };
                 for (label, pose) in poses {
@@ -116,15 +159,34 @@ pub fn table2(repeat: usize) -> Protocol {
         }
     }
     // Gazebo: a perfect aim and a still UAV; no bystander in the paper's world.
-    let noise = Noise { bystander_prob: 0.0, ..Noise::default() };
-    Protocol { name: "table2".into(), camera, noise, users: vec![user], trials }
+    let noise = Noise {
+        bystander_prob: 0.0,
+        ..Noise::default()
+    };
+    Protocol {
+        name: "table2".into(),
+        camera,
+        noise,
+        users: vec![user],
+        trials,
+    }
 }
 
 /// The building of the real-world experiment as we rebuild it: 5 windows on
 /// each of 3 floors (the paper gives an effective range "up to the 3rd
 /// floor" and users pointed at ten windows each).
 pub fn table3_building() -> Building {
-    Building { distance_m: 0.0, floors: 3, columns: 5, window_w_m: 1.2, window_h_m: 1.5, pitch_m: 3.5, floor_h_m: 3.0, sill_m: 1.0, centre_x_m: 0.0 }
+    Building {
+        distance_m: 0.0,
+        floors: 3,
+        columns: 5,
+        window_w_m: 1.2,
+        window_h_m: 1.5,
+        pitch_m: 3.5,
+        floor_h_m: 3.0,
+        sill_m: 1.0,
+        centre_x_m: 0.0,
+    }
 }
 
 /// Table 3: 12 spots in 3 columns (left, centre, right of the building) and
@@ -134,15 +196,29 @@ pub fn table3_building() -> Building {
 pub fn table3(repeat: usize, seed: u64) -> Protocol {
     let camera = Camera::BEBOP2;
     let heights = [1.58, 1.64, 1.70, 1.75, 1.81, 1.86];
-    let users: Vec<User> = heights.iter().enumerate().map(|(i, &h)| User { name: format!("user{}", i + 1), height_m: h }).collect();
+    let users: Vec<User> = heights
+        .iter()
+        .enumerate()
+        .map(|(i, &h)| User {
+            name: format!("user{}", i + 1),
+            height_m: h,
+        })
+        .collect();
     let frames = (5.0 * PAPER_FPS) as usize;
     let mut trials = Vec::new();
     // The facade at y = 30 m; the rows' users stand 10–25 m from it.
     let facade_y = 30.0;
-    let building = Building { distance_m: facade_y, ..table3_building() };
+    let building = Building {
+        distance_m: facade_y,
+        ..table3_building()
+    };
     let windows = building.windows();
     for rep in 0..repeat.max(1) {
-        let suffix = if rep == 0 { String::new() } else { format!("-r{}", rep + 1) };
+        let suffix = if rep == 0 {
+            String::new()
+        } else {
+            format!("-r{}", rep + 1)
+        };
         for (ui, u) in users.iter().enumerate() {
             for k in 0..6 {
                 let spot = (ui * 2 + k) % 12;
@@ -158,9 +234,20 @@ pub fn table3(repeat: usize, seed: u64) -> Protocol {
                 // Faces the building, turned half-way towards its centre.
                 let yaw = 0.5 * (-cam_pos[0]).atan2(facade_y - cam_pos[1]);
                 // Pitched so that the user's hips stay in view.
-                let pitch = ((height - 0.9).atan2(back) - 18f64.to_radians()).clamp(-10f64.to_radians(), 15f64.to_radians());
-                let uav = UavCamera { intrinsics: camera, position_m: cam_pos, yaw_rad: yaw, pitch_rad: pitch };
-                let base = Human { position_m: [x, y], heading_rad: 0.0, height_m: u.height_m, pose: Pose::Hanging };
+                let pitch =
+                    ((height - 0.9).atan2(back) - 18f64.to_radians()).clamp(-10f64.to_radians(), 15f64.to_radians());
+                let uav = UavCamera {
+                    intrinsics: camera,
+                    position_m: cam_pos,
+                    yaw_rad: yaw,
+                    pitch_rad: pitch,
+                };
+                let base = Human {
+                    position_m: [x, y],
+                    heading_rad: 0.0,
+                    height_m: u.height_m,
+                    pose: Pose::Hanging,
+                };
                 let mut order: Vec<usize> = (0..windows.len()).collect();
                 for i in (1..order.len()).rev() {
                     order.swap(i, rng.gen_range(0..=i));
@@ -168,7 +255,10 @@ pub fn table3(repeat: usize, seed: u64) -> Protocol {
                 let mut gestures = vec![("tpose".to_string(), Pose::TPose)];
                 for &wi in order.iter().take(10) {
                     // The paper's users wore the laser on the right arm.
-                    gestures.push((windows[wi].id.clone(), point_at(&base, windows[wi].centre(facade_y), Some(true))));
+                    gestures.push((
+                        windows[wi].id.clone(),
+                        point_at(&base, windows[wi].centre(facade_y), Some(true)),
+                    ));
                 }
                 for (gi, (label, pose)) in gestures.into_iter().enumerate() {
                     trials.push((
@@ -189,28 +279,58 @@ pub fn table3(repeat: usize, seed: u64) -> Protocol {
             }
         }
     }
-    let noise = Noise { drift_sigma_m: 0.01, drift_yaw_sigma_deg: 0.05, aim_sigma_deg: 0.7, bystander_prob: 0.15, ..Noise::default() };
-    Protocol { name: "table3".into(), camera, noise, users, trials }
+    let noise = Noise {
+        drift_sigma_m: 0.01,
+        drift_yaw_sigma_deg: 0.05,
+        aim_sigma_deg: 0.7,
+        bystander_prob: 0.15,
+        ..Noise::default()
+    };
+    Protocol {
+        name: "table3".into(),
+        camera,
+        noise,
+        users,
+        trials,
+    }
 }
 
 /// Simulates the user's calibration: T-pose at the paper's 3 m, facing the
 /// UAV, 10 frames averaged (as `deixis calibrate` does on real frames).
 pub fn simulate_calibration(camera: &Camera, user: &User, noise: &Noise, seed: u64) -> Calibration {
     let d = PAPER_CALIBRATION_DISTANCE_M;
-    let cam = UavCamera { intrinsics: *camera, position_m: [0.0, 0.0, 1.5], yaw_rad: 0.0, pitch_rad: 0.0 };
-    let human = Human { position_m: [0.0, d], heading_rad: std::f64::consts::PI, height_m: user.height_m, pose: Pose::TPose };
+    let cam = UavCamera {
+        intrinsics: *camera,
+        position_m: [0.0, 0.0, 1.5],
+        yaw_rad: 0.0,
+        pitch_rad: 0.0,
+    };
+    let human = Human {
+        position_m: [0.0, d],
+        heading_rad: std::f64::consts::PI,
+        height_m: user.height_m,
+        pose: Pose::TPose,
+    };
     let spec = TrialSpec {
         name: format!("calibration-{}", user.name),
         experiment: "calibration".into(),
         row: 0,
-        building: Building { distance_m: 50.0, ..Building::default() },
+        building: Building {
+            distance_m: 50.0,
+            ..Building::default()
+        },
         camera: cam,
         human,
         frames: 10,
         fps: PAPER_FPS,
         t0: 0.0,
     };
-    let quiet = Noise { skeleton_miss: 0.0, keypoint_dropout: 0.0, bystander_prob: 0.0, ..noise.clone() };
+    let quiet = Noise {
+        skeleton_miss: 0.0,
+        keypoint_dropout: 0.0,
+        bystander_prob: 0.0,
+        ..noise.clone()
+    };
     let (frames, _) = simulate_trial(&spec, &quiet, seed);
     let skels: Vec<Skeleton> = frames.iter().filter_map(|f| f.people.first().copied()).collect();
     let torso = deixis_core::anthropometry::TORSO * user.height_m;

@@ -163,13 +163,28 @@ pub fn parse(text: &str) -> Result<Scenario, String> {
     }
     let windows = s.building.windows();
     for (i, t) in s.trials.iter().enumerate() {
-        let kinds = [t.point_at_window.is_some(), t.point_at_m.is_some(), t.point_angles_deg.is_some(), t.tpose].iter().filter(|b| **b).count();
+        let kinds = [
+            t.point_at_window.is_some(),
+            t.point_at_m.is_some(),
+            t.point_angles_deg.is_some(),
+            t.tpose,
+        ]
+        .iter()
+        .filter(|b| **b)
+        .count();
         if kinds != 1 {
-            return Err(format!("trial {}: give exactly one of point_at_window, point_at_m, point_angles_deg, tpose", i + 1));
+            return Err(format!(
+                "trial {}: give exactly one of point_at_window, point_at_m, point_angles_deg, tpose",
+                i + 1
+            ));
         }
         if let Some(w) = &t.point_at_window {
             if !windows.iter().any(|x| &x.id == w) {
-                return Err(format!("trial {}: no window `{w}` (the building has w1..w{})", i + 1, windows.len()));
+                return Err(format!(
+                    "trial {}: no window `{w}` (the building has w1..w{})",
+                    i + 1,
+                    windows.len()
+                ));
             }
         }
         if let Some(u) = &t.user {
@@ -182,9 +197,16 @@ pub fn parse(text: &str) -> Result<Scenario, String> {
                 return Err(format!("trial {}: arm must be right, left or auto", i + 1));
             }
         }
-        let all = t.position_m.iter().chain(&t.uav_position_m).chain([&t.heading_deg, &t.uav_pitch_deg, &t.uav_yaw_deg]);
+        let all =
+            t.position_m
+                .iter()
+                .chain(&t.uav_position_m)
+                .chain([&t.heading_deg, &t.uav_pitch_deg, &t.uav_yaw_deg]);
         if all.into_iter().any(|x| !x.is_finite()) || t.repeat > 1000 {
-            return Err(format!("trial {}: numbers must be finite and repeat at most 1000", i + 1));
+            return Err(format!(
+                "trial {}: numbers must be finite and repeat at most 1000",
+                i + 1
+            ));
         }
     }
     for u in &s.users {
@@ -201,16 +223,34 @@ impl Scenario {
     pub fn protocol(&self, repeat: usize) -> Protocol {
         let camera = self.camera.unwrap_or(Camera::BEBOP2);
         let users: Vec<User> = if self.users.is_empty() {
-            vec![User { name: "user".into(), height_m: default_height() }]
+            vec![User {
+                name: "user".into(),
+                height_m: default_height(),
+            }]
         } else {
-            self.users.iter().map(|u| User { name: u.name.clone(), height_m: u.height_m }).collect()
+            self.users
+                .iter()
+                .map(|u| User {
+                    name: u.name.clone(),
+                    height_m: u.height_m,
+                })
+                .collect()
         };
         let windows = self.building.windows();
         let mut trials = Vec::new();
         for rep in 0..repeat.max(1) {
             for (i, t) in self.trials.iter().enumerate() {
-                let ui = t.user.as_ref().and_then(|n| users.iter().position(|u| &u.name == n)).unwrap_or(0);
-                let base = Human { position_m: t.position_m, heading_rad: t.heading_deg.to_radians(), height_m: users[ui].height_m, pose: Pose::Hanging };
+                let ui = t
+                    .user
+                    .as_ref()
+                    .and_then(|n| users.iter().position(|u| &u.name == n))
+                    .unwrap_or(0);
+                let base = Human {
+                    position_m: t.position_m,
+                    heading_rad: t.heading_deg.to_radians(),
+                    height_m: users[ui].height_m,
+                    pose: Pose::Hanging,
+                };
                 let force = match t.arm.as_deref() {
                     Some("right") => Some(true),
                     Some("left") => Some(false),
@@ -219,22 +259,43 @@ impl Scenario {
                 let (pose, label) = if t.tpose {
                     (Pose::TPose, "tpose".to_string())
                 } else if let Some(w) = &t.point_at_window {
-                    let target = windows.iter().find(|x| &x.id == w).map_or([0.0, self.building.distance_m, 1.5], |x| x.centre(self.building.distance_m));
+                    let target = windows
+                        .iter()
+                        .find(|x| &x.id == w)
+                        .map_or([0.0, self.building.distance_m, 1.5], |x| {
+                            x.centre(self.building.distance_m)
+                        });
                     (point_at(&base, target, force), w.clone())
                 } else if let Some(p) = t.point_at_m {
                     (point_at(&base, p, force), "point".into())
                 } else {
                     let [az, el] = t.point_angles_deg.unwrap_or([0.0, 0.0]);
-                    (Pose::Point { right: force.unwrap_or(az >= 0.0), dir: base.dir_to_world(angles_dir(az, el)) }, format!("az{az}-el{el}"))
+                    (
+                        Pose::Point {
+                            right: force.unwrap_or(az >= 0.0),
+                            dir: base.dir_to_world(angles_dir(az, el)),
+                        },
+                        format!("az{az}-el{el}"),
+                    )
                 };
                 for r in 0..t.repeat.max(1) {
                     let n = rep * t.repeat.max(1) + r;
                     let spec = TrialSpec {
-                        name: format!("{}-t{}-{label}{}", self.name, i + 1, if n == 0 { String::new() } else { format!("-r{}", n + 1) }),
+                        name: format!(
+                            "{}-t{}-{label}{}",
+                            self.name,
+                            i + 1,
+                            if n == 0 { String::new() } else { format!("-r{}", n + 1) }
+                        ),
                         experiment: t.experiment.clone().unwrap_or_else(|| self.name.clone()),
                         row: t.row,
                         building: self.building.clone(),
-                        camera: UavCamera { intrinsics: camera, position_m: t.uav_position_m, yaw_rad: t.uav_yaw_deg.to_radians(), pitch_rad: t.uav_pitch_deg.to_radians() },
+                        camera: UavCamera {
+                            intrinsics: camera,
+                            position_m: t.uav_position_m,
+                            yaw_rad: t.uav_yaw_deg.to_radians(),
+                            pitch_rad: t.uav_pitch_deg.to_radians(),
+                        },
                         human: Human { pose, ..base },
                         frames: self.frames,
                         fps: self.fps,
@@ -244,6 +305,12 @@ impl Scenario {
                 }
             }
         }
-        Protocol { name: self.name.clone(), camera, noise: self.noise.clone(), users, trials }
+        Protocol {
+            name: self.name.clone(),
+            camera,
+            noise: self.noise.clone(),
+            users,
+            trials,
+        }
     }
 }

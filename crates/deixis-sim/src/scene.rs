@@ -73,7 +73,12 @@ impl Window {
     }
     /// The four corners, world coordinates.
     pub fn corners(&self, y: f64) -> [V3; 4] {
-        [[self.x0, y, self.z0], [self.x1, y, self.z0], [self.x1, y, self.z1], [self.x0, y, self.z1]]
+        [
+            [self.x0, y, self.z0],
+            [self.x1, y, self.z0],
+            [self.x1, y, self.z1],
+            [self.x0, y, self.z1],
+        ]
     }
 }
 
@@ -87,7 +92,13 @@ impl Building {
         if self.floors == 0 || self.columns == 0 || self.floors * self.columns > 1000 {
             return Err("a building needs 1 to 1000 windows".into());
         }
-        for (k, v) in [("distance_m", self.distance_m), ("window_w_m", self.window_w_m), ("window_h_m", self.window_h_m), ("pitch_m", self.pitch_m), ("floor_h_m", self.floor_h_m)] {
+        for (k, v) in [
+            ("distance_m", self.distance_m),
+            ("window_w_m", self.window_w_m),
+            ("window_h_m", self.window_h_m),
+            ("pitch_m", self.pitch_m),
+            ("floor_h_m", self.floor_h_m),
+        ] {
             if !(v.is_finite() && v > 0.0) {
                 return Err(format!("building.{k} must be positive"));
             }
@@ -155,7 +166,11 @@ pub fn window_box(cam: &UavCamera, w: &Window, facade_y: f64) -> Option<([f64; 4
     let (iw, ih) = (f64::from(cam.intrinsics.width), f64::from(cam.intrinsics.height));
     let c = [b[0].max(0.0), b[1].max(0.0), b[2].min(iw), b[3].min(ih)];
     let full = (b[2] - b[0]) * (b[3] - b[1]);
-    let inside = if c[2] > c[0] && c[3] > c[1] { (c[2] - c[0]) * (c[3] - c[1]) } else { 0.0 };
+    let inside = if c[2] > c[0] && c[3] > c[1] {
+        (c[2] - c[0]) * (c[3] - c[1])
+    } else {
+        0.0
+    };
     Some((c, if full > 0.0 { inside / full } else { 0.0 }))
 }
 
@@ -164,7 +179,9 @@ pub fn window_box(cam: &UavCamera, w: &Window, facade_y: f64) -> Option<([f64; 4
 /// the sky, or a window outside the image).
 pub fn ground_truth(b: &Building, windows: &[Window], cam: &UavCamera, origin: V3, dir: V3) -> Option<String> {
     let hit = b.cast(origin, dir)?;
-    let w = windows.iter().find(|w| hit[0] >= w.x0 && hit[0] <= w.x1 && hit[2] >= w.z0 && hit[2] <= w.z1)?;
+    let w = windows
+        .iter()
+        .find(|w| hit[0] >= w.x0 && hit[0] <= w.x1 && hit[2] >= w.z0 && hit[2] <= w.z1)?;
     let (_, vis) = window_box(cam, w, b.distance_m)?;
     (vis >= MIN_VISIBLE).then(|| w.id.clone())
 }

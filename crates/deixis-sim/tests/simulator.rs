@@ -11,7 +11,12 @@ use deixis_sim::protocol::{self, CalibrationMode};
 use deixis_sim::scene::{ground_truth, window_box, Building};
 
 fn cam() -> UavCamera {
-    UavCamera { intrinsics: Camera::BEBOP2, position_m: [0.0, 0.0, 2.5], yaw_rad: 0.0, pitch_rad: 0.0 }
+    UavCamera {
+        intrinsics: Camera::BEBOP2,
+        position_m: [0.0, 0.0, 2.5],
+        yaw_rad: 0.0,
+        pitch_rad: 0.0,
+    }
 }
 
 #[test]
@@ -30,7 +35,9 @@ fn projection() {
     // Pitched down by θ: a point on the axis of the pitched camera projects to
     // the principal point.
     let p = UavCamera { pitch_rad: 0.2, ..c };
-    let (uv, _) = p.project([0.0, 10.0 * 0.2f64.cos(), 2.5 - 10.0 * 0.2f64.sin()]).unwrap();
+    let (uv, _) = p
+        .project([0.0, 10.0 * 0.2f64.cos(), 2.5 - 10.0 * 0.2f64.sin()])
+        .unwrap();
     assert!((uv[1] - Camera::BEBOP2.cy).abs() < 1e-9);
     // Yawed right by ψ: the point ahead along the yawed axis.
     let y = UavCamera { yaw_rad: 0.3, ..c };
@@ -67,7 +74,12 @@ fn windows_and_ground_truth() {
 
 #[test]
 fn human_points_where_asked() {
-    let h = Human { position_m: [1.0, 4.0], heading_rad: 0.0, height_m: 1.75, pose: Pose::Hanging };
+    let h = Human {
+        position_m: [1.0, 4.0],
+        heading_rad: 0.0,
+        height_m: 1.75,
+        pose: Pose::Hanging,
+    };
     let target = [3.0, 10.0, 4.0];
     let pose = protocol::point_at(&h, target, None);
     let h = Human { pose, ..h };
@@ -86,7 +98,15 @@ fn human_points_where_asked() {
 fn protocol_trial_counts() {
     let t2 = protocol::table2(1);
     let count = |p: &protocol::Protocol, e: &str| p.trials.iter().filter(|t| t.0.experiment == e).count();
-    assert_eq!((count(&t2, "exp0"), count(&t2, "exp1"), count(&t2, "exp2"), count(&t2, "exp3")), (24, 24, 24, 32));
+    assert_eq!(
+        (
+            count(&t2, "exp0"),
+            count(&t2, "exp1"),
+            count(&t2, "exp2"),
+            count(&t2, "exp3")
+        ),
+        (24, 24, 24, 32)
+    );
     assert!(t2.trials.iter().all(|t| t.0.frames == 64 && t.0.fps == 16.0));
     assert_eq!(protocol::table2(3).trials.len(), 3 * 104);
     let t3 = protocol::table3(1, 1);
@@ -122,12 +142,27 @@ fn observation_model() {
         row: 1,
         building: Building::default(),
         camera: cam(),
-        human: Human { position_m: [0.0, 4.0], heading_rad: 0.0, height_m: 1.75, pose: Pose::TPose },
+        human: Human {
+            position_m: [0.0, 4.0],
+            heading_rad: 0.0,
+            height_m: 1.75,
+            pose: Pose::TPose,
+        },
         frames: 50,
         fps: 16.0,
         t0: 0.0,
     };
-    let quiet = Noise { keypoint_sigma_px: 0.0, keypoint_corr_sigma_px: 0.0, keypoint_dropout: 0.0, skeleton_miss: 0.0, box_miss: 0.0, false_box_rate: 0.0, bystander_prob: 0.0, box_sigma_px: 0.0, ..Noise::default() };
+    let quiet = Noise {
+        keypoint_sigma_px: 0.0,
+        keypoint_corr_sigma_px: 0.0,
+        keypoint_dropout: 0.0,
+        skeleton_miss: 0.0,
+        box_miss: 0.0,
+        false_box_rate: 0.0,
+        bystander_prob: 0.0,
+        box_sigma_px: 0.0,
+        ..Noise::default()
+    };
     let (frames, truth) = simulate_trial(&spec, &quiet, 1);
     assert_eq!(truth.window, None, "a T-pose points at nothing");
     assert_eq!(frames.len(), 50);
@@ -141,9 +176,25 @@ fn observation_model() {
         assert!(f.map_points.len() > 100);
     }
     // Every map point lies in the image with a positive depth.
-    assert!(frames.iter().flat_map(|f| &f.map_points).all(|p| p.u >= 0.0 && p.u < 856.0 && p.v >= 0.0 && p.v < 480.0 && p.depth > 0.0));
+    assert!(frames.iter().flat_map(|f| &f.map_points).all(|p| p.u >= 0.0
+        && p.u < 856.0
+        && p.v >= 0.0
+        && p.v < 480.0
+        && p.depth > 0.0));
     // With the default noise some windows are missed and a few joints dropped.
-    let (noisy, _) = simulate_trial(&spec, &Noise { bystander_prob: 1.0, ..Noise::default() }, 1);
-    assert!(noisy.iter().any(|f| f.windows.iter().filter(|b| !b.id.as_deref().unwrap_or("").starts_with("false")).count() < 8));
+    let (noisy, _) = simulate_trial(
+        &spec,
+        &Noise {
+            bystander_prob: 1.0,
+            ..Noise::default()
+        },
+        1,
+    );
+    assert!(noisy.iter().any(|f| f
+        .windows
+        .iter()
+        .filter(|b| !b.id.as_deref().unwrap_or("").starts_with("false"))
+        .count()
+        < 8));
     assert!(noisy.iter().any(|f| f.people.len() == 2), "a bystander appears");
 }

@@ -16,13 +16,17 @@ use serde_json::Value;
 const TP_TOLERANCE_PX: f64 = 0.5;
 
 type Kp = Option<(f64, f64)>;
+/// One frame's answer: the window and T_P.
+type FrameAnswer = (Option<String>, Option<(f64, f64)>);
 
 fn skeleton(v: &Value) -> Vec<Kp> {
     let a = v["pose_keypoints_2d"].as_array().unwrap();
-    (0..25).map(|j| {
-        let c = a[3 * j + 2].as_f64().unwrap();
-        (c > 0.0).then(|| (a[3 * j].as_f64().unwrap(), a[3 * j + 1].as_f64().unwrap()))
-    }).collect()
+    (0..25)
+        .map(|j| {
+            let c = a[3 * j + 2].as_f64().unwrap();
+            (c > 0.0).then(|| (a[3 * j].as_f64().unwrap(), a[3 * j + 1].as_f64().unwrap()))
+        })
+        .collect()
 }
 
 fn dist(a: (f64, f64), b: (f64, f64)) -> f64 {
@@ -31,16 +35,31 @@ fn dist(a: (f64, f64), b: (f64, f64)) -> f64 {
 
 fn area(s: &[Kp]) -> f64 {
     let p: Vec<(f64, f64)> = s.iter().flatten().copied().collect();
-    if p.is_empty() { return -1.0; }
-    let (x0, x1) = (p.iter().map(|q| q.0).fold(f64::MAX, f64::min), p.iter().map(|q| q.0).fold(f64::MIN, f64::max));
-    let (y0, y1) = (p.iter().map(|q| q.1).fold(f64::MAX, f64::min), p.iter().map(|q| q.1).fold(f64::MIN, f64::max));
+    if p.is_empty() {
+        return -1.0;
+    }
+    let (x0, x1) = (
+        p.iter().map(|q| q.0).fold(f64::MAX, f64::min),
+        p.iter().map(|q| q.0).fold(f64::MIN, f64::max),
+    );
+    let (y0, y1) = (
+        p.iter().map(|q| q.1).fold(f64::MAX, f64::min),
+        p.iter().map(|q| q.1).fold(f64::MIN, f64::max),
+    );
     (x1 - x0) * (y1 - y0)
 }
 
 fn anchor(s: &[Kp]) -> Option<(f64, f64)> {
-    if let Some(n) = s[1] { return Some(n); }
+    if let Some(n) = s[1] {
+        return Some(n);
+    }
     let p: Vec<(f64, f64)> = s.iter().flatten().copied().collect();
-    (!p.is_empty()).then(|| (p.iter().map(|q| q.0).sum::<f64>() / p.len() as f64, p.iter().map(|q| q.1).sum::<f64>() / p.len() as f64))
+    (!p.is_empty()).then(|| {
+        (
+            p.iter().map(|q| q.0).sum::<f64>() / p.len() as f64,
+            p.iter().map(|q| q.1).sum::<f64>() / p.len() as f64,
+        )
+    })
 }
 
 /// "Which arm points": the larger angle between shoulder→wrist and neck→mid-hip.
@@ -63,7 +82,24 @@ fn arm(s: &[Kp]) -> Option<[usize; 3]> {
 struct Boxes(Vec<(f64, f64, f64, f64, String)>);
 
 fn boxes(f: &Value) -> Boxes {
-    Boxes(f["windows"].as_array().map(|a| a.iter().map(|b| (b["x1"].as_f64().unwrap(), b["y1"].as_f64().unwrap(), b["x2"].as_f64().unwrap(), b["y2"].as_f64().unwrap(), b["id"].as_str().unwrap().to_string())).collect()).unwrap_or_default())
+    Boxes(
+        f["windows"]
+            .as_array()
+            .map(|a| {
+                a.iter()
+                    .map(|b| {
+                        (
+                            b["x1"].as_f64().unwrap(),
+                            b["y1"].as_f64().unwrap(),
+                            b["x2"].as_f64().unwrap(),
+                            b["y2"].as_f64().unwrap(),
+                            b["id"].as_str().unwrap().to_string(),
+                        )
+                    })
+                    .collect()
+            })
+            .unwrap_or_default(),
+    )
 }
 
 fn paper2d(s: &[Kp], bx: &Boxes, w: f64, h: f64) -> Option<String> {
@@ -71,7 +107,9 @@ fn paper2d(s: &[Kp], bx: &Boxes, w: f64, h: f64) -> Option<String> {
     let (e, wr) = (s[a[1]]?, s[a[2]]?);
     let (dx, dy) = (wr.0 - e.0, wr.1 - e.1);
     let len = (dx * dx + dy * dy).sqrt();
-    if len == 0.0 { return None; }
+    if len == 0.0 {
+        return None;
+    }
     // March the ray from the elbow to the image border in fine steps; a box
     // is crossed where a step lands inside it.
     let mut best: Option<(f64, String)> = None;
@@ -80,14 +118,21 @@ fn paper2d(s: &[Kp], bx: &Boxes, w: f64, h: f64) -> Option<String> {
         let mut t = 0.0;
         loop {
             let (x, y) = (e.0 + t * dx / len, e.1 + t * dy / len);
-            if x < 0.0 || y < 0.0 || x > w || y > h { break; }
-            if x >= b.0 && x <= b.2 && y >= b.1 && y <= b.3 { crossed = true; break; }
+            if x < 0.0 || y < 0.0 || x > w || y > h {
+                break;
+            }
+            if x >= b.0 && x <= b.2 && y >= b.1 && y <= b.3 {
+                crossed = true;
+                break;
+            }
             t += 0.05;
         }
         if crossed {
             let (cx, cy) = ((b.0 + b.2) / 2.0, (b.1 + b.3) / 2.0);
             let d = (dx * (cy - e.1) - dy * (cx - e.0)).abs() / len;
-            if best.as_ref().is_none_or(|bb| d < bb.0) { best = Some((d, b.4.clone())); }
+            if best.as_ref().is_none_or(|bb| d < bb.0) {
+                best = Some((d, b.4.clone()));
+            }
         }
     }
     best.map(|b| b.1)
@@ -107,16 +152,37 @@ fn paper3d(s: &[Kp], f: &[Kp], df: f64, t_real: f64, bx: &Boxes, map: &[(f64, f6
         z.push(z[i - 1] + (e * e - c * c).max(0.0).sqrt());
     }
     let p: Vec<(f64, f64)> = s.iter().flatten().copied().collect();
-    let (x0, x1) = (p.iter().map(|q| q.0).fold(f64::MAX, f64::min), p.iter().map(|q| q.0).fold(f64::MIN, f64::max));
-    let (y0, y1) = (p.iter().map(|q| q.1).fold(f64::MAX, f64::min), p.iter().map(|q| q.1).fold(f64::MIN, f64::max));
-    let user: Vec<f64> = map.iter().filter(|m| m.0 >= x0 && m.0 <= x1 && m.1 >= y0 && m.1 <= y1).map(|m| m.2).collect();
-    let building: Vec<f64> = map.iter().filter(|m| bx.0.iter().any(|b| m.0 >= b.0 && m.0 <= b.2 && m.1 >= b.1 && m.1 <= b.3)).map(|m| m.2).collect();
-    if user.is_empty() || building.is_empty() { return None; }
+    let (x0, x1) = (
+        p.iter().map(|q| q.0).fold(f64::MAX, f64::min),
+        p.iter().map(|q| q.0).fold(f64::MIN, f64::max),
+    );
+    let (y0, y1) = (
+        p.iter().map(|q| q.1).fold(f64::MAX, f64::min),
+        p.iter().map(|q| q.1).fold(f64::MIN, f64::max),
+    );
+    let user: Vec<f64> = map
+        .iter()
+        .filter(|m| m.0 >= x0 && m.0 <= x1 && m.1 >= y0 && m.1 <= y1)
+        .map(|m| m.2)
+        .collect();
+    let building: Vec<f64> = map
+        .iter()
+        .filter(|m| {
+            bx.0.iter()
+                .any(|b| m.0 >= b.0 && m.0 <= b.2 && m.1 >= b.1 && m.1 <= b.3)
+        })
+        .map(|m| m.2)
+        .collect();
+    if user.is_empty() || building.is_empty() {
+        return None;
+    }
     let s_scale = dc / (user.iter().sum::<f64>() / user.len() as f64);
     let bc = s_scale * building.iter().sum::<f64>() / building.len() as f64;
     let b_px = bc * d_f18 / t_real;
     let alpha = dc / bc;
-    if z[3] == z[2] { return None; }
+    if z[3] == z[2] {
+        return None;
+    }
     let k = alpha * (b_px - z[2]) / (z[3] - z[2]);
     let (p3, p4) = (s[a[1]]?, s[a[2]]?);
     Some((p3.0 + k * (p4.0 - p3.0), p3.1 + k * (p4.1 - p3.1)))
@@ -131,10 +197,13 @@ fn select_box(bx: &Boxes, t: (f64, f64)) -> Option<String> {
 }
 
 /// Per-frame (window, T_P) of the reference on a log's text.
-fn reference(text: &str, three_d: bool) -> Vec<(Option<String>, Option<(f64, f64)>)> {
+fn reference(text: &str, three_d: bool) -> Vec<FrameAnswer> {
     let mut lines = text.lines();
     let header: Value = serde_json::from_str(lines.next().unwrap()).unwrap();
-    let (w, h) = (header["camera"]["width"].as_f64().unwrap(), header["camera"]["height"].as_f64().unwrap());
+    let (w, h) = (
+        header["camera"]["width"].as_f64().unwrap(),
+        header["camera"]["height"].as_f64().unwrap(),
+    );
     let cal = &header["calibration"];
     let f = skeleton(cal);
     let (df, t_real) = (cal["distance_m"].as_f64().unwrap(), cal["torso_m"].as_f64().unwrap());
@@ -144,15 +213,43 @@ fn reference(text: &str, three_d: bool) -> Vec<(Option<String>, Option<(f64, f64
     for l in lines {
         let fr: Value = serde_json::from_str(l).unwrap();
         let tr = fr["trial"].as_str().unwrap().to_string();
-        if tr != trial { trial = tr; prev = None; }
+        if tr != trial {
+            trial = tr;
+            prev = None;
+        }
         let people: Vec<Vec<Kp>> = fr["people"].as_array().unwrap().iter().map(skeleton).collect();
         let user = match prev {
-            None => people.iter().filter(|p| anchor(p).is_some()).fold(None::<&Vec<Kp>>, |best, p| if best.is_none_or(|b| area(p) > area(b)) { Some(p) } else { best }),
-            Some(q) => people.iter().filter(|p| anchor(p).is_some()).fold(None::<&Vec<Kp>>, |best, p| if best.is_none_or(|b| dist(anchor(p).unwrap(), q) < dist(anchor(b).unwrap(), q)) { Some(p) } else { best }),
+            None => people
+                .iter()
+                .filter(|p| anchor(p).is_some())
+                .fold(None::<&Vec<Kp>>, |best, p| {
+                    if best.is_none_or(|b| area(p) > area(b)) {
+                        Some(p)
+                    } else {
+                        best
+                    }
+                }),
+            Some(q) => people
+                .iter()
+                .filter(|p| anchor(p).is_some())
+                .fold(None::<&Vec<Kp>>, |best, p| {
+                    if best.is_none_or(|b| dist(anchor(p).unwrap(), q) < dist(anchor(b).unwrap(), q)) {
+                        Some(p)
+                    } else {
+                        best
+                    }
+                }),
         };
-        if let Some(u) = user { prev = anchor(u); }
+        if let Some(u) = user {
+            prev = anchor(u);
+        }
         let bx = boxes(&fr);
-        let map: Vec<(f64, f64, f64)> = fr["map_points"].as_array().unwrap().iter().map(|m| (m[0].as_f64().unwrap(), m[1].as_f64().unwrap(), m[2].as_f64().unwrap())).collect();
+        let map: Vec<(f64, f64, f64)> = fr["map_points"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|m| (m[0].as_f64().unwrap(), m[1].as_f64().unwrap(), m[2].as_f64().unwrap()))
+            .collect();
         out.push(match user {
             None => (None, None),
             Some(u) if three_d => match paper3d(u, &f, df, t_real, &bx, &map) {
@@ -165,11 +262,22 @@ fn reference(text: &str, three_d: bool) -> Vec<(Option<String>, Option<(f64, f64
     out
 }
 
-fn ours(text: &str, method: Method) -> Vec<(Option<String>, Option<(f64, f64)>)> {
+fn ours(text: &str, method: Method) -> Vec<FrameAnswer> {
     let log = read_log(text).unwrap();
     let cal: Calibration = log.header.calibration.clone().unwrap();
     let mut out = Vec::new();
-    Engine::new(SelectOptions { method, smooth: 1, window_s: 4.0 }).run(&log.header, &cal, &log.frames, |f| out.push((f.window.map(String::from), f.target_px.map(|t| (t[0], t[1])))), |_| {});
+    Engine::new(SelectOptions {
+        method,
+        smooth: 1,
+        window_s: 4.0,
+    })
+    .run(
+        &log.header,
+        &cal,
+        &log.frames,
+        |f| out.push((f.window.map(String::from), f.target_px.map(|t| (t[0], t[1])))),
+        |_| {},
+    );
     out
 }
 
@@ -184,7 +292,9 @@ fn agreement(text: &str, method: Method) -> (usize, usize) {
             (Some(p), Some(q)) => dist(p, q) <= TP_TOLERANCE_PX,
             _ => false,
         };
-        if a.0 == b.0 && same_target { agree += 1; }
+        if a.0 == b.0 && same_target {
+            agree += 1;
+        }
     }
     (agree, r.len())
 }
@@ -198,7 +308,9 @@ fn paper_methods_match_the_spec() {
     for (p, seed) in [(t2, 11u64), (t3, 12)] {
         let run = protocol::run(&p, seed, CalibrationMode::True, |_, _| {});
         for (name, log) in &run.logs {
-            if log.frames.is_empty() { continue; }
+            if log.frames.is_empty() {
+                continue;
+            }
             let text = write_log(log);
             for m in [Method::Paper3d, Method::Paper2d] {
                 let (agree, n) = agreement(&text, m);

@@ -78,9 +78,13 @@ pub fn median(v: &mut [f64]) -> Option<f64> {
     if v.is_empty() {
         return None;
     }
-    v.sort_by(f64::total_cmp);
+    v.sort_unstable_by(f64::total_cmp);
     let n = v.len();
-    Some(if n % 2 == 1 { v[n / 2] } else { 0.5 * (v[n / 2 - 1] + v[n / 2]) })
+    Some(if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    })
 }
 
 /// Weighted median of (value, weight) pairs (reordered in place).
@@ -88,7 +92,7 @@ pub fn weighted_median(v: &mut [(f64, f64)]) -> Option<f64> {
     if v.is_empty() {
         return None;
     }
-    v.sort_by(|a, b| a.0.total_cmp(&b.0));
+    v.sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
     let total: f64 = v.iter().map(|p| p.1).sum();
     if total <= 0.0 {
         let n = v.len();
@@ -164,7 +168,7 @@ fn lsq_plane(points: &[[f64; 3]], keep: impl Fn(usize) -> bool, resid: &mut Vec<
         }
     }
     let det = sxx * syy - sxy * sxy;
-    if !(det > 1e-12 * mz.powi(4)) {
+    if det.is_nan() || det <= 1e-12 * mz.powi(4) {
         return None;
     }
     let mut a = (sxz * syy - syz * sxy) / det;
@@ -260,7 +264,12 @@ pub fn arm_ray(input: &FrameInput, up: [f64; 3]) -> Option<ArmRay> {
     let rw = ray_of(cam, kw);
     let pw = scale(rw, depth_at_length(rw, ps, arm_m));
     let weight = neck.c.min(hip.c).min(ks.c).min(kw.c).clamp(1e-3, 1.0);
-    Some(ArmRay { shoulder: ps, wrist: pw, neck_depth_m: z1, weight })
+    Some(ArmRay {
+        shoulder: ps,
+        wrist: pw,
+        neck_depth_m: z1,
+        weight,
+    })
 }
 
 /// Depth of the neck, given the rays to neck (`r1`) and mid-hip (`r8`): the
@@ -320,13 +329,21 @@ pub fn select(input: &FrameInput, ws: &mut Workspace) -> Option<Ray> {
     }
     // The plane's orientation does not depend on the unknown SLAM scale.
     let slam_plane = facade_plane(&ws.points, &mut ws.resid)?;
-    let up = up_from_facade((slam_plane.a != 0.0 || slam_plane.b != 0.0).then_some([-slam_plane.a, -slam_plane.b, 1.0]));
+    let up =
+        up_from_facade((slam_plane.a != 0.0 || slam_plane.b != 0.0).then_some([-slam_plane.a, -slam_plane.b, 1.0]));
     let arm = arm_ray(input, up)?;
     let (ps, pw, weight) = (arm.shoulder, arm.wrist, arm.weight);
     // SLAM scale: median depth of the map points on the torso (the box of
     // shoulders, neck and hips; the body occludes what lies behind it).
     let mut tb = [f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY];
-    for j in [joint::NECK, joint::R_SHOULDER, joint::L_SHOULDER, joint::MID_HIP, joint::R_HIP, joint::L_HIP] {
+    for j in [
+        joint::NECK,
+        joint::R_SHOULDER,
+        joint::L_SHOULDER,
+        joint::MID_HIP,
+        joint::R_HIP,
+        joint::L_HIP,
+    ] {
         if let Some(k) = u.get(j) {
             tb = [tb[0].min(k.x), tb[1].min(k.y), tb[2].max(k.x), tb[3].max(k.y)];
         }
@@ -342,7 +359,11 @@ pub fn select(input: &FrameInput, ws: &mut Workspace) -> Option<Ray> {
     // by about half the torso's depth: SLAM units to metres.
     let surface_m = (arm.neck_depth_m - crate::anthropometry::SURFACE_OFFSET * input.calibration.height_m).max(0.1);
     let k = surface_m / user_slam;
-    let plane = Plane { a: slam_plane.a, b: slam_plane.b, c: slam_plane.c * k };
+    let plane = Plane {
+        a: slam_plane.a,
+        b: slam_plane.b,
+        c: slam_plane.c * k,
+    };
     let dir = sub(pw, ps);
     let Some(hit) = plane.intersect(ps, dir) else {
         return Some(Ray::Miss);
@@ -354,5 +375,9 @@ pub fn select(input: &FrameInput, ws: &mut Workspace) -> Option<Ray> {
         return Some(Ray::Miss);
     }
     let window = box_containing(input.windows, target_px[0], target_px[1]);
-    Some(Ray::Hit { target_px, weight, window })
+    Some(Ray::Hit {
+        target_px,
+        weight,
+        window,
+    })
 }

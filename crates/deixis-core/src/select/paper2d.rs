@@ -54,5 +54,9 @@ pub fn select(input: &FrameInput) -> Option<FrameEstimate> {
             best = Some((i, dist));
         }
     }
-    Some(FrameEstimate { window: best.map(|b| b.0), target_px: None, weight: e.c.min(w.c) })
+    Some(FrameEstimate {
+        window: best.map(|b| b.0),
+        target_px: None,
+        weight: e.c.min(w.c),
+    })
 }

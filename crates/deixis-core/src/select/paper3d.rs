@@ -28,7 +28,15 @@ pub struct Paper3dTrace {
 
 /// Joint depths by Eqs. 11–14: `P1z = D_c·d_f18/t_real`, then each joint of
 /// the chain adds `sqrt(max(0, (d_f·ratio)² − d_c²))`.
-pub fn depth_chain(user: &Skeleton, f: &Skeleton, arm: Arm, d_c: f64, d_f18: f64, ratio: f64, t_real: f64) -> Option<[f64; 4]> {
+pub fn depth_chain(
+    user: &Skeleton,
+    f: &Skeleton,
+    arm: Arm,
+    d_c: f64,
+    d_f18: f64,
+    ratio: f64,
+    t_real: f64,
+) -> Option<[f64; 4]> {
     let [s, e, w] = arm.joints();
     let chain = [joint::NECK, s, e, w];
     let mut z = [0.0; 4];
@@ -90,12 +98,24 @@ pub fn trace(input: &FrameInput) -> Option<Paper3dTrace> {
     if !(target_px[0].is_finite() && target_px[1].is_finite()) {
         return None;
     }
-    Some(Paper3dTrace { d_c, z, scale, b_c_m, b_c_px, alpha, target_px })
+    Some(Paper3dTrace {
+        d_c,
+        z,
+        scale,
+        b_c_m,
+        b_c_px,
+        alpha,
+        target_px,
+    })
 }
 
 /// One frame of `paper-3d`.
 pub fn select(input: &FrameInput) -> Option<FrameEstimate> {
     let t = trace(input)?;
     let window = box_containing(input.windows, t.target_px[0], t.target_px[1]);
-    Some(FrameEstimate { window, target_px: Some(t.target_px), weight: 1.0 })
+    Some(FrameEstimate {
+        window,
+        target_px: Some(t.target_px),
+        weight: 1.0,
+    })
 }

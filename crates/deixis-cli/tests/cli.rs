@@ -1,0 +1,377 @@
+//! The `deixis` binary end to end: exit codes, errors that name the line and
+//! field, nothing half-written, help with examples, the OpenPose import on
+//! real files, and the round trip simulate --write → select → eval.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn deixis(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_deixis"))
+        .args(args)
+        .output()
+        .expect("the deixis binary runs")
+}
+
+fn stdout(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stdout).to_string()
+}
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).to_string()
+}
+
+fn data(rel: &str) -> PathBuf {
+    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../../../shared/data")
+        .join(rel);
+    assert!(
+        p.exists(),
+        "test data {} is missing: the tests need ../shared/data beside the project",
+        p.display()
+    );
+    p
+}
+
+const HEADER: &str = r#"{"format":"deixis-observations","version":1,"camera":{"width":856,"height":480,"fx":537.29,"fy":527.0,"cx":427.33,"cy":240.23}}"#;
+
+fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
+    let p = dir.join(name);
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+#[test]
+fn help_has_examples() {
+    for cmd in ["simulate", "select", "calibrate", "eval", "import"] {
+        let o = deixis(&[cmd, "--help"]);
+        assert!(o.status.success(), "{cmd} --help");
+        let text = stdout(&o);
+        assert!(
+            text.to_lowercase().contains("example") || cmd == "import",
+            "{cmd} --help has an example:\n{text}"
+        );
+    }
+    assert!(stdout(&deixis(&["import", "openpose", "--help"])).contains("Example"));
+}
+
+#[test]
+fn bad_logs_exit_2_naming_line_and_field() {
+    let dir = tempfile::tempdir().unwrap();
+    let cases = [
+        (
+            format!("{HEADER}\n{{\"t\":0,\"people\":[{{\"pose_keypoints_2d\":[1,2,3]}}]}}\n"),
+            "line 2: field `people[0].pose_keypoints_2d`",
+        ),
+        (
+            format!("{HEADER}\n{{\"t\":0,\"windows\":[{{\"x1\":9,\"y1\":0,\"x2\":3,\"y2\":5}}]}}\n"),
+            "line 2: field `windows[0].x2`",
+        ),
+        (format!("{HEADER}\n{{\"t\":0}}\n{{oops\n"), "line 3"),
+        (String::new(), "empty"),
+        (
+            "{\"format\":\"deixis-observations\",\"version\":1}\n".to_string(),
+            "line 1: field `camera`",
+        ),
+    ];
+    for (i, (text, want)) in cases.iter().enumerate() {
+        let log = write(dir.path(), &format!("bad{i}.jsonl"), text);
+        let o = deixis(&["select", "--log", log.to_str().unwrap()]);
+        assert_eq!(o.status.code(), Some(2), "case {i}");
+        assert!(stdout(&o).is_empty(), "nothing printed on error");
+        assert!(stderr(&o).contains(want), "case {i}: {} lacks {want}", stderr(&o));
+    }
+    let o = deixis(&["select", "--log", "/nonexistent.jsonl"]);
+    assert_eq!(o.status.code(), Some(2));
+    let o = deixis(&["select", "--log", "x", "--method", "magic"]);
+    assert_eq!(o.status.code(), Some(2));
+}
+
+#[test]
+fn select_prints_the_spec_fields() {
+    let dir = tempfile::tempdir().unwrap();
+    let log = write(dir.path(), "l.jsonl", &format!("{HEADER}\n{{\"trial\":\"a\",\"t\":0,\"people\":[],\"windows\":[],\"map_points\":[]}}\n{{\"trial\":\"a\",\"t\":0.1}}\n"));
+    let o = deixis(&["select", "--log", log.to_str().unwrap(), "--method", "paper-3d"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(
+        stdout(&o).trim(),
+        r#"{"trial":"a","method":"paper-3d","window":null,"frames":2,"votes":{"none":2},"target_px":null}"#
+    );
+    let o = deixis(&["select", "--log", log.to_str().unwrap(), "--per-frame", "--smooth", "1"]);
+    let text = stdout(&o);
+    let lines: Vec<&str> = text.lines().map(str::trim).collect();
+    assert_eq!(
+        lines,
+        vec![
+            r#"{"trial":"a","t":0.0,"window":null,"target_px":null}"#,
+            r#"{"trial":"a","t":0.1,"window":null,"target_px":null}"#
+        ]
+    );
+    // No calibration anywhere: the general model, said on stderr.
+    assert!(stderr(&o).contains("general model"));
+}
+
+#[test]
+fn import_openpose_real_video_and_nothing_half_written() {
+    let dir = tempfile::tempdir().unwrap();
+    let cam = write(dir.path(), "cam.yaml", "image_width: 1280\nimage_height: 720\ncamera_matrix:\n  rows: 3\n  cols: 3\n  data: [1000.0, 0.0, 640.0, 0.0, 1000.0, 360.0, 0.0, 0.0, 1.0]\n");
+    let out = dir.path().join("video.jsonl");
+    let o = deixis(&[
+        "import",
+        "openpose",
+        data("openpose/sign-video/json").to_str().unwrap(),
+        "--camera",
+        cam.to_str().unwrap(),
+        "--fps",
+        "25",
+        "-o",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = std::fs::read_to_string(&out).unwrap();
+    let log = deixis_core::log::read_log(&text).unwrap();
+    assert_eq!(log.frames.len(), 9);
+    assert_eq!(log.header.camera.width, 1280);
+    assert!((log.frames[8].t - 8.0 / 25.0).abs() < 1e-12);
+    assert!(log.frames.iter().all(|f| f.people.len() == 1));
+    // The first frame's neck is OpenPose's own number.
+    let first: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(data("openpose/sign-video/json/video_000000000000_keypoints.json")).unwrap(),
+    )
+    .unwrap();
+    let neck_x = first["people"][0]["pose_keypoints_2d"][3].as_f64().unwrap();
+    assert_eq!(log.frames[0].people[0].joints[1].unwrap().x, neck_x);
+    // A corrupt file in the folder: exit 2, and the output is not written.
+    let bad = tempfile::tempdir().unwrap();
+    std::fs::copy(
+        data("openpose/sign-video/json/video_000000000000_keypoints.json"),
+        bad.path().join("a_keypoints.json"),
+    )
+    .unwrap();
+    std::fs::write(
+        bad.path().join("b_keypoints.json"),
+        "{\"people\": [{\"pose_keypoints_2d\": [1, 2]}]}",
+    )
+    .unwrap();
+    let out2 = dir.path().join("never.jsonl");
+    let o = deixis(&[
+        "import",
+        "openpose",
+        bad.path().to_str().unwrap(),
+        "--camera",
+        cam.to_str().unwrap(),
+        "--fps",
+        "25",
+        "-o",
+        out2.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("b_keypoints.json"), "{}", stderr(&o));
+    assert!(!out2.exists());
+    // A camera file without intrinsics.
+    let nocam = write(dir.path(), "nocam.yaml", "camera_name: x\n");
+    let o = deixis(&[
+        "import",
+        "openpose",
+        bad.path().to_str().unwrap(),
+        "--camera",
+        nocam.to_str().unwrap(),
+        "--fps",
+        "25",
+        "-o",
+        out2.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("no intrinsics"));
+}
+
+#[test]
+fn calibrate_from_simulated_tpose() {
+    // A log of one T-pose frame made by the general model.
+    let cam = deixis_core::camera::Camera::BEBOP2;
+    let g = deixis_core::calibration::Calibration::general(&cam, Some(1.8));
+    let frame = deixis_core::log::Frame {
+        trial: None,
+        t: 0.0,
+        people: vec![g.keypoints],
+        ..Default::default()
+    };
+    let log = deixis_core::log::Log {
+        header: deixis_core::log::Header {
+            camera: cam,
+            calibration: None,
+            meta: None,
+        },
+        frames: vec![frame.clone(), deixis_core::log::Frame { t: 0.1, ..frame }],
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let p = write(dir.path(), "t.jsonl", &deixis_core::log::write_log(&log));
+    let out = dir.path().join("cal.json");
+    let o = deixis(&[
+        "calibrate",
+        "--log",
+        p.to_str().unwrap(),
+        "--distance-m",
+        "3",
+        "--torso-m",
+        "0.52",
+        "--height-m",
+        "1.8",
+        "-o",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let cal = deixis_core::calibration::Calibration::from_json_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    assert_eq!((cal.distance_m, cal.torso_m, cal.height_m), (3.0, 0.52, 1.8));
+    assert_eq!(cal.keypoints.joints[4], g.keypoints.joints[4]);
+    // Hanging arms are no T-pose: a clear error.
+    let hang = write(dir.path(), "h.jsonl", &format!("{HEADER}\n{{\"t\":0}}\n"));
+    let o = deixis(&[
+        "calibrate",
+        "--log",
+        hang.to_str().unwrap(),
+        "--distance-m",
+        "3",
+        "--torso-m",
+        "0.5",
+        "--height-m",
+        "1.7",
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("no T-pose"));
+}
+
+#[test]
+fn eval_table_and_errors() {
+    let dir = tempfile::tempdir().unwrap();
+    let truth = write(
+        dir.path(),
+        "t.jsonl",
+        "{\"trial\":\"a\",\"window\":\"w1\",\"row\":1}\n{\"trial\":\"b\",\"window\":null,\"row\":2}\n",
+    );
+    let dec = write(
+        dir.path(),
+        "d.jsonl",
+        "{\"trial\":\"a\",\"window\":\"w1\"}\n{\"trial\":\"b\",\"window\":\"w2\"}\n",
+    );
+    let o = deixis(&[
+        "eval",
+        "--decisions",
+        dec.to_str().unwrap(),
+        "--truth",
+        truth.to_str().unwrap(),
+        "--by",
+        "row",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let s = stdout(&o);
+    // all: TP 1, FP 1 → precision 0.5, recall 1, F1 0.667; MCC N/A (no TN, no FN).
+    let all = s.lines().find(|l| l.starts_with("all")).unwrap();
+    assert!(
+        all.contains("0.500") && all.contains("0.667") && all.contains("N/A"),
+        "{s}"
+    );
+    assert!(s.lines().any(|l| l.starts_with("row 2")));
+    let o = deixis(&[
+        "eval",
+        "--decisions",
+        dec.to_str().unwrap(),
+        "--truth",
+        truth.to_str().unwrap(),
+        "--json",
+    ]);
+    let v: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
+    assert_eq!(v["all"]["mcc"], serde_json::Value::Null);
+    assert_eq!(v["all"]["tp"], 1);
+    let short = write(dir.path(), "s.jsonl", "{\"trial\":\"a\",\"window\":\"w1\"}\n");
+    let o = deixis(&[
+        "eval",
+        "--decisions",
+        short.to_str().unwrap(),
+        "--truth",
+        truth.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("no decision"));
+}
+
+#[test]
+fn simulate_write_select_eval_round_trip() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path().to_str().unwrap();
+    let o = deixis(&[
+        "simulate",
+        "--protocol",
+        "table2",
+        "--json",
+        "--seed",
+        "5",
+        "--write",
+        d,
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let sim: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
+    let cols = &sim["protocols"][0]["columns"];
+    let exp123 = cols
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|c| c["column"] == "Exp123")
+        .unwrap();
+    for method in ["paper-3d", "fused-ray"] {
+        let sel = deixis(&[
+            "select",
+            "--log",
+            &format!("{d}/table2-gazebo.jsonl"),
+            "--method",
+            method,
+        ]);
+        assert!(sel.status.success(), "{}", stderr(&sel));
+        let dec = dir.path().join(format!("{method}.jsonl"));
+        std::fs::write(&dec, sel.stdout).unwrap();
+        // The decisions select prints are the ones simulate wrote.
+        assert_eq!(
+            std::fs::read_to_string(&dec).unwrap(),
+            std::fs::read_to_string(format!("{d}/table2-decisions-{method}.jsonl")).unwrap()
+        );
+        let ev = deixis(&[
+            "eval",
+            "--decisions",
+            dec.to_str().unwrap(),
+            "--truth",
+            &format!("{d}/table2-truth.jsonl"),
+            "--by",
+            "experiment",
+            "--json",
+        ]);
+        assert!(ev.status.success(), "{}", stderr(&ev));
+        let v: serde_json::Value = serde_json::from_str(&stdout(&ev)).unwrap();
+        let mut tp = 0;
+        let mut fp = 0;
+        let mut fn_ = 0;
+        let mut tn = 0;
+        for e in ["exp1", "exp2", "exp3"] {
+            tp += v["groups"][e]["tp"].as_u64().unwrap();
+            fp += v["groups"][e]["fp"].as_u64().unwrap();
+            fn_ += v["groups"][e]["fn"].as_u64().unwrap();
+            tn += v["groups"][e]["tn"].as_u64().unwrap();
+        }
+        let m = &exp123["methods"][method];
+        assert_eq!(
+            (tp, fp, fn_, tn),
+            (
+                m["tp"].as_u64().unwrap(),
+                m["fp"].as_u64().unwrap(),
+                m["fn"].as_u64().unwrap(),
+                m["tn"].as_u64().unwrap()
+            ),
+            "{method}"
+        );
+    }
+}
+
+#[test]
+fn simulate_is_deterministic() {
+    let a = deixis(&["simulate", "--json", "--seed", "3", "--protocol", "table2"]);
+    let b = deixis(&["simulate", "--json", "--seed", "3", "--protocol", "table2"]);
+    assert_eq!(stdout(&a), stdout(&b));
+}
