@@ -47,6 +47,14 @@ pub struct Args {
     /// Keypoint smoothing window N.
     #[arg(long, default_value_t = 10)]
     smooth: usize,
+    /// Instead of the tables, sweep F1 against keypoint noise (Table 2,
+    /// Exp1-3), against the user's distance from the building (Table 3 rows),
+    /// or both (all), and draw it with --plot.
+    #[arg(long, value_name = "noise|distance|all")]
+    sweep: Option<String>,
+    /// Where the sweep's PNG goes.
+    #[arg(long, value_name = "FILE.png", default_value = "deixis-sweep.png")]
+    plot: PathBuf,
 }
 
 fn methods(s: &str) -> Result<Vec<Method>> {
@@ -299,11 +307,74 @@ fn write_dir(dir: &std::path::Path, o: &Outcome) -> Result<()> {
     Ok(())
 }
 
+fn sweep(a: &Args, ms: &[Method]) -> Result<()> {
+    let which = a.sweep.as_deref().unwrap_or("all");
+    let mut sweeps = Vec::new();
+    if which == "noise" || which == "all" {
+        sweeps.push(deixis_sim::experiment::sweep_noise(
+            ms,
+            &[0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0],
+            a.repeat,
+            a.seed,
+        ));
+    }
+    if which == "distance" || which == "all" {
+        sweeps.push(deixis_sim::experiment::sweep_distance(ms, a.repeat, a.seed));
+    }
+    if sweeps.is_empty() {
+        bail!("unknown --sweep `{which}` (noise, distance, all)");
+    }
+    if a.json {
+        let v: Vec<serde_json::Value> = sweeps
+            .iter()
+            .map(|s| {
+                let f1: serde_json::Map<String, serde_json::Value> =
+                    s.f1.iter()
+                        .map(|(m, y)| (m.name().to_string(), serde_json::json!(y)))
+                        .collect();
+                serde_json::json!({"x": s.x_label, "xs": s.xs, "trials": s.trials, "f1": f1})
+            })
+            .collect();
+        println!(
+            "{}",
+            serde_json::json!({"seed": a.seed, "repeat": a.repeat, "sweeps": v})
+        );
+    } else {
+        for s in &sweeps {
+            let mut rows = vec![std::iter::once(s.x_label.clone())
+                .chain(std::iter::once("trials".to_string()))
+                .chain(s.f1.iter().map(|(m, _)| format!("F1 {}", m.name())))
+                .collect::<Vec<_>>()];
+            for (i, x) in s.xs.iter().enumerate() {
+                let mut r = vec![format!("{x}"), s.trials[i].to_string()];
+                r.extend(s.f1.iter().map(|(_, y)| fmt(y[i])));
+                rows.push(r);
+            }
+            println!("{}", table(&rows));
+        }
+    }
+    let tmp = a.plot.with_extension("tmp.png");
+    crate::plot::sweeps_png(
+        &tmp,
+        &sweeps,
+        &format!("deixis: F1 of each method (seed {}, {} repeat(s))", a.seed, a.repeat),
+    )?;
+    std::fs::rename(&tmp, &a.plot).with_context(|| format!("cannot write {}", a.plot.display()))?;
+    eprintln!("deixis: wrote {}", a.plot.display());
+    Ok(())
+}
+
 pub fn run(a: Args) -> Result<()> {
     let started = Instant::now();
     let ms = methods(&a.methods)?;
     if ms.is_empty() {
         bail!("--methods lists no method");
+    }
+    if a.repeat == 0 || a.repeat > 1000 {
+        bail!("--repeat must be 1 to 1000");
+    }
+    if a.sweep.is_some() {
+        return sweep(&a, &ms);
     }
     let mode = calibration_mode(&a.calibration)?;
     let ours = if ms.contains(&Method::FusedRay) {

@@ -9,6 +9,7 @@ mod cmd_import;
 mod cmd_select;
 mod cmd_simulate;
 mod io;
+mod plot;
 mod report;
 
 /// deixis: a drone sees a person point at a window of a building and says which.

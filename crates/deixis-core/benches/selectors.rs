@@ -36,45 +36,97 @@ pub fn frame() -> (Camera, Calibration, Frame) {
     }
     let mut by = Skeleton::default();
     for &(j, x, y) in &pts {
-        by.joints[j] = Some(Keypoint { x: 150.0 + 0.4 * x, y: 100.0 + 0.4 * y, c: 0.7 });
+        by.joints[j] = Some(Keypoint {
+            x: 150.0 + 0.4 * x,
+            y: 100.0 + 0.4 * y,
+            c: 0.7,
+        });
     }
     let mut windows = Vec::new();
     for f in 0..3 {
         for c in 0..4 {
             let (x, y) = (120.0 + 170.0 * c as f64, 40.0 + 90.0 * f as f64);
-            windows.push(WindowBox { x1: x, y1: y, x2: x + 60.0, y2: y + 55.0, score: Some(0.9), id: Some(format!("w{}", f * 4 + c + 1)) });
+            windows.push(WindowBox {
+                x1: x,
+                y1: y,
+                x2: x + 60.0,
+                y2: y + 55.0,
+                score: Some(0.9),
+                id: Some(format!("w{}", f * 4 + c + 1)),
+            });
         }
     }
     let mut map_points = Vec::new();
     for i in 0..150 {
         let a = i as f64;
         if i < 20 {
-            map_points.push(MapPoint { u: 405.0 + (a * 1.7) % 30.0, v: 180.0 + (a * 3.1) % 80.0, depth: 1.0 });
+            map_points.push(MapPoint {
+                u: 405.0 + (a * 1.7) % 30.0,
+                v: 180.0 + (a * 3.1) % 80.0,
+                depth: 1.0,
+            });
         } else {
-            map_points.push(MapPoint { u: (a * 37.0) % 856.0, v: (a * 17.0) % 300.0, depth: 2.0 + 0.01 * (a % 7.0) });
+            map_points.push(MapPoint {
+                u: (a * 37.0) % 856.0,
+                v: (a * 17.0) % 300.0,
+                depth: 2.0 + 0.01 * (a % 7.0),
+            });
         }
     }
-    (cam, cal, Frame { trial: Some("t".into()), t: 0.0, people: vec![by, user], windows, map_points })
+    (
+        cam,
+        cal,
+        Frame {
+            trial: Some("t".into()),
+            t: 0.0,
+            people: vec![by, user],
+            windows,
+            map_points,
+        },
+    )
 }
 
 fn per_frame(c: &mut Criterion) {
     let (cam, cal, f) = frame();
     let user = f.people[1];
-    let input = FrameInput { camera: &cam, calibration: &cal, user: &user, windows: &f.windows, map_points: &f.map_points };
-    assert!(fused::select(&input, &mut Workspace::default()).is_some(), "the bench frame has an estimate");
+    let input = FrameInput {
+        camera: &cam,
+        calibration: &cal,
+        user: &user,
+        windows: &f.windows,
+        map_points: &f.map_points,
+    };
+    assert!(
+        fused::select(&input, &mut Workspace::default()).is_some(),
+        "the bench frame has an estimate"
+    );
     assert!(paper3d::select(&input).is_some());
     c.bench_function("frame/paper-2d", |b| b.iter(|| paper2d::select(black_box(&input))));
     c.bench_function("frame/paper-3d", |b| b.iter(|| paper3d::select(black_box(&input))));
     let mut ws = Workspace::default();
-    c.bench_function("frame/fused-ray", |b| b.iter(|| fused::select(black_box(&input), &mut ws)));
+    c.bench_function("frame/fused-ray", |b| {
+        b.iter(|| fused::select(black_box(&input), &mut ws))
+    });
 }
 
 fn trial(c: &mut Criterion) {
     let (cam, cal, f) = frame();
-    let frames: Vec<Frame> = (0..64).map(|i| Frame { t: i as f64 / 16.0, ..f.clone() }).collect();
-    let header = Header { camera: cam, calibration: None, meta: None };
+    let frames: Vec<Frame> = (0..64)
+        .map(|i| Frame {
+            t: i as f64 / 16.0,
+            ..f.clone()
+        })
+        .collect();
+    let header = Header {
+        camera: cam,
+        calibration: None,
+        meta: None,
+    };
     for m in Method::ALL {
-        let mut engine = Engine::new(SelectOptions { method: m, ..SelectOptions::default() });
+        let mut engine = Engine::new(SelectOptions {
+            method: m,
+            ..SelectOptions::default()
+        });
         c.bench_function(&format!("trial64/{m}"), |b| {
             b.iter(|| {
                 let mut n = 0;

@@ -48,16 +48,46 @@ pub const SURFACE_OFFSET: f64 = 0.06;
 /// Torso length (BODY_25 neck, the shoulder midpoint, to mid-hip) / H.
 pub const TORSO: f64 = SHOULDER_HEIGHT - HIP_HEIGHT;
 
+/// How one person departs from the average proportions: a factor on each
+/// segment (1 = average). Adults' segment lengths vary by about 4–5% (one
+/// standard deviation) around the stature-scaled mean.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Proportions {
+    /// Torso (shoulder to hip height).
+    pub torso: f64,
+    /// Shoulder width.
+    pub shoulders: f64,
+    /// Upper arm.
+    pub upper_arm: f64,
+    /// Forearm.
+    pub forearm: f64,
+}
+
+impl Proportions {
+    /// The average person.
+    pub const AVERAGE: Proportions = Proportions {
+        torso: 1.0,
+        shoulders: 1.0,
+        upper_arm: 1.0,
+        forearm: 1.0,
+    };
+}
+
 /// Joint positions of a standing person of stature `height_m`, in the body
 /// frame: origin on the ground between the feet, x to the person's right, y
 /// forward (where the person faces), z up; metres. The arms are left out
 /// (wrists, elbows at the shoulder) and are placed by the caller.
 pub fn standing_body(height_m: f64) -> [[f64; 3]; JOINTS] {
+    standing_body_with(height_m, &Proportions::AVERAGE)
+}
+
+/// [`standing_body`] for a person of the given proportions.
+pub fn standing_body_with(height_m: f64, p: &Proportions) -> [[f64; 3]; JOINTS] {
     let h = height_m;
     let mut j = [[0.0; 3]; JOINTS];
     let sh = SHOULDER_HEIGHT * h;
-    let sw = SHOULDER_WIDTH * h / 2.0;
-    let hip = HIP_HEIGHT * h;
+    let sw = SHOULDER_WIDTH * h / 2.0 * p.shoulders;
+    let hip = sh - TORSO * h * p.torso;
     let hw = HIP_WIDTH * h / 2.0;
     let knee = KNEE_HEIGHT * h;
     let ankle = ANKLE_HEIGHT * h;
@@ -96,14 +126,19 @@ pub fn standing_body(height_m: f64) -> [[f64; 3]; JOINTS] {
 /// Places an arm straight from its shoulder along unit direction `dir` (body
 /// or world frame, whichever the joints are in).
 pub fn pose_arm(joints: &mut [[f64; 3]; JOINTS], right: bool, dir: [f64; 3], height_m: f64) {
+    pose_arm_with(joints, right, dir, height_m, &Proportions::AVERAGE);
+}
+
+/// [`pose_arm`] for a person of the given proportions.
+pub fn pose_arm_with(joints: &mut [[f64; 3]; JOINTS], right: bool, dir: [f64; 3], height_m: f64, p: &Proportions) {
     let (s, e, w) = if right {
         (joint::R_SHOULDER, joint::R_ELBOW, joint::R_WRIST)
     } else {
         (joint::L_SHOULDER, joint::L_ELBOW, joint::L_WRIST)
     };
     let sh = joints[s];
-    let up = UPPER_ARM * height_m;
-    let fo = FOREARM * height_m;
+    let up = UPPER_ARM * height_m * p.upper_arm;
+    let fo = FOREARM * height_m * p.forearm;
     joints[e] = [sh[0] + up * dir[0], sh[1] + up * dir[1], sh[2] + up * dir[2]];
     joints[w] = [
         sh[0] + (up + fo) * dir[0],

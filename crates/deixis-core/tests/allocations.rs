@@ -35,21 +35,72 @@ static GLOBAL: Counting = Counting;
 
 fn frames(n: usize, trial: &str) -> Vec<Frame> {
     let mut user = Skeleton::default();
-    for (j, x, y) in [(1, 420.0, 175.0), (2, 445.0, 176.0), (3, 470.0, 160.0), (4, 490.0, 146.0), (5, 395.0, 176.0), (6, 392.0, 215.0), (7, 390.0, 250.0), (8, 420.0, 265.0), (9, 435.0, 265.0), (12, 405.0, 265.0)] {
+    for (j, x, y) in [
+        (1, 420.0, 175.0),
+        (2, 445.0, 176.0),
+        (3, 470.0, 160.0),
+        (4, 490.0, 146.0),
+        (5, 395.0, 176.0),
+        (6, 392.0, 215.0),
+        (7, 390.0, 250.0),
+        (8, 420.0, 265.0),
+        (9, 435.0, 265.0),
+        (12, 405.0, 265.0),
+    ] {
         user.joints[j] = Some(Keypoint { x, y, c: 0.8 });
     }
-    let windows: Vec<WindowBox> = (0..12).map(|i| WindowBox { x1: 50.0 * i as f64, y1: 40.0, x2: 50.0 * i as f64 + 40.0, y2: 90.0, score: None, id: if i % 2 == 0 { Some(format!("w{i}")) } else { None } }).collect();
-    let map_points: Vec<MapPoint> = (0..150).map(|i| if i < 20 { MapPoint { u: 410.0 + i as f64, v: 200.0, depth: 1.0 } } else { MapPoint { u: (i * 37 % 856) as f64, v: (i * 7 % 120) as f64, depth: 2.0 } }).collect();
-    (0..n).map(|k| Frame { trial: Some(trial.into()), t: k as f64 / 16.0, people: vec![user], windows: windows.clone(), map_points: map_points.clone() }).collect()
+    let windows: Vec<WindowBox> = (0..12)
+        .map(|i| WindowBox {
+            x1: 50.0 * i as f64,
+            y1: 40.0,
+            x2: 50.0 * i as f64 + 40.0,
+            y2: 90.0,
+            score: None,
+            id: if i % 2 == 0 { Some(format!("w{i}")) } else { None },
+        })
+        .collect();
+    let map_points: Vec<MapPoint> = (0..150)
+        .map(|i| {
+            if i < 20 {
+                MapPoint {
+                    u: 410.0 + i as f64,
+                    v: 200.0,
+                    depth: 1.0,
+                }
+            } else {
+                MapPoint {
+                    u: (i * 37 % 856) as f64,
+                    v: (i * 7 % 120) as f64,
+                    depth: 2.0,
+                }
+            }
+        })
+        .collect();
+    (0..n)
+        .map(|k| Frame {
+            trial: Some(trial.into()),
+            t: k as f64 / 16.0,
+            people: vec![user],
+            windows: windows.clone(),
+            map_points: map_points.clone(),
+        })
+        .collect()
 }
 
 #[test]
 fn no_allocation_per_frame() {
-    let header = Header { camera: Camera::BEBOP2, calibration: None, meta: None };
+    let header = Header {
+        camera: Camera::BEBOP2,
+        calibration: None,
+        meta: None,
+    };
     let cal = Calibration::general(&Camera::BEBOP2, None);
     let (short, long) = (frames(64, "a"), frames(640, "a"));
     for m in Method::ALL {
-        let mut e = Engine::new(SelectOptions { method: m, ..SelectOptions::default() });
+        let mut e = Engine::new(SelectOptions {
+            method: m,
+            ..SelectOptions::default()
+        });
         // Warm up: buffers grow to the input's size, track names are made.
         e.run(&header, &cal, &long, |_| {}, |_| {});
         let count = |e: &mut Engine, f: &[Frame]| {

@@ -190,3 +190,90 @@ pub fn table3_columns() -> Vec<Column> {
     }
     cols
 }
+
+/// F1 of each method at each point of a sweep.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Sweep {
+    /// What varies, with its unit.
+    pub x_label: String,
+    /// The values it takes.
+    pub xs: Vec<f64>,
+    /// Per method: F1 at each x (None where undefined).
+    pub f1: Vec<(Method, Vec<Option<f64>>)>,
+    /// Trials behind each point.
+    pub trials: Vec<usize>,
+}
+
+/// F1 against keypoint noise on Table 2's Exp1–3: the independent part takes
+/// each σ, the correlated part keeps its default ratio to it (1.5 : 2).
+pub fn sweep_noise(methods: &[Method], sigmas_px: &[f64], repeat: usize, seed: u64) -> Sweep {
+    let mut f1: Vec<(Method, Vec<Option<f64>>)> = methods.iter().map(|m| (*m, Vec::new())).collect();
+    let mut trials = Vec::new();
+    for &s in sigmas_px {
+        let mut p = crate::protocol::table2(repeat);
+        p.noise.keypoint_sigma_px = s;
+        p.noise.keypoint_corr_sigma_px = 0.75 * s;
+        let run = crate::protocol::run(&p, seed, crate::protocol::CalibrationMode::True, |_, _| {});
+        let keep = |t: &Truth| t.experiment.as_deref().is_some_and(|e| e != "exp0");
+        for (m, v) in f1.iter_mut() {
+            let d = decide(
+                &run,
+                SelectOptions {
+                    method: *m,
+                    ..SelectOptions::default()
+                },
+            );
+            v.push(score(&run.truth, &d, keep).f1());
+        }
+        trials.push(run.truth.iter().filter(|t| keep(t)).count());
+    }
+    Sweep {
+        x_label: "keypoint noise σ (px)".into(),
+        xs: sigmas_px.to_vec(),
+        f1,
+        trials,
+    }
+}
+
+/// F1 against the user's distance from the building: Table 3 by row.
+pub fn sweep_distance(methods: &[Method], repeat: usize, seed: u64) -> Sweep {
+    let p = crate::protocol::table3(repeat, seed);
+    let run = crate::protocol::run(&p, seed, crate::protocol::CalibrationMode::True, |_, _| {});
+    let decisions: Vec<(Method, Vec<Decision>)> = methods
+        .iter()
+        .map(|m| {
+            (
+                *m,
+                decide(
+                    &run,
+                    SelectOptions {
+                        method: *m,
+                        ..SelectOptions::default()
+                    },
+                ),
+            )
+        })
+        .collect();
+    let rows = [1i64, 2, 3, 4];
+    let f1 = decisions
+        .iter()
+        .map(|(m, d)| {
+            (
+                *m,
+                rows.iter()
+                    .map(|&r| score(&run.truth, d, |t| t.row == Some(r)).f1())
+                    .collect(),
+            )
+        })
+        .collect();
+    let trials = rows
+        .iter()
+        .map(|&r| run.truth.iter().filter(|t| t.row == Some(r)).count())
+        .collect();
+    Sweep {
+        x_label: "user–building distance (m)".into(),
+        xs: vec![10.0, 15.0, 20.0, 25.0],
+        f1,
+        trials,
+    }
+}

@@ -3,7 +3,7 @@
 //! open (T-pose) or both hanging.
 
 use crate::geom::{add, unit, V3};
-use deixis_core::anthropometry::{pose_arm, standing_body};
+use deixis_core::anthropometry::{pose_arm_with, standing_body_with, Proportions};
 use deixis_core::skeleton::{joint, JOINTS};
 
 /// What the arms do.
@@ -33,6 +33,8 @@ pub struct Human {
     pub height_m: f64,
     /// Arms.
     pub pose: Pose,
+    /// How the person's segments depart from the average.
+    pub proportions: Proportions,
 }
 
 /// A hanging arm, body frame: down, a little out and forward.
@@ -63,7 +65,8 @@ impl Human {
     /// The 25 joints in the world frame, m.
     pub fn joints(&self) -> [V3; JOINTS] {
         let h = self.height_m;
-        let mut j = standing_body(h);
+        let p = &self.proportions;
+        let mut j = standing_body_with(h, p);
         let (rd, ld) = match self.pose {
             Pose::Hanging => (unit(HANG), unit([-HANG[0], HANG[1], HANG[2]])),
             Pose::TPose => ([1.0, 0.0, 0.0], [-1.0, 0.0, 0.0]),
@@ -76,8 +79,8 @@ impl Human {
                 }
             }
         };
-        pose_arm(&mut j, true, rd, h);
-        pose_arm(&mut j, false, ld, h);
+        pose_arm_with(&mut j, true, rd, h, p);
+        pose_arm_with(&mut j, false, ld, h, p);
         let mut out = [[0.0; 3]; JOINTS];
         for (o, p) in out.iter_mut().zip(j.iter()) {
             *o = self.body_to_world(*p);

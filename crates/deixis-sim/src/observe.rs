@@ -310,6 +310,7 @@ fn bystander(rng: &mut ChaCha8Rng, user: &Human, b: &Building, cam: &UavCamera) 
         heading_rad: (rng.gen::<f64>() - 0.5) * std::f64::consts::TAU,
         height_m: 1.6 + 0.25 * rng.gen::<f64>(),
         pose: crate::human::Pose::Hanging,
+        proportions: deixis_core::anthropometry::Proportions::AVERAGE,
     }
 }
 

@@ -5,6 +5,7 @@ use crate::geom::{sub, unit, UavCamera, V3};
 use crate::human::{Human, Pose};
 use crate::observe::{simulate_trial, trial_seed, Noise, TrialSpec};
 use crate::scene::Building;
+use deixis_core::anthropometry::Proportions;
 use deixis_core::calibration::{Calibration, PAPER_CALIBRATION_DISTANCE_M};
 use deixis_core::camera::Camera;
 use deixis_core::log::{Frame, Header, Log, Truth};
@@ -20,6 +21,45 @@ pub struct User {
     pub name: String,
     /// Stature, m.
     pub height_m: f64,
+    /// How the user's body departs from the average proportions.
+    pub proportions: Proportions,
+}
+
+/// Spread of a person's segment lengths around the stature-scaled average
+/// (σ, as a fraction): about 4% in adult anthropometric surveys.
+pub const SEGMENT_SIGMA: f64 = 0.04;
+
+impl User {
+    /// A user of average proportions.
+    pub fn average(name: &str, height_m: f64) -> User {
+        User {
+            name: name.into(),
+            height_m,
+            proportions: Proportions::AVERAGE,
+        }
+    }
+
+    /// A user whose segments vary by [`SEGMENT_SIGMA`] (seeded by the name).
+    pub fn varied(name: &str, height_m: f64, seed: u64) -> User {
+        let mut rng = ChaCha8Rng::seed_from_u64(trial_seed(seed, &format!("body-{name}")));
+        let mut f = || (1.0 + SEGMENT_SIGMA * crate::observe::normal(&mut rng)).clamp(0.88, 1.12);
+        let proportions = Proportions {
+            torso: f(),
+            shoulders: f(),
+            upper_arm: f(),
+            forearm: f(),
+        };
+        User {
+            name: name.into(),
+            height_m,
+            proportions,
+        }
+    }
+
+    /// The user's real torso (neck to mid-hip), m: what they would measure.
+    pub fn torso_m(&self) -> f64 {
+        deixis_core::anthropometry::TORSO * self.height_m * self.proportions.torso
+    }
 }
 
 /// A protocol: users, trials, and the noise of its perception.
@@ -42,9 +82,11 @@ pub const PAPER_FPS: f64 = 16.0;
 
 /// Table 2's fixed pointing angles (azimuth right of straight ahead,
 /// elevation), degrees. The paper's Fig. 9 shows three fixed angles chosen so
-/// that some land on windows and others on the wall or out of view; these do
-/// the same on our building.
-pub const TABLE2_ANGLES_DEG: [(f64, f64); 3] = [(-20.0, 8.0), (12.0, 28.0), (48.0, 4.0)];
+/// that some land on windows and others on the wall or out of view. The
+/// paper's Exp1 ground truth is 29% windows (25% TP + 4% FN); these three
+/// were searched so that 7 of the 24 gestures (29%) hit a window with the
+/// building at 10 m and again at 20 m (Exp2).
+pub const TABLE2_ANGLES_DEG: [(f64, f64); 3] = [(-38.0, 5.0), (10.0, 2.0), (14.0, 11.0)];
 
 /// Table 2's user positions (x, distance from the UAV), m: 8 positions in 3
 /// rows at 3, 5 and 7 m (the paper's Fig. 8), spread across the view.
@@ -95,10 +137,8 @@ pub fn table2(repeat: usize) -> Protocol {
         yaw_rad: 0.0,
         pitch_rad: 8f64.to_radians(),
     };
-    let user = User {
-        name: "gazebo".into(),
-        height_m: 1.75,
-    };
+    // Gazebo's human is one standard model: average proportions.
+    let user = User::average("gazebo", 1.75);
     let mut trials = Vec::new();
     let frames = (4.0 * PAPER_FPS) as usize;
     for rep in 0..repeat.max(1) {
@@ -118,6 +158,7 @@ pub fn table2(repeat: usize) -> Protocol {
                     heading_rad: 0.0,
                     height_m: user.height_m,
                     pose: Pose::Hanging,
+                    proportions: user.proportions,
                 };
                 let poses: Vec<(String, Pose)> = if exp == "exp3" {
                     building
@@ -199,10 +240,7 @@ pub fn table3(repeat: usize, seed: u64) -> Protocol {
     let users: Vec<User> = heights
         .iter()
         .enumerate()
-        .map(|(i, &h)| User {
-            name: format!("user{}", i + 1),
-            height_m: h,
-        })
+        .map(|(i, &h)| User::varied(&format!("user{}", i + 1), h, seed))
         .collect();
     let frames = (5.0 * PAPER_FPS) as usize;
     let mut trials = Vec::new();
@@ -247,6 +285,7 @@ pub fn table3(repeat: usize, seed: u64) -> Protocol {
                     heading_rad: 0.0,
                     height_m: u.height_m,
                     pose: Pose::Hanging,
+                    proportions: u.proportions,
                 };
                 let mut order: Vec<usize> = (0..windows.len()).collect();
                 for i in (1..order.len()).rev() {
@@ -310,6 +349,7 @@ pub fn simulate_calibration(camera: &Camera, user: &User, noise: &Noise, seed: u
         heading_rad: std::f64::consts::PI,
         height_m: user.height_m,
         pose: Pose::TPose,
+        proportions: user.proportions,
     };
     let spec = TrialSpec {
         name: format!("calibration-{}", user.name),
@@ -333,7 +373,7 @@ pub fn simulate_calibration(camera: &Camera, user: &User, noise: &Noise, seed: u
     };
     let (frames, _) = simulate_trial(&spec, &quiet, seed);
     let skels: Vec<Skeleton> = frames.iter().filter_map(|f| f.people.first().copied()).collect();
-    let torso = deixis_core::anthropometry::TORSO * user.height_m;
+    let torso = user.torso_m();
     Calibration::from_tpose(&skels, d, torso, user.height_m)
         .map(|c| c.0)
         .unwrap_or_else(|| Calibration::general(camera, Some(user.height_m)))

@@ -223,18 +223,9 @@ impl Scenario {
     pub fn protocol(&self, repeat: usize) -> Protocol {
         let camera = self.camera.unwrap_or(Camera::BEBOP2);
         let users: Vec<User> = if self.users.is_empty() {
-            vec![User {
-                name: "user".into(),
-                height_m: default_height(),
-            }]
+            vec![User::average("user", default_height())]
         } else {
-            self.users
-                .iter()
-                .map(|u| User {
-                    name: u.name.clone(),
-                    height_m: u.height_m,
-                })
-                .collect()
+            self.users.iter().map(|u| User::average(&u.name, u.height_m)).collect()
         };
         let windows = self.building.windows();
         let mut trials = Vec::new();
@@ -250,6 +241,7 @@ impl Scenario {
                     heading_rad: t.heading_deg.to_radians(),
                     height_m: users[ui].height_m,
                     pose: Pose::Hanging,
+                    proportions: users[ui].proportions,
                 };
                 let force = match t.arm.as_deref() {
                     Some("right") => Some(true),

@@ -2,6 +2,7 @@
 //! trial counts, and determinism.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
+use deixis_core::anthropometry::Proportions;
 use deixis_core::camera::Camera;
 use deixis_core::log::write_log;
 use deixis_sim::geom::UavCamera;
@@ -79,6 +80,7 @@ fn human_points_where_asked() {
         heading_rad: 0.0,
         height_m: 1.75,
         pose: Pose::Hanging,
+        proportions: Proportions::AVERAGE,
     };
     let target = [3.0, 10.0, 4.0];
     let pose = protocol::point_at(&h, target, None);
@@ -147,6 +149,7 @@ fn observation_model() {
             heading_rad: 0.0,
             height_m: 1.75,
             pose: Pose::TPose,
+            proportions: Proportions::AVERAGE,
         },
         frames: 50,
         fps: 16.0,
