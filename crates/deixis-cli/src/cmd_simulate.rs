@@ -262,6 +262,16 @@ fn verdict(o: &Outcome, cols: &[Column], ours: Method) -> String {
         v.push_str(&format!(", the paper published {p:.2}"));
     }
     v.push_str(".\n");
+    if let Some((_, c)) = sc.iter().find(|x| x.0 == Method::Paper3d) {
+        let misses = c.fn_ + c.fp;
+        if misses > 0 {
+            v.push_str(&format!(
+                "paper-3d misses {misses} of {} trials, {} of them by saying none: its T_P (Eq. 15) starts at the elbow's\nimage position without the perspective shift and mixes pixel scales taken at 3 m and at the user's\ndistance, so it lands off every box unless the user stands 3 m away at the image centre.\n",
+                c.total(),
+                c.fn_
+            ));
+        }
+    }
     v
 }
 
