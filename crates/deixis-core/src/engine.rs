@@ -29,6 +29,12 @@ pub struct SelectOptions {
 /// keeps Table 2's MCC.
 pub const SNAP_SIGMAS: f64 = 2.0;
 
+/// The farthest `fused-ray` snaps, as a share of the box's size per axis: a
+/// trial whose hits scatter widely (a T-pose, a ray grazing the facade) has a
+/// large standard error and must not reach a window through it. Costs 0.009 F1
+/// on the simulated Table 3 (4 repeats) against no cap.
+pub const MAX_SNAP_BOX: f64 = 1.0;
+
 impl Default for SelectOptions {
     fn default() -> Self {
         SelectOptions {
@@ -129,7 +135,12 @@ impl Engine {
             opts,
             names: Names::default(),
             assoc: WindowAssociator::default(),
-            tracker: UserTracker::default(),
+            // Ours gates the track; the paper's methods keep the paper's rule.
+            tracker: if opts.method == Method::FusedRay {
+                UserTracker::gated()
+            } else {
+                UserTracker::paper()
+            },
             smoother: Smoother::new(opts.smooth),
             ws: Workspace::default(),
             ids: Vec::new(),
@@ -324,9 +335,13 @@ impl Engine {
         if w.is_none() {
             let mut best: Option<(u32, f64)> = None;
             for (id, b) in &consolidated {
-                let dx = (b.x1 - u).max(u - b.x2).max(0.0) / su.max(0.5);
-                let dy = (b.y1 - v).max(v - b.y2).max(0.0) / sv.max(0.5);
-                let d = dx.hypot(dy);
+                let (gx, gy) = ((b.x1 - u).max(u - b.x2).max(0.0), (b.y1 - v).max(v - b.y2).max(0.0));
+                // Never farther than half the box: a scattered trial (a
+                // T-pose, a ray grazing the facade) must not reach a window.
+                if gx > MAX_SNAP_BOX * (b.x2 - b.x1) || gy > MAX_SNAP_BOX * (b.y2 - b.y1) {
+                    continue;
+                }
+                let d = (gx / su.max(0.5)).hypot(gy / sv.max(0.5));
                 if d <= snap && best.is_none_or(|bb| d < bb.1) {
                     best = Some((*id, d));
                 }

@@ -204,3 +204,25 @@ pub fn pointing_arm(s: &Skeleton) -> Option<Arm> {
         (None, None) => None,
     }
 }
+
+/// The angle (radians) of each arm's shoulder→wrist with the torso
+/// (neck→mid-hip, or the image's down when either is missing): `[right, left]`,
+/// `None` for an arm without shoulder or wrist. A hanging arm makes about 0,
+/// a pointing one more.
+pub fn arm_angles(s: &Skeleton) -> [Option<f64>; 2] {
+    let torso = match (s.get(joint::NECK), s.get(joint::MID_HIP)) {
+        (Some(n), Some(h)) if n.dist(&h) > 0.0 => [h.x - n.x, h.y - n.y],
+        _ => [0.0, 1.0],
+    };
+    let angle = |arm: Arm| -> Option<f64> {
+        let [sh, _, wr] = arm.joints();
+        let (a, b) = (s.get(sh)?, s.get(wr)?);
+        let v = [b.x - a.x, b.y - a.y];
+        Some(
+            (v[0] * torso[1] - v[1] * torso[0])
+                .abs()
+                .atan2(v[0] * torso[0] + v[1] * torso[1]),
+        )
+    };
+    [angle(Arm::Right), angle(Arm::Left)]
+}

@@ -3,28 +3,68 @@
 //! nearest the user's previous position. Each keypoint is then the mean of
 //! its last N present values.
 
-use crate::skeleton::{Keypoint, Skeleton, JOINTS};
+use crate::skeleton::{arm_angles, Keypoint, Skeleton, JOINTS};
 
 /// Follows the user over the frames of one trial.
+///
+/// The paper's rule (the default) always takes the nearest skeleton, so a
+/// frame in which the user is not detected hands the track to a bystander for
+/// good. [`UserTracker::gated`] refuses a nearest skeleton farther than the
+/// user's torso length (twice, times the frames since the user was last seen): the
+/// user is then missing in that frame, and the track waits for them.
 #[derive(Debug, Clone, Default)]
 pub struct UserTracker {
     prev: Option<[f64; 2]>,
+    gated: bool,
+    torso_px: f64,
+    missing: usize,
 }
 
+/// Smallest gate of the gated tracker, px: keypoint noise alone moves a
+/// skeleton's anchor by a few pixels.
+pub const MIN_GATE_PX: f64 = 20.0;
+
+/// An arm this far from the torso (35°) is raised: the gated tracker's first
+/// pick prefers a person pointing.
+pub const RAISED_ARM_RAD: f64 = 35.0 * std::f64::consts::PI / 180.0;
+
+/// The gate in torso lengths: a skeleton whose neck is missing is anchored
+/// at the mean of its joints, about one torso below, so one is too tight.
+pub const GATE_TORSOS: f64 = 2.0;
+
 impl UserTracker {
+    /// The paper's tracker.
+    pub fn paper() -> UserTracker {
+        UserTracker::default()
+    }
+
+    /// The gated tracker.
+    pub fn gated() -> UserTracker {
+        UserTracker {
+            gated: true,
+            ..UserTracker::default()
+        }
+    }
+
     /// Starts afresh (first frame of a trial).
     pub fn reset(&mut self) {
         self.prev = None;
+        self.torso_px = 0.0;
+        self.missing = 0;
     }
 
     /// Index of the user among `people`, or `None` when nobody is usable.
     pub fn pick(&mut self, people: &[Skeleton]) -> Option<usize> {
         let best = match self.prev {
             None => {
-                // Biggest skeleton; the first one on ties.
+                // Biggest skeleton; the first one on ties. The gated tracker
+                // looks first among those with an arm raised: the user is the
+                // one pointing.
+                let raised = |p: &Skeleton| arm_angles(p).iter().flatten().any(|&a| a > RAISED_ARM_RAD);
+                let any_raised = self.gated && people.iter().any(|p| p.anchor().is_some() && raised(p));
                 let mut best: Option<(usize, f64)> = None;
                 for (i, p) in people.iter().enumerate() {
-                    if p.anchor().is_none() {
+                    if p.anchor().is_none() || (any_raised && !raised(p)) {
                         continue;
                     }
                     let a = p.bbox_area();
@@ -46,8 +86,32 @@ impl UserTracker {
                 best.map(|b| b.0)
             }
         };
-        if let Some(i) = best {
-            self.prev = people[i].anchor();
+        let best = match (best, self.prev) {
+            (Some(i), Some(prev)) if self.gated => {
+                let gate = (GATE_TORSOS * self.torso_px * (1 + self.missing) as f64).max(MIN_GATE_PX);
+                let a = people[i].anchor().unwrap_or(prev);
+                ((a[0] - prev[0]).hypot(a[1] - prev[1]) <= gate).then_some(i)
+            }
+            (b, _) => b,
+        };
+        match best {
+            Some(i) => {
+                self.prev = people[i].anchor();
+                self.missing = 0;
+                let s = &people[i];
+                self.torso_px = match (
+                    s.get(crate::skeleton::joint::NECK),
+                    s.get(crate::skeleton::joint::MID_HIP),
+                ) {
+                    (Some(n), Some(h)) => n.dist(&h),
+                    // No torso seen: a third of the skeleton's height, about
+                    // a torso for a standing person.
+                    _ => s
+                        .bbox()
+                        .map_or(self.torso_px, |b| ((b[3] - b[1]) / 3.0).max(self.torso_px)),
+                };
+            }
+            None => self.missing += 1,
         }
         best
     }

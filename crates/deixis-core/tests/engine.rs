@@ -215,3 +215,59 @@ fn general_model_proportions() {
     assert!((tall.torso_m - 0.288 * 1.9).abs() < 1e-12);
     assert!(deixis_core::calibration::is_tpose(&c.keypoints));
 }
+
+#[test]
+fn gated_tracker_waits_for_the_user() {
+    let user = person(400.0, 200.0, 50.0);
+    let bystander = person(100.0, 120.0, 20.0);
+    // The paper's rule hands the track to the bystander when the user is
+    // missed for one frame, and keeps it there.
+    let mut paper = UserTracker::paper();
+    assert_eq!(paper.pick(&[bystander, user]), Some(1));
+    assert_eq!(paper.pick(&[bystander]), Some(0));
+    assert_eq!(paper.pick(&[bystander, user]), Some(0));
+    // The gated tracker calls the user missing instead, and finds them again.
+    let mut gated = UserTracker::gated();
+    assert_eq!(gated.pick(&[bystander, user]), Some(1));
+    assert_eq!(gated.pick(&[bystander]), None);
+    assert_eq!(gated.pick(&[bystander, person(405.0, 202.0, 50.0)]), Some(1));
+}
+
+#[test]
+fn gated_tracker_starts_with_the_person_pointing() {
+    // A bigger person with hanging arms and a smaller one pointing sideways.
+    let mut hanging = Skeleton::default();
+    let mut pointing = Skeleton::default();
+    for (j, x, y) in [
+        (1, 0.0, 0.0),
+        (8, 0.0, 100.0),
+        (2, -20.0, 0.0),
+        (4, -22.0, 60.0),
+        (5, 20.0, 0.0),
+        (7, 22.0, 60.0),
+        (11, 0.0, 200.0),
+    ] {
+        hanging.joints[j] = Some(Keypoint {
+            x: 300.0 + 1.5 * x,
+            y: 100.0 + 1.5 * y,
+            c: 0.9,
+        });
+    }
+    for (j, x, y) in [
+        (1, 0.0, 0.0),
+        (8, 0.0, 100.0),
+        (2, -20.0, 0.0),
+        (4, -80.0, -10.0),
+        (5, 20.0, 0.0),
+        (7, 22.0, 60.0),
+        (11, 0.0, 200.0),
+    ] {
+        pointing.joints[j] = Some(Keypoint {
+            x: 600.0 + x,
+            y: 100.0 + y,
+            c: 0.9,
+        });
+    }
+    assert_eq!(UserTracker::paper().pick(&[hanging, pointing]), Some(0));
+    assert_eq!(UserTracker::gated().pick(&[hanging, pointing]), Some(1));
+}

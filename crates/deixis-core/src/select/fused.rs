@@ -19,7 +19,7 @@
 
 use super::{box_containing, FrameInput, Workspace};
 use crate::camera::Camera;
-use crate::skeleton::{joint, pointing_arm};
+use crate::skeleton::{arm_angles, joint, Arm, Keypoint, Skeleton};
 
 /// Least points for a tilted plane fit; fewer give a fronto-parallel plane.
 pub const MIN_PLANE_POINTS: usize = 8;
@@ -250,26 +250,62 @@ pub struct ArmRay {
 pub fn arm_ray(input: &FrameInput, up: [f64; 3]) -> Option<ArmRay> {
     let u = input.user;
     let cal = input.calibration;
-    let arm = pointing_arm(u)?;
+    let arm = our_arm(u)?;
     let [s, e, w] = arm.joints();
-    let (neck, hip) = (u.get(joint::NECK)?, u.get(joint::MID_HIP)?);
     let (ks, kw) = (u.get(s)?, u.get(w)?);
     let cam = input.camera;
-    let (r1, r8) = (ray_of(cam, neck), ray_of(cam, hip));
-    let z1 = torso_depth(r1, r8, up, cal.torso_m)?;
+    let (rs, rw) = (ray_of(cam, ks), ray_of(cam, kw));
+    // The neck, or the shoulders' midpoint (BODY_25 puts the neck there).
+    let neck = u.get(joint::NECK).or_else(|| {
+        let (a, b) = (u.get(joint::R_SHOULDER)?, u.get(joint::L_SHOULDER)?);
+        Some(Keypoint {
+            x: 0.5 * (a.x + b.x),
+            y: 0.5 * (a.y + b.y),
+            c: a.c.min(b.c),
+        })
+    })?;
+    let r1 = ray_of(cam, neck);
+    let (z1, c_depth) = match u.get(joint::MID_HIP) {
+        Some(hip) => (torso_depth(r1, ray_of(cam, hip), up, cal.torso_m)?, hip.c),
+        None => {
+            // Hips out of view (a user close below the drone): the shoulder
+            // line, roughly fronto-parallel for a user facing the building.
+            let (a, b) = (u.get(joint::R_SHOULDER)?, u.get(joint::L_SHOULDER)?);
+            let d = sub(ray_of(cam, a), ray_of(cam, b));
+            let n = dot(d, d).sqrt();
+            if n <= 1e-9 {
+                return None;
+            }
+            (
+                cal.segment_m_rays(cam, joint::R_SHOULDER, joint::L_SHOULDER)? / n,
+                a.c.min(b.c),
+            )
+        }
+    };
     let p1 = scale(r1, z1);
-    let rs = ray_of(cam, ks);
     let ps = scale(rs, dot(rs, p1) / dot(rs, rs));
     let arm_m = cal.segment_m_rays(cam, s, e)? + cal.segment_m_rays(cam, e, w)?;
-    let rw = ray_of(cam, kw);
     let pw = scale(rw, depth_at_length(rw, ps, arm_m));
-    let weight = neck.c.min(hip.c).min(ks.c).min(kw.c).clamp(1e-3, 1.0);
+    let weight = neck.c.min(c_depth).min(ks.c).min(kw.c).clamp(1e-3, 1.0);
     Some(ArmRay {
         shoulder: ps,
         wrist: pw,
         neck_depth_m: z1,
         weight,
     })
+}
+
+/// Our choice of the pointing arm: as the paper's (the larger angle of
+/// shoulder→wrist with the torso, ties to the right), but an arm needs only
+/// its shoulder and wrist, and without neck or mid-hip the torso is taken to
+/// run down the image.
+pub fn our_arm(u: &Skeleton) -> Option<Arm> {
+    match arm_angles(u) {
+        [Some(r), Some(l)] => Some(if l > r { Arm::Left } else { Arm::Right }),
+        [Some(_), None] => Some(Arm::Right),
+        [None, Some(_)] => Some(Arm::Left),
+        [None, None] => None,
+    }
 }
 
 /// Depth of the neck, given the rays to neck (`r1`) and mid-hip (`r8`): the
@@ -353,6 +389,19 @@ pub fn select(input: &FrameInput, ws: &mut Workspace) -> Option<Ray> {
         if p.u >= tb[0] && p.u <= tb[2] && p.v >= tb[1] && p.v <= tb[3] {
             ws.depths.push(p.depth);
         }
+    }
+    if ws.depths.is_empty() {
+        // No point on the torso: the nearest third of the points in the
+        // user's whole box (the body hides what lies behind it, so its points
+        // are the nearest there).
+        for p in input.map_points {
+            if p.u >= body[0] && p.u <= body[2] && p.v >= body[1] && p.v <= body[3] {
+                ws.depths.push(p.depth);
+            }
+        }
+        ws.depths.sort_unstable_by(f64::total_cmp);
+        let third = ws.depths.len().div_ceil(3);
+        ws.depths.truncate(third);
     }
     let user_slam = median(&mut ws.depths)?;
     // SLAM sees the body's surface, which lies in front of the joint centres
