@@ -248,8 +248,8 @@ fn gated_tracker_starts_with_the_person_pointing() {
         (11, 0.0, 200.0),
     ] {
         hanging.joints[j] = Some(Keypoint {
-            x: 300.0 + 1.5 * x,
-            y: 100.0 + 1.5 * y,
+            x: 300.0 + 2.0 * x,
+            y: 100.0 + 2.0 * y,
             c: 0.9,
         });
     }
