@@ -3,7 +3,7 @@
 
 use crate::calibration::Calibration;
 use crate::decide::Votes;
-use crate::log::{Decision, Frame, Header, WindowBox};
+use crate::log::{Decision, Frame, Header, MapPoint, WindowBox};
 use crate::select::fused::{self, median, weighted_median, Ray};
 use crate::select::{box_containing, paper2d, paper3d, FrameInput, Method, Workspace};
 use crate::skeleton::Skeleton;
@@ -28,6 +28,14 @@ pub struct SelectOptions {
 /// repeats, seed 1) against 0, 1 and 3: it gains 0.11 F1 on Table 3 and
 /// keeps Table 2's MCC.
 pub const SNAP_SIGMAS: f64 = 2.0;
+
+/// The least standard error `fused-ray` assumes for its fused point, as a
+/// share of the box's size: errors that do not show in the scatter of the
+/// hits (the SLAM scale, the body's surface) still move the point. Measured
+/// against 0, 0.2 and 0.3 (seed 1, 4 repeats; 800 off-centre trials): 0.1 gains
+/// 0.014 F1 on Table 3 and 0.01–0.02 off-centre, and costs 0.011 on Table 2,
+/// whose fixed angles land on the wall near windows; larger floors trade more.
+pub const SIGMA_FLOOR_BOX: f64 = 0.1;
 
 /// The farthest `fused-ray` snaps, as a share of the box's size per axis: a
 /// trial whose hits scatter widely (a T-pose, a ray grazing the facade) has a
@@ -108,6 +116,9 @@ pub struct Engine {
     misses: usize,
     boxes: Vec<(u32, [f64; 4])>,
     frames_with_boxes: usize,
+    // fused-ray: the trial's raw user skeletons and map points
+    users: Vec<Skeleton>,
+    trial_points: Vec<MapPoint>,
     // paper-3d targets of the current trial
     targets_u: Vec<f64>,
     targets_v: Vec<f64>,
@@ -150,6 +161,8 @@ impl Engine {
             misses: 0,
             boxes: Vec::new(),
             frames_with_boxes: 0,
+            users: Vec::new(),
+            trial_points: Vec::new(),
             targets_u: Vec::new(),
             targets_v: Vec::new(),
             scratch: Vec::new(),
@@ -185,7 +198,7 @@ impl Engine {
                 (None, _) => false,
             };
             if !same {
-                if let Some(d) = self.finish() {
+                if let Some(d) = self.finish(header, calibration) {
                     on_decision(d);
                 }
                 let key = self.key_of(f, first_t);
@@ -206,7 +219,7 @@ impl Engine {
                 });
             }
         }
-        if let Some(d) = self.finish() {
+        if let Some(d) = self.finish(header, calibration) {
             on_decision(d);
         }
     }
@@ -220,6 +233,8 @@ impl Engine {
         self.misses = 0;
         self.boxes.clear();
         self.frames_with_boxes = 0;
+        self.users.clear();
+        self.trial_points.clear();
         self.targets_u.clear();
         self.targets_v.clear();
         self.group = Some(Group { name, key, frames: 0 });
@@ -237,7 +252,14 @@ impl Engine {
                 self.boxes.push((id, [b.x1, b.y1, b.x2, b.y2]));
             }
         }
-        let user: Option<Skeleton> = self.tracker.pick(&f.people).map(|i| self.smoother.push(&f.people[i]));
+        let picked = self.tracker.pick(&f.people);
+        if self.opts.method == Method::FusedRay {
+            if let Some(i) = picked {
+                self.users.push(f.people[i]);
+            }
+            self.trial_points.extend_from_slice(&f.map_points);
+        }
+        let user: Option<Skeleton> = picked.map(|i| self.smoother.push(&f.people[i]));
         let (vote, target) = match user {
             None => (None, None),
             Some(user) => {
@@ -287,7 +309,7 @@ impl Engine {
     }
 
     /// The fused decision of `fused-ray`: (window, fused point).
-    fn fused_decision(&mut self) -> (Option<u32>, Option<[f64; 2]>) {
+    fn fused_decision(&mut self, header: &Header, calibration: &Calibration) -> (Option<u32>, Option<[f64; 2]>) {
         let hits = self.hits_u.len();
         if hits == 0 || self.misses > hits {
             return (None, None);
@@ -330,6 +352,14 @@ impl Engine {
             i = j;
         }
         let boxes: Vec<WindowBox> = consolidated.iter().map(|c| c.1.clone()).collect();
+        // The trial's evidence fused before the geometry: the user's median
+        // skeleton (the pose is held) and every map point of the trial give
+        // one ray. Averaging keypoints first keeps the depth of a foreshortened
+        // arm unbiased; the median of per-frame hits is the fallback.
+        let (u, v) = match self.trial_ray(header, calibration, &boxes) {
+            Some(t) => (t[0], t[1]),
+            None => (u, v),
+        };
         let mut w = box_containing(&boxes, u, v).map(|k| consolidated[k].0);
         let snap = SNAP_SIGMAS;
         if w.is_none() {
@@ -341,7 +371,8 @@ impl Engine {
                 if gx > MAX_SNAP_BOX * (b.x2 - b.x1) || gy > MAX_SNAP_BOX * (b.y2 - b.y1) {
                     continue;
                 }
-                let d = (gx / su.max(0.5)).hypot(gy / sv.max(0.5));
+                let (fx, fy) = (SIGMA_FLOOR_BOX * (b.x2 - b.x1), SIGMA_FLOOR_BOX * (b.y2 - b.y1));
+                let d = (gx / su.max(fx)).hypot(gy / sv.max(fy));
                 if d <= snap && best.is_none_or(|bb| d < bb.1) {
                     best = Some((*id, d));
                 }
@@ -351,7 +382,50 @@ impl Engine {
         (w, Some([u, v]))
     }
 
-    fn finish(&mut self) -> Option<Decision> {
+    /// The hit of the trial's median skeleton against all its map points.
+    fn trial_ray(&mut self, header: &Header, calibration: &Calibration, boxes: &[WindowBox]) -> Option<[f64; 2]> {
+        let n = self.users.len();
+        if n == 0 {
+            return None;
+        }
+        let mut median_user = Skeleton::default();
+        for j in 0..crate::skeleton::JOINTS {
+            let mut k = [0.0f64; 3];
+            let mut count = 0;
+            for (c, slot) in k.iter_mut().enumerate() {
+                self.scratch.clear();
+                self.scratch.extend(
+                    self.users
+                        .iter()
+                        .filter_map(|s| s.joints[j])
+                        .map(|p| [p.x, p.y, p.c][c]),
+                );
+                count = self.scratch.len();
+                *slot = median(&mut self.scratch).unwrap_or(0.0);
+            }
+            // A joint seen in under half the frames stays missing.
+            if 2 * count >= n && k[2] > 0.0 {
+                median_user.joints[j] = Some(crate::skeleton::Keypoint {
+                    x: k[0],
+                    y: k[1],
+                    c: k[2],
+                });
+            }
+        }
+        let input = FrameInput {
+            camera: &header.camera,
+            calibration,
+            user: &median_user,
+            windows: boxes,
+            map_points: &self.trial_points,
+        };
+        match fused::select(&input, &mut self.ws)? {
+            Ray::Hit { target_px, .. } => Some(target_px),
+            Ray::Miss => None,
+        }
+    }
+
+    fn finish(&mut self, header: &Header, calibration: &Calibration) -> Option<Decision> {
         let g = self.group.take()?;
         let (window, target_px) = match self.opts.method {
             Method::Paper2d => (self.votes.winner(), None),
@@ -362,7 +436,7 @@ impl Engine {
                 };
                 (self.votes.winner(), t)
             }
-            Method::FusedRay => self.fused_decision(),
+            Method::FusedRay => self.fused_decision(header, calibration),
         };
         let mut votes: Vec<(String, usize)> = self
             .votes

@@ -87,10 +87,26 @@ impl UserTracker {
             }
         };
         let best = match (best, self.prev) {
-            (Some(i), Some(prev)) if self.gated => {
+            (b, Some(prev)) if self.gated => {
                 let gate = (GATE_TORSOS * self.torso_px * (1 + self.missing) as f64).max(MIN_GATE_PX);
-                let a = people[i].anchor().unwrap_or(prev);
-                ((a[0] - prev[0]).hypot(a[1] - prev[1]) <= gate).then_some(i)
+                let kept = b.filter(|&i| {
+                    let a = people[i].anchor().unwrap_or(prev);
+                    (a[0] - prev[0]).hypot(a[1] - prev[1]) <= gate
+                });
+                // The user is the one pointing: when the followed skeleton
+                // has no arm raised and another one has, follow that one (the
+                // track started on a bystander, or the user was missed).
+                let raised = |p: &Skeleton| arm_angles(p).iter().flatten().any(|&a| a > RAISED_ARM_RAD);
+                match kept {
+                    Some(i) if raised(&people[i]) => Some(i),
+                    _ => people
+                        .iter()
+                        .enumerate()
+                        .filter(|(_, p)| p.anchor().is_some() && raised(p))
+                        .max_by(|a, b| a.1.bbox_area().total_cmp(&b.1.bbox_area()))
+                        .map(|(i, _)| i)
+                        .or(kept),
+                }
             }
             (b, _) => b,
         };

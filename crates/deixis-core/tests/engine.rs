@@ -216,10 +216,34 @@ fn general_model_proportions() {
     assert!(deixis_core::calibration::is_tpose(&c.keypoints));
 }
 
+/// A person standing with both arms hanging, neck at (cx, cy).
+fn standing(cx: f64, cy: f64, size: f64) -> Skeleton {
+    let mut s = Skeleton::default();
+    for (j, x, y) in [
+        (1, 0.0, 0.0),
+        (8, 0.0, 1.0),
+        (2, -0.3, 0.0),
+        (3, -0.32, 0.5),
+        (4, -0.33, 1.0),
+        (5, 0.3, 0.0),
+        (6, 0.32, 0.5),
+        (7, 0.33, 1.0),
+        (11, -0.2, 2.0),
+        (14, 0.2, 2.0),
+    ] {
+        s.joints[j] = Some(Keypoint {
+            x: cx + size * x,
+            y: cy + size * y,
+            c: 0.9,
+        });
+    }
+    s
+}
+
 #[test]
 fn gated_tracker_waits_for_the_user() {
-    let user = person(400.0, 200.0, 50.0);
-    let bystander = person(100.0, 120.0, 20.0);
+    let user = standing(400.0, 200.0, 50.0);
+    let bystander = standing(100.0, 120.0, 20.0);
     // The paper's rule hands the track to the bystander when the user is
     // missed for one frame, and keeps it there.
     let mut paper = UserTracker::paper();
@@ -230,7 +254,7 @@ fn gated_tracker_waits_for_the_user() {
     let mut gated = UserTracker::gated();
     assert_eq!(gated.pick(&[bystander, user]), Some(1));
     assert_eq!(gated.pick(&[bystander]), None);
-    assert_eq!(gated.pick(&[bystander, person(405.0, 202.0, 50.0)]), Some(1));
+    assert_eq!(gated.pick(&[bystander, standing(405.0, 202.0, 50.0)]), Some(1));
 }
 
 #[test]
@@ -270,4 +294,21 @@ fn gated_tracker_starts_with_the_person_pointing() {
     }
     assert_eq!(UserTracker::paper().pick(&[hanging, pointing]), Some(0));
     assert_eq!(UserTracker::gated().pick(&[hanging, pointing]), Some(1));
+}
+
+#[test]
+fn gated_tracker_follows_the_person_pointing() {
+    // The track starts on a bystander (the user was missed in frame 1); as
+    // soon as the user shows up pointing, the track moves to them.
+    let bystander = standing(100.0, 120.0, 20.0);
+    let mut user = standing(400.0, 200.0, 50.0);
+    user.joints[4] = Some(Keypoint {
+        x: 400.0 - 40.0,
+        y: 190.0,
+        c: 0.9,
+    }); // right wrist out to the side
+    let mut gated = UserTracker::gated();
+    assert_eq!(gated.pick(&[bystander]), Some(0));
+    assert_eq!(gated.pick(&[bystander, user]), Some(1));
+    assert_eq!(gated.pick(&[user, bystander]), Some(0));
 }

@@ -22,6 +22,10 @@ const MIN_F1: f64 = 0.90;
 const MIN_MCC: f64 = 0.75;
 
 fn off_centre(seed: u64, trials: usize, sigma_px: f64) -> Protocol {
+    off_centre_with(seed, trials, sigma_px, Noise::default().keypoint_corr_sigma_px)
+}
+
+fn off_centre_with(seed: u64, trials: usize, sigma_px: f64, corr_px: f64) -> Protocol {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let users: Vec<User> = [1.62, 1.71, 1.80, 1.88]
         .iter()
@@ -40,8 +44,34 @@ fn off_centre(seed: u64, trials: usize, sigma_px: f64) -> Protocol {
     for k in 0..trials {
         let ui = k % users.len();
         let u = &users[ui];
-        let y = 3.0 + 5.0 * rng.gen::<f64>();
-        let x = (rng.gen::<f64>() - 0.5) * 1.1 * y; // up to ±29° off the axis
+        let height = 1.8 + 1.2 * rng.gen::<f64>();
+        let camera = UavCamera {
+            intrinsics: Camera::BEBOP2,
+            position_m: [0.0, 0.0, height],
+            yaw_rad: 0.0,
+            pitch_rad: (4.0 + 6.0 * rng.gen::<f64>()).to_radians(),
+        };
+        // Anywhere across the view (up to ±29° off the axis), but in it: the
+        // neck and the mid-hip inside the image.
+        let (x, y) = loop {
+            let y = 3.0 + 5.0 * rng.gen::<f64>();
+            let x = (rng.gen::<f64>() - 0.5) * 1.1 * y;
+            let probe = Human {
+                position_m: [x, y],
+                heading_rad: 0.0,
+                height_m: u.height_m,
+                pose: Pose::Hanging,
+                proportions: u.proportions,
+            };
+            let j = probe.joints();
+            if [1usize, 8].iter().all(|&k| {
+                camera
+                    .project(j[k])
+                    .is_some_and(|(uv, _)| uv[0] > 20.0 && uv[0] < 836.0 && uv[1] > 20.0 && uv[1] < 460.0)
+            }) {
+                break (x, y);
+            }
+        };
         let base = Human {
             position_m: [x, y],
             heading_rad: (rng.gen::<f64>() - 0.5) * 0.4,
@@ -68,19 +98,13 @@ fn off_centre(seed: u64, trials: usize, sigma_px: f64) -> Protocol {
         } else {
             Pose::TPose
         };
-        let height = 1.8 + 1.2 * rng.gen::<f64>();
         out.push((
             TrialSpec {
                 name: format!("oc-{k}"),
                 experiment: "off-centre".into(),
                 row: 1,
                 building: building.clone(),
-                camera: UavCamera {
-                    intrinsics: Camera::BEBOP2,
-                    position_m: [0.0, 0.0, height],
-                    yaw_rad: 0.0,
-                    pitch_rad: (4.0 + 6.0 * rng.gen::<f64>()).to_radians(),
-                },
+                camera,
                 human: Human { pose, ..base },
                 frames: 64,
                 fps: 16.0,
@@ -91,6 +115,7 @@ fn off_centre(seed: u64, trials: usize, sigma_px: f64) -> Protocol {
     }
     let noise = Noise {
         keypoint_sigma_px: sigma_px,
+        keypoint_corr_sigma_px: corr_px,
         box_miss: 0.1,
         false_box_rate: 0.1,
         bystander_prob: 0.3,
@@ -106,38 +131,61 @@ fn off_centre(seed: u64, trials: usize, sigma_px: f64) -> Protocol {
     }
 }
 
-#[test]
-fn fused_ray_is_accurate_off_centre() {
-    for (seed, sigma) in [(21u64, 2.0), (22, 3.0)] {
-        let p = off_centre(seed, 160, sigma);
+/// Our own, harder noise model adds an error that persists over frames (AR(1),
+/// 1.5 px): no fusion over time removes it. The bar there is lower.
+const MIN_F1_CORRELATED: f64 = 0.85;
+const MIN_MCC_CORRELATED: f64 = 0.70;
+
+fn pooled(
+    sigma: f64,
+    corr: f64,
+    seeds: std::ops::Range<u64>,
+) -> (deixis_core::metrics::Confusion, deixis_core::metrics::Confusion) {
+    let mut ours = deixis_core::metrics::Confusion::default();
+    let mut paper = deixis_core::metrics::Confusion::default();
+    for seed in seeds {
+        let p = off_centre_with(seed, 160, sigma, corr);
         let run = protocol::run(&p, seed, CalibrationMode::True, |_, _| {});
         let positives = run.truth.iter().filter(|t| t.window.is_some()).count();
         assert!(
             positives > 40 && positives < 140,
             "a mix of positives and negatives: {positives}"
         );
-        let ours = score(&run.truth, &decide(&run, SelectOptions::default()), |_| true);
-        let paper = score(
-            &run.truth,
-            &decide(
-                &run,
-                SelectOptions {
-                    method: Method::Paper3d,
-                    ..SelectOptions::default()
-                },
-            ),
-            |_| true,
-        );
+        ours.merge(&score(&run.truth, &decide(&run, SelectOptions::default()), |_| true));
+        let p3 = SelectOptions {
+            method: Method::Paper3d,
+            ..SelectOptions::default()
+        };
+        paper.merge(&score(&run.truth, &decide(&run, p3), |_| true));
+    }
+    (ours, paper)
+}
+
+#[test]
+fn fused_ray_is_accurate_off_centre() {
+    // 480 trials per setting (3 seeds × 160).
+    for sigma in [2.0, 3.0] {
+        let (ours, paper) = pooled(sigma, 0.0, 21..24);
         eprintln!(
-            "σ {sigma} px: fused-ray F1 {:?} MCC {:?} ({ours:?}); paper-3d F1 {:?}",
+            "iid {sigma} px: fused-ray F1 {:?} MCC {:?} ({ours:?}); paper-3d F1 {:?}",
             ours.f1(),
             ours.mcc(),
             paper.f1()
         );
         assert!(ours.f1().unwrap() >= MIN_F1, "σ {sigma}: F1 {:?}", ours.f1());
         assert!(ours.mcc().unwrap() >= MIN_MCC, "σ {sigma}: MCC {:?}", ours.mcc());
-        assert!(ours.f1().unwrap() > paper.f1().unwrap_or(0.0) + 0.3);
+        assert!(ours.f1().unwrap() > paper.f1().unwrap_or(0.0) + 0.5);
     }
+    let (ours, _) = pooled(2.0, 1.5, 21..24);
+    eprintln!(
+        "iid 2 px + AR(1) 1.5 px: fused-ray F1 {:?} MCC {:?}",
+        ours.f1(),
+        ours.mcc()
+    );
+    assert!(
+        ours.f1().unwrap() >= MIN_F1_CORRELATED && ours.mcc().unwrap() >= MIN_MCC_CORRELATED,
+        "{ours:?}"
+    );
 }
 
 #[test]
@@ -170,8 +218,27 @@ fn general_model_average_body_matches_average_user() {
 #[test]
 #[ignore = "a diagnostic: prints every wrong decision"]
 fn diagnose() {
-    let p = off_centre(22, 160, 3.0);
-    let run = protocol::run(&p, 22, CalibrationMode::True, |_, _| {});
+    let seed: u64 = std::env::var("SEED").ok().and_then(|s| s.parse().ok()).unwrap_or(22);
+    let sigma: f64 = std::env::var("SIGMA").ok().and_then(|s| s.parse().ok()).unwrap_or(3.0);
+    let corr: f64 = std::env::var("CORR").ok().and_then(|s| s.parse().ok()).unwrap_or(1.5);
+    let mut p = off_centre_with(seed, 160, sigma, corr);
+    if std::env::var("NOISE0").is_ok() {
+        p.noise = Noise {
+            keypoint_sigma_px: 0.0,
+            keypoint_corr_sigma_px: 0.0,
+            keypoint_dropout: 0.0,
+            skeleton_miss: 0.0,
+            box_sigma_px: 0.0,
+            box_miss: 0.0,
+            false_box_rate: 0.0,
+            map_depth_sigma: 0.0,
+            map_px_sigma: 0.0,
+            bystander_prob: 0.0,
+            aim_sigma_deg: 0.0,
+            ..Noise::default()
+        };
+    }
+    let run = protocol::run(&p, seed, CalibrationMode::True, |_, _| {});
     let all = decide(&run, SelectOptions::default());
     let by: std::collections::HashMap<&str, &deixis_core::log::Decision> =
         all.iter().map(|d| (d.trial.as_str(), d)).collect();
@@ -214,8 +281,10 @@ fn write_logs() {
 fn one_trial() {
     use deixis_core::select::{fused, FrameInput, Workspace};
     let name = std::env::var("TRIAL").unwrap_or_else(|_| "oc-22".into());
-    let p = off_centre(22, 160, 3.0);
-    let run = protocol::run(&p, 22, CalibrationMode::True, |_, _| {});
+    let seed: u64 = std::env::var("SEED").ok().and_then(|s| s.parse().ok()).unwrap_or(22);
+    let sigma: f64 = std::env::var("SIGMA").ok().and_then(|s| s.parse().ok()).unwrap_or(3.0);
+    let p = off_centre(seed, 160, sigma);
+    let run = protocol::run(&p, seed, CalibrationMode::True, |_, _| {});
     for (_, log) in &run.logs {
         let cal = log.header.calibration.clone().unwrap();
         let mut tracker = deixis_core::tracking::UserTracker::default();
@@ -254,5 +323,54 @@ fn one_trial() {
                 r
             );
         }
+    }
+}
+
+#[test]
+#[ignore = "a measurement: F1 and MCC over many trials"]
+fn measure() {
+    let cases: Vec<(f64, f64)> = std::env::var("CASES")
+        .ok()
+        .map(|s| {
+            s.split(";")
+                .map(|c| {
+                    let v: Vec<f64> = c.split(",").map(|x| x.parse().unwrap()).collect();
+                    (v[0], v[1])
+                })
+                .collect()
+        })
+        .unwrap_or(vec![(2.0, 0.0), (3.0, 0.0), (2.0, 1.5), (3.0, 1.5)]);
+    for (sigma, corr) in cases {
+        let mut c = deixis_core::metrics::Confusion::default();
+        for seed in 100..105u64 {
+            let mut p = off_centre_with(seed, 160, sigma, corr);
+            let env = |k: &str| std::env::var(k).ok().and_then(|v| v.parse::<f64>().ok());
+            if let Some(v) = env("MAPD") {
+                p.noise.map_depth_sigma = v;
+            }
+            if let Some(v) = env("MAPPX") {
+                p.noise.map_px_sigma = v;
+            }
+            if let Some(v) = env("BOX") {
+                p.noise.box_sigma_px = v;
+                p.noise.box_miss = v / 20.0;
+                p.noise.false_box_rate = v / 20.0;
+            }
+            if let Some(v) = env("BYST") {
+                p.noise.bystander_prob = v;
+            }
+            if let Some(v) = env("DROP") {
+                p.noise.keypoint_dropout = v;
+                p.noise.skeleton_miss = v;
+            }
+            let run = protocol::run(&p, seed, CalibrationMode::True, |_, _| {});
+            c.merge(&score(&run.truth, &decide(&run, SelectOptions::default()), |_| true));
+        }
+        eprintln!(
+            "iid {sigma} px + AR(1) {corr} px: {} trials, F1 {:.3} MCC {:.3} {c:?}",
+            c.total(),
+            c.f1().unwrap(),
+            c.mcc().unwrap()
+        );
     }
 }
