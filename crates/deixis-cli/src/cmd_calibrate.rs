@@ -74,7 +74,7 @@ pub fn run(a: Args) -> Result<()> {
     let text = format!("{}\n", cal.to_json());
     match &a.output {
         Some(p) => write_atomic(p, &text)?,
-        None => print!("{text}"),
+        None => crate::io::out(&text)?,
     }
     Ok(())
 }

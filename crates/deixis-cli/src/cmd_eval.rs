@@ -77,7 +77,10 @@ pub fn run(a: Args) -> Result<()> {
     if a.json {
         let g: serde_json::Map<String, serde_json::Value> =
             groups.iter().map(|(k, c)| (k.clone(), metrics_json(c))).collect();
-        println!("{}", serde_json::json!({"all": metrics_json(&total), "groups": g}));
+        crate::io::out(&format!(
+            "{}\n",
+            serde_json::json!({"all": metrics_json(&total), "groups": g})
+        ))?;
     } else {
         let mut rows = vec![[
             "group",
@@ -113,7 +116,7 @@ pub fn run(a: Args) -> Result<()> {
             row(k, c);
         }
         row("all", &total);
-        print!("{}", table(&rows));
+        crate::io::out(&table(&rows))?;
         if extra > 0 {
             eprintln!("deixis: note: {extra} decided trials are not in the truth file and were not scored");
         }

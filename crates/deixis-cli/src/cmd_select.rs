@@ -4,7 +4,7 @@ use crate::io::read;
 use anyhow::{bail, Context, Result};
 use deixis_core::calibration::Calibration;
 use deixis_core::engine::{Engine, FrameOut, SelectOptions};
-use deixis_core::log::{decision_to_json, read_log};
+use deixis_core::log::{decision_to_json, read_log, Header, Line, StreamReader};
 use deixis_core::select::Method;
 use serde_json::json;
 use std::io::Write;
@@ -24,7 +24,9 @@ Examples:
   deixis select --log flight.jsonl --height-m 1.82      # no calibration: general model"
 )]
 pub struct Args {
-    /// The observation log (JSON Lines, format deixis-observations v1).
+    /// The observation log (JSON Lines, format deixis-observations v1); `-`
+    /// reads a live stream on standard input and prints each decision as
+    /// soon as its trial (or time window) ends.
     #[arg(long, value_name = "FILE")]
     log: PathBuf,
     /// A calibration file (JSON); overrides the log's own.
@@ -48,6 +50,77 @@ pub struct Args {
     height_m: Option<f64>,
 }
 
+fn resolve_calibration(a: &Args, method: Method, header: &Header) -> Result<Calibration> {
+    Ok(match &a.calibration {
+        Some(p) => Calibration::from_json_str(&read(p)?).with_context(|| format!("{}", p.display()))?,
+        None => match &header.calibration {
+            Some(c) => c.clone(),
+            None => {
+                if method != Method::Paper2d {
+                    eprintln!(
+                        "deixis: note: no calibration in the log or given; using the general model (average adult{})",
+                        a.height_m.map_or(" of 1.70 m".to_string(), |h| format!(", {h} m tall"))
+                    );
+                }
+                Calibration::general(&header.camera, a.height_m)
+            }
+        },
+    })
+}
+
+fn frame_line(f: &FrameOut) -> String {
+    json!({"trial": f.trial, "t": f.t, "window": f.window, "target_px": f.target_px}).to_string()
+}
+
+/// A live stream on standard input: decisions as trials end.
+fn stream(a: &Args, method: Method) -> Result<()> {
+    use std::io::BufRead;
+    let opts = SelectOptions {
+        method,
+        smooth: a.smooth,
+        window_s: a.window_s,
+    };
+    let mut engine = Engine::new(opts);
+    let mut reader = StreamReader::default();
+    let mut calibration: Option<Calibration> = None;
+    let stdin = std::io::stdin();
+    let mut out = std::io::stdout().lock();
+    let per_frame = a.per_frame;
+    for line in stdin.lock().lines() {
+        let line = line.context("cannot read standard input")?;
+        match reader.line(&line).context("standard input")? {
+            Line::Blank => {}
+            Line::Header(h) => calibration = Some(resolve_calibration(a, method, &h)?),
+            Line::Frame(f) => {
+                let (Some(h), Some(cal)) = (reader.header(), calibration.as_ref()) else {
+                    continue;
+                };
+                let mut frames = String::new();
+                let d = engine.push(h, cal, &f, &mut |fo: &FrameOut| {
+                    if per_frame {
+                        frames.push_str(&frame_line(fo));
+                        frames.push('\n');
+                    }
+                });
+                if let Some(d) = d.filter(|_| !per_frame) {
+                    frames.push_str(&decision_to_json(&d));
+                    frames.push('\n');
+                }
+                out.write_all(frames.as_bytes())
+                    .context("cannot write to standard output")?;
+                out.flush().context("cannot write to standard output")?;
+            }
+        }
+    }
+    let (Some(h), Some(cal)) = (reader.header(), calibration.as_ref()) else {
+        bail!("standard input: the log is empty: line 1 must be the header");
+    };
+    if let Some(d) = engine.flush(h, cal).filter(|_| !per_frame) {
+        writeln!(out, "{}", decision_to_json(&d)).context("cannot write to standard output")?;
+    }
+    Ok(())
+}
+
 pub fn run(a: Args) -> Result<()> {
     let method = Method::parse(&a.method)
         .with_context(|| format!("unknown method `{}` (fused-ray, paper-3d, paper-2d)", a.method))?;
@@ -62,23 +135,12 @@ pub fn run(a: Args) -> Result<()> {
             bail!("--height-m must be a person's height in metres (0.5 to 2.8)");
         }
     }
+    if a.log.as_os_str() == "-" {
+        return stream(&a, method);
+    }
     let text = read(&a.log)?;
     let log = read_log(&text).with_context(|| format!("{}", a.log.display()))?;
-    let calibration = match &a.calibration {
-        Some(p) => Calibration::from_json_str(&read(p)?).with_context(|| format!("{}", p.display()))?,
-        None => match &log.header.calibration {
-            Some(c) => c.clone(),
-            None => {
-                if method != Method::Paper2d {
-                    eprintln!(
-                        "deixis: note: no calibration in the log or given; using the general model (average adult{})",
-                        a.height_m.map_or(" of 1.70 m".to_string(), |h| format!(", {h} m tall"))
-                    );
-                }
-                Calibration::general(&log.header.camera, a.height_m)
-            }
-        },
-    };
+    let calibration = resolve_calibration(&a, method, &log.header)?;
     let opts = SelectOptions {
         method,
         smooth: a.smooth,
@@ -94,9 +156,7 @@ pub fn run(a: Args) -> Result<()> {
         |f: &FrameOut| {
             if per_frame {
                 let mut o = out.borrow_mut();
-                o.push_str(
-                    &json!({"trial": f.trial, "t": f.t, "window": f.window, "target_px": f.target_px}).to_string(),
-                );
+                o.push_str(&frame_line(f));
                 o.push('\n');
             }
         },

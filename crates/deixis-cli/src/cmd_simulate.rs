@@ -345,10 +345,10 @@ fn sweep(a: &Args, ms: &[Method]) -> Result<()> {
                 serde_json::json!({"x": s.x_label, "xs": s.xs, "trials": s.trials, "f1": f1})
             })
             .collect();
-        println!(
-            "{}",
+        crate::io::out(&format!(
+            "{}\n",
             serde_json::json!({"seed": a.seed, "repeat": a.repeat, "sweeps": v})
-        );
+        ))?;
     } else {
         for s in &sweeps {
             let mut rows = vec![std::iter::once(s.x_label.clone())
@@ -360,7 +360,7 @@ fn sweep(a: &Args, ms: &[Method]) -> Result<()> {
                 r.extend(s.f1.iter().map(|(_, y)| fmt(y[i])));
                 rows.push(r);
             }
-            println!("{}", table(&rows));
+            crate::io::out(&format!("{}\n", table(&rows)))?;
         }
     }
     let tmp = a.plot.with_extension("tmp.png");
@@ -416,21 +416,21 @@ pub fn run(a: Args) -> Result<()> {
     }
     if a.json {
         let v: Vec<serde_json::Value> = outs.iter().map(json).collect();
-        println!(
-            "{}",
+        crate::io::out(&format!(
+            "{}\n",
             serde_json::json!({"seed": a.seed, "repeat": a.repeat, "calibration": a.calibration, "protocols": v})
-        );
+        ))?;
     } else {
         for o in &outs {
-            println!("{}", print_tables(o, ours));
+            crate::io::out(&format!("{}\n", print_tables(o, ours)))?;
         }
-        println!(
-            "seed {}, repeat {}, calibration {}; {:.2} s",
+        crate::io::out(&format!(
+            "seed {}, repeat {}, calibration {}; {:.2} s\n",
             a.seed,
             a.repeat,
             a.calibration,
             started.elapsed().as_secs_f64()
-        );
+        ))?;
     }
     Ok(())
 }

@@ -24,3 +24,13 @@ pub fn write_atomic(path: &Path, text: &str) -> Result<()> {
     std::fs::write(&tmp, text).with_context(|| format!("cannot write {}", tmp.display()))?;
     std::fs::rename(&tmp, path).with_context(|| format!("cannot move {} to {}", tmp.display(), path.display()))
 }
+
+/// Writes to standard output; an error (a closed pipe) is returned, not a
+/// panic as `print!` would make it.
+pub fn out(text: &str) -> Result<()> {
+    use std::io::Write;
+    let mut o = std::io::stdout().lock();
+    o.write_all(text.as_bytes())
+        .context("cannot write to standard output")?;
+    o.flush().context("cannot write to standard output")
+}

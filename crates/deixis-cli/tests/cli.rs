@@ -375,3 +375,25 @@ fn simulate_is_deterministic() {
     let b = deixis(&["simulate", "--json", "--seed", "3", "--protocol", "table2"]);
     assert_eq!(stdout(&a), stdout(&b));
 }
+
+#[test]
+fn select_streams_standard_input() {
+    use std::io::Write;
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path().to_str().unwrap();
+    assert!(deixis(&["simulate", "--protocol", "table2", "--write", d]).status.success());
+    let log = std::fs::read(format!("{d}/table2-gazebo.jsonl")).unwrap();
+    let mut child = Command::new(env!("CARGO_BIN_EXE_deixis"))
+        .args(["select", "--log", "-"])
+        .stdin(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    child.stdin.take().unwrap().write_all(&log).unwrap();
+    let o = child.wait_with_output().unwrap();
+    assert!(o.status.success());
+    // A stream gives the decisions a file gives.
+    let file = deixis(&["select", "--log", &format!("{d}/table2-gazebo.jsonl")]);
+    assert_eq!(stdout(&o), stdout(&file));
+    assert_eq!(stdout(&o).lines().count(), 104);
+}

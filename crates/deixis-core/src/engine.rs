@@ -124,6 +124,7 @@ pub struct Engine {
     targets_v: Vec<f64>,
     scratch: Vec<f64>,
     group: Option<Group>,
+    first_t: Option<f64>,
 }
 
 #[derive(Debug, Clone)]
@@ -167,6 +168,7 @@ impl Engine {
             targets_v: Vec::new(),
             scratch: Vec::new(),
             group: None,
+            first_t: None,
         }
     }
 
@@ -190,38 +192,59 @@ impl Engine {
         mut on_frame: impl FnMut(&FrameOut),
         mut on_decision: impl FnMut(Decision),
     ) {
-        let first_t = frames.first().map_or(0.0, |f| f.t);
         for f in frames {
-            let same = match (&self.group, &f.trial) {
-                (Some(g), Some(t)) => matches!(&g.key, GroupKey::Trial(k) if k == t),
-                (Some(g), None) => g.key == self.key_of(f, first_t),
-                (None, _) => false,
-            };
-            if !same {
-                if let Some(d) = self.finish(header, calibration) {
-                    on_decision(d);
-                }
-                let key = self.key_of(f, first_t);
-                let name = match &key {
-                    GroupKey::Trial(t) => t.clone(),
-                    GroupKey::Window(k) => format!("window-{}", k + 1),
-                };
-                self.start(name, key);
-            }
-            let (window, target) = self.frame(header, calibration, f);
-            if let Some(g) = &self.group {
-                let w = window.map(|i| self.names.name(i));
-                on_frame(&FrameOut {
-                    trial: &g.name,
-                    t: f.t,
-                    window: w,
-                    target_px: target,
-                });
+            if let Some(d) = self.push(header, calibration, f, &mut on_frame) {
+                on_decision(d);
             }
         }
-        if let Some(d) = self.finish(header, calibration) {
+        if let Some(d) = self.flush(header, calibration) {
             on_decision(d);
         }
+    }
+
+    /// Feeds one frame, as it arrives (a live stream). Returns the decision of
+    /// the trial (or time window) that this frame closes, if it closes one.
+    pub fn push(
+        &mut self,
+        header: &Header,
+        calibration: &Calibration,
+        f: &Frame,
+        on_frame: &mut impl FnMut(&FrameOut),
+    ) -> Option<Decision> {
+        let first_t = *self.first_t.get_or_insert(f.t);
+        let same = match (&self.group, &f.trial) {
+            (Some(g), Some(t)) => matches!(&g.key, GroupKey::Trial(k) if k == t),
+            (Some(g), None) => g.key == self.key_of(f, first_t),
+            (None, _) => false,
+        };
+        let mut closed = None;
+        if !same {
+            closed = self.finish(header, calibration);
+            let key = self.key_of(f, first_t);
+            let name = match &key {
+                GroupKey::Trial(t) => t.clone(),
+                GroupKey::Window(k) => format!("window-{}", k + 1),
+            };
+            self.start(name, key);
+        }
+        let (window, target) = self.frame(header, calibration, f);
+        if let Some(g) = &self.group {
+            let w = window.map(|i| self.names.name(i));
+            on_frame(&FrameOut {
+                trial: &g.name,
+                t: f.t,
+                window: w,
+                target_px: target,
+            });
+        }
+        closed
+    }
+
+    /// Ends the stream: the decision of the last, open trial.
+    pub fn flush(&mut self, header: &Header, calibration: &Calibration) -> Option<Decision> {
+        let d = self.finish(header, calibration);
+        self.first_t = None;
+        d
     }
 
     fn start(&mut self, name: String, key: GroupKey) {

@@ -366,28 +366,73 @@ pub fn parse_frame(line: &str, lineno: usize) -> Result<Frame, FormatError> {
     Ok(frame)
 }
 
-/// Reads a whole log. An empty log, a missing header or a decreasing time
-/// within a trial are errors.
-pub fn read_log(text: &str) -> Result<Log, FormatError> {
-    let mut lines = text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty());
-    let (i, first) = lines
-        .next()
-        .ok_or_else(|| FormatError::file("observation log", "the log is empty: line 1 must be the header"))?;
-    let header = parse_header(first, i + 1)?;
-    let mut frames: Vec<Frame> = Vec::new();
-    for (i, l) in lines {
-        let f = parse_frame(l, i + 1)?;
-        if let Some(prev) = frames.last() {
-            if prev.trial == f.trial && f.t < prev.t {
+/// Reads a log line by line, as a live stream arrives, with the same checks
+/// as [`read_log`]: the first non-blank line must be the header, and time
+/// must not go backwards within a trial.
+#[derive(Debug, Clone, Default)]
+pub struct StreamReader {
+    lineno: usize,
+    header: Option<Header>,
+    last: Option<(Option<String>, f64)>,
+}
+
+/// What a line of a log was.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Line {
+    /// A blank line.
+    Blank,
+    /// The header (line 1).
+    Header(Box<Header>),
+    /// A frame.
+    Frame(Frame),
+}
+
+impl StreamReader {
+    /// The header, once read.
+    pub fn header(&self) -> Option<&Header> {
+        self.header.as_ref()
+    }
+
+    /// Parses the next line.
+    pub fn line(&mut self, text: &str) -> Result<Line, FormatError> {
+        self.lineno += 1;
+        let n = self.lineno;
+        if text.trim().is_empty() {
+            return Ok(Line::Blank);
+        }
+        if self.header.is_none() {
+            let h = parse_header(text, n)?;
+            self.header = Some(h.clone());
+            return Ok(Line::Header(Box::new(h)));
+        }
+        let f = parse_frame(text, n)?;
+        if let Some((trial, t)) = &self.last {
+            if *trial == f.trial && f.t < *t {
                 return Err(FormatError::line(
-                    i + 1,
+                    n,
                     "t",
-                    format!("time goes backwards within a trial ({} after {})", f.t, prev.t),
+                    format!("time goes backwards within a trial ({} after {t})", f.t),
                 ));
             }
         }
-        frames.push(f);
+        self.last = Some((f.trial.clone(), f.t));
+        Ok(Line::Frame(f))
     }
+}
+
+/// Reads a whole log. An empty log, a missing header or a decreasing time
+/// within a trial are errors.
+pub fn read_log(text: &str) -> Result<Log, FormatError> {
+    let mut r = StreamReader::default();
+    let mut frames = Vec::new();
+    for l in text.lines() {
+        if let Line::Frame(f) = r.line(l)? {
+            frames.push(f);
+        }
+    }
+    let header = r
+        .header
+        .ok_or_else(|| FormatError::file("observation log", "the log is empty: line 1 must be the header"))?;
     Ok(Log { header, frames })
 }
 
