@@ -381,7 +381,9 @@ fn select_streams_standard_input() {
     use std::io::Write;
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path().to_str().unwrap();
-    assert!(deixis(&["simulate", "--protocol", "table2", "--write", d]).status.success());
+    assert!(deixis(&["simulate", "--protocol", "table2", "--write", d])
+        .status
+        .success());
     let log = std::fs::read(format!("{d}/table2-gazebo.jsonl")).unwrap();
     let mut child = Command::new(env!("CARGO_BIN_EXE_deixis"))
         .args(["select", "--log", "-"])

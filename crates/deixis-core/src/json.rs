@@ -41,9 +41,12 @@ pub(crate) fn as_array<'v>(v: &'v Value, at: At) -> Result<&'v Vec<Value>, Forma
 /// A finite number. NaN and infinities cannot be written in JSON, but numbers
 /// too large for f64 can, and they are refused here.
 pub(crate) fn as_f64(v: &Value, at: At) -> Result<f64, FormatError> {
-    let x = v
-        .as_f64()
-        .ok_or_else(|| at.err(format!("expected a number, found {}", kind(v))))?;
+    let x = match v.as_f64() {
+        Some(x) => x,
+        // Written as a number, but beyond f64 (1e999).
+        None if v.is_number() => return Err(at.err(format!("expected a finite number, found {v}, out of range"))),
+        None => return Err(at.err(format!("expected a number, found {}", kind(v)))),
+    };
     if x.is_finite() {
         Ok(x)
     } else {

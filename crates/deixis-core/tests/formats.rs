@@ -120,7 +120,7 @@ fn errors_name_line_and_field() {
     ));
     assert_eq!(field, "windows[0].x2");
     let (_, field, _) = err_of(&format!("{HEADER}\n{{\"t\":1e999}}\n"));
-    assert_eq!(field, "-"); // serde_json refuses the number itself
+    assert_eq!(field, "t"); // a number beyond f64 is named, not swallowed as infinity
     let (_, field, _) = err_of(&format!("{HEADER}\n{{\"t\":\"soon\"}}\n"));
     assert_eq!(field, "t");
     let (_, field, _) = err_of(&format!("{HEADER}\n{{\"t\":0,\"map_points\":[[1,2]]}}\n"));
