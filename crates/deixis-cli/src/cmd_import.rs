@@ -26,6 +26,31 @@ enum What {
     ///   deixis import openpose run/json --camera bebop2.yaml --fps 16 -o run.jsonl
     #[command(verbatim_doc_comment)]
     Openpose(OpenposeArgs),
+    /// YOLO detections (`class cx cy w h [score]`, normalised; one `*.txt`
+    /// per frame, in name order) into an existing log's `windows`.
+    ///
+    /// Example:
+    ///   deixis import yolo run/labels --log run.jsonl --window-class 0,4 -o run-with-windows.jsonl
+    #[command(verbatim_doc_comment)]
+    Yolo(YoloArgs),
+}
+
+#[derive(clap::Args)]
+struct YoloArgs {
+    /// Folder of YOLO `*.txt` files, one per frame of the log.
+    dir: PathBuf,
+    /// The log whose frames get the boxes (its camera gives the image size).
+    #[arg(long, value_name = "LOG")]
+    log: PathBuf,
+    /// The classes that are windows, comma-separated.
+    #[arg(long, default_value = "0")]
+    window_class: String,
+    /// Drop detections scored below this.
+    #[arg(long, default_value_t = 0.0)]
+    min_score: f64,
+    /// Output log.
+    #[arg(short = 'o', long, value_name = "LOG")]
+    output: PathBuf,
 }
 
 #[derive(clap::Args)]
@@ -50,7 +75,64 @@ struct OpenposeArgs {
 pub fn run(a: Args) -> Result<()> {
     match a.what {
         What::Openpose(o) => openpose(o),
+        What::Yolo(y) => yolo(y),
     }
+}
+
+/// The files of `dir` whose names end with `suffix`, in name order.
+fn files_ending(dir: &std::path::Path, suffix: &str) -> Result<Vec<PathBuf>> {
+    let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
+        .with_context(|| format!("cannot read folder {}", dir.display()))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| {
+            p.file_name()
+                .and_then(|n| n.to_str())
+                .is_some_and(|n| n.ends_with(suffix))
+        })
+        .collect();
+    files.sort();
+    Ok(files)
+}
+
+fn yolo(a: YoloArgs) -> Result<()> {
+    let classes: Vec<u32> = a
+        .window_class
+        .split(',')
+        .map(|c| {
+            c.trim()
+                .parse()
+                .with_context(|| format!("--window-class: `{c}` is not a class index"))
+        })
+        .collect::<Result<_>>()?;
+    let mut log = deixis_core::log::read_log(&read(&a.log)?).with_context(|| format!("{}", a.log.display()))?;
+    let files = files_ending(&a.dir, ".txt")?;
+    if files.len() != log.frames.len() {
+        bail!(
+            "{} holds {} `*.txt` files but {} has {} frames: one file per frame is needed",
+            a.dir.display(),
+            files.len(),
+            a.log.display(),
+            log.frames.len()
+        );
+    }
+    let (w, h) = (log.header.camera.width, log.header.camera.height);
+    let mut n = 0;
+    for (f, frame) in files.iter().zip(log.frames.iter_mut()) {
+        let dets = deixis_core::yolo::parse(&read(f)?, &f.display().to_string())?;
+        frame.windows = dets
+            .iter()
+            .filter(|d| classes.contains(&d.class) && d.score.is_none_or(|s| s >= a.min_score))
+            .filter_map(|d| d.to_box(w, h))
+            .collect();
+        n += frame.windows.len();
+    }
+    write_atomic(&a.output, &write_log(&log))?;
+    eprintln!(
+        "deixis: wrote {n} window boxes into {} frames of {}",
+        log.frames.len(),
+        a.output.display()
+    );
+    Ok(())
 }
 
 fn openpose(a: OpenposeArgs) -> Result<()> {
@@ -58,16 +140,7 @@ fn openpose(a: OpenposeArgs) -> Result<()> {
         bail!("--fps must be a positive frame rate");
     }
     let cam = Camera::from_yaml_str(&read(&a.camera)?).with_context(|| format!("{}", a.camera.display()))?;
-    let mut files: Vec<PathBuf> = std::fs::read_dir(&a.dir)
-        .with_context(|| format!("cannot read folder {}", a.dir.display()))?
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| {
-            p.file_name()
-                .and_then(|n| n.to_str())
-                .is_some_and(|n| n.ends_with("_keypoints.json"))
-        })
-        .collect();
-    files.sort();
+    let files = files_ending(&a.dir, "_keypoints.json")?;
     if files.is_empty() {
         bail!("{} holds no OpenPose `*_keypoints.json` file", a.dir.display());
     }

@@ -399,3 +399,68 @@ fn select_streams_standard_input() {
     assert_eq!(stdout(&o), stdout(&file));
     assert_eq!(stdout(&o).lines().count(), 104);
 }
+
+#[test]
+fn import_yolo_into_a_log() {
+    let dir = tempfile::tempdir().unwrap();
+    let labels = dir.path().join("labels");
+    std::fs::create_dir(&labels).unwrap();
+    // Three real label files from the facades data, as three frames.
+    let src = data("facades/val/labels");
+    let mut files: Vec<_> = std::fs::read_dir(&src).unwrap().map(|e| e.unwrap().path()).collect();
+    files.sort();
+    for (i, f) in files.iter().take(3).enumerate() {
+        std::fs::copy(f, labels.join(format!("frame_{i:03}.txt"))).unwrap();
+    }
+    let log = write(
+        dir.path(),
+        "in.jsonl",
+        &format!("{HEADER}\n{{\"t\":0}}\n{{\"t\":0.1}}\n{{\"t\":0.2}}\n"),
+    );
+    let out = dir.path().join("out.jsonl");
+    let o = deixis(&[
+        "import",
+        "yolo",
+        labels.to_str().unwrap(),
+        "--log",
+        log.to_str().unwrap(),
+        "--window-class",
+        "0,4",
+        "-o",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let l = deixis_core::log::read_log(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    let want: usize = files
+        .iter()
+        .take(3)
+        .map(|f| {
+            std::fs::read_to_string(f)
+                .unwrap()
+                .lines()
+                .filter(|l| l.starts_with("0 ") || l.starts_with("4 "))
+                .count()
+        })
+        .sum();
+    assert_eq!(l.frames.iter().map(|f| f.windows.len()).sum::<usize>(), want);
+    assert!(l
+        .frames
+        .iter()
+        .flat_map(|f| &f.windows)
+        .all(|b| b.x2 <= 856.0 && b.y2 <= 480.0 && b.id.is_none()));
+    // One file too few: a clear error, nothing written.
+    std::fs::remove_file(labels.join("frame_002.txt")).unwrap();
+    let out2 = dir.path().join("never.jsonl");
+    let o = deixis(&[
+        "import",
+        "yolo",
+        labels.to_str().unwrap(),
+        "--log",
+        log.to_str().unwrap(),
+        "-o",
+        out2.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("one file per frame"));
+    assert!(!out2.exists());
+}

@@ -33,5 +33,6 @@ pub mod select;
 pub mod skeleton;
 pub mod tracking;
 pub mod windows;
+pub mod yolo;
 
 pub use error::FormatError;

@@ -330,3 +330,42 @@ fn openpose_errors() {
         0
     );
 }
+
+#[test]
+fn yolo_text() {
+    use deixis_core::yolo::parse;
+    let d = parse("0 0.5 0.5 0.2 0.4\n\n4 0.1 0.2 0.1 0.1 0.87\n", "f.txt").unwrap();
+    assert_eq!(d.len(), 2);
+    assert_eq!((d[0].class, d[0].score, d[1].score), (0, None, Some(0.87)));
+    // 0.5 ± 0.1 of 800 px, 0.5 ± 0.2 of 600 px.
+    let b = d[0].to_box(800, 600).unwrap();
+    assert_eq!((b.x1, b.y1, b.x2, b.y2), (320.0, 180.0, 480.0, 420.0));
+    for (bad, field) in [
+        ("0 0.5 0.5 0.2", "-"),
+        ("x 0.5 0.5 0.2 0.2", "class"),
+        ("0 0.5 a 0.2 0.2", "cy"),
+        ("0 0.5 0.5 0 0.2", "w"),
+        ("0 0.5 0.5 0.2 0.2 1.5", "score"),
+        ("0 9 0.5 0.2 0.2", "-"),
+    ] {
+        match parse(&format!("0 0.5 0.5 0.1 0.1\n{bad}\n"), "f.txt").unwrap_err() {
+            FormatError::Line { line, field: f, .. } => assert_eq!((line, f), (2, format!("f.txt: {field}")), "{bad}"),
+            e => panic!("{e}"),
+        }
+    }
+}
+
+#[test]
+fn yolo_labels_of_real_facades() {
+    let dir = data("facades/val/labels");
+    let mut files: Vec<_> = std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().path()).collect();
+    files.sort();
+    assert!(files.len() >= 50);
+    let mut windows = 0;
+    for f in &files {
+        let d = deixis_core::yolo::parse(&std::fs::read_to_string(f).unwrap(), &f.display().to_string()).unwrap();
+        windows += d.iter().filter(|d| d.class == 0 || d.class == 4).count();
+        assert!(d.iter().all(|d| d.to_box(640, 480).is_some()));
+    }
+    assert!(windows > 300, "{windows} windows in val");
+}

@@ -194,3 +194,16 @@ proptest! {
         prop_assert!(below <= 0.5 * total + 1e-9 && above <= 0.5 * total + 1e-9);
     }
 }
+
+proptest! {
+    #[test]
+    fn yolo_parser_never_panics(s in "[0-9 .eE+\\-a-z\\n]{0,120}") {
+        if let Ok(d) = deixis_core::yolo::parse(&s, "x") {
+            for det in d {
+                if let Some(b) = det.to_box(640, 480) {
+                    prop_assert!(b.x2 > b.x1 && b.y2 > b.y1 && b.x1 >= 0.0 && b.y2 <= 480.0);
+                }
+            }
+        }
+    }
+}
