@@ -207,3 +207,25 @@ proptest! {
         }
     }
 }
+
+proptest! {
+    /// paper-2d keeps its character: it never says none while its line
+    /// crosses a box inside the image.
+    #[test]
+    fn paper2d_never_says_none_when_its_line_crosses_a_box(user in skeleton(), windows in boxes()) {
+        let cam = Camera::BEBOP2;
+        let cal = Calibration::general(&cam, None);
+        let input = FrameInput { camera: &cam, calibration: &cal, user: &user, windows: &windows, map_points: &[] };
+        let Some(arm) = deixis_core::skeleton::pointing_arm(&user) else { return Ok(()) };
+        let [_, e, w] = arm.joints();
+        let (e, w) = (user.get(e).unwrap(), user.get(w).unwrap());
+        let d = [w.x - e.x, w.y - e.y];
+        prop_assume!(d[0] != 0.0 || d[1] != 0.0);
+        let crosses = windows.iter().any(|b| {
+            let c = [b.x1.max(0.0), b.y1.max(0.0), b.x2.min(856.0), b.y2.min(480.0)];
+            c[0] <= c[2] && c[1] <= c[3] && ray_meets_box([e.x, e.y], d, c)
+        });
+        let est = paper2d::select(&input).unwrap();
+        prop_assert_eq!(est.window.is_some(), crosses);
+    }
+}
