@@ -3,6 +3,7 @@
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
 
+mod cmd_ate;
 mod cmd_calibrate;
 mod cmd_eval;
 mod cmd_import;
@@ -32,6 +33,8 @@ enum Command {
     Eval(cmd_eval::Args),
     /// Import other tools' output into an observation log.
     Import(cmd_import::Args),
+    /// Absolute trajectory error of a SLAM run (TUM) after Sim(3) alignment.
+    Ate(cmd_ate::Args),
 }
 
 fn main() -> ExitCode {
@@ -42,6 +45,7 @@ fn main() -> ExitCode {
         Command::Calibrate(a) => cmd_calibrate::run(a),
         Command::Eval(a) => cmd_eval::run(a),
         Command::Import(a) => cmd_import::run(a),
+        Command::Ate(a) => cmd_ate::run(a),
     };
     match r {
         Ok(()) => ExitCode::SUCCESS,

@@ -42,7 +42,7 @@ fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
 
 #[test]
 fn help_has_examples() {
-    for cmd in ["simulate", "select", "calibrate", "eval", "import"] {
+    for cmd in ["simulate", "select", "calibrate", "eval", "import", "ate"] {
         let o = deixis(&[cmd, "--help"]);
         assert!(o.status.success(), "{cmd} --help");
         let text = stdout(&o);
@@ -463,4 +463,24 @@ fn import_yolo_into_a_log() {
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("one file per frame"));
     assert!(!out2.exists());
+}
+
+#[test]
+fn ate_on_the_real_orbslam_run() {
+    let o = deixis(&[
+        "ate",
+        "--estimate",
+        data("slam/trajectories/freiburg1_xyz-ORB_kf_mono.txt")
+            .to_str()
+            .unwrap(),
+        "--truth",
+        data("slam/trajectories/freiburg1_xyz-groundtruth.txt")
+            .to_str()
+            .unwrap(),
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
+    assert_eq!(v["pairs"], 32);
+    assert!(v["rmse_m"].as_f64().unwrap() < 0.02);
 }
