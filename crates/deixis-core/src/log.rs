@@ -109,16 +109,20 @@ fn parse_line(line: &str, lineno: usize) -> Result<Value, FormatError> {
     serde_json::from_str::<Value>(line).map_err(|e| FormatError::line(lineno, "-", format!("not valid JSON: {e}")))
 }
 
-/// Parses the header line.
-pub fn parse_header(line: &str, lineno: usize) -> Result<Header, FormatError> {
-    let v = parse_line(line, lineno)?;
-    let o = as_object(
-        &v,
+fn line_object(v: &Value, lineno: usize) -> Result<&Map<String, Value>, FormatError> {
+    as_object(
+        v,
         At {
             line: lineno,
             field: "-",
         },
-    )?;
+    )
+}
+
+/// Parses the header line.
+pub fn parse_header(line: &str, lineno: usize) -> Result<Header, FormatError> {
+    let v = parse_line(line, lineno)?;
+    let o = line_object(&v, lineno)?;
     match o.get("format") {
         Some(Value::String(s)) if s == FORMAT => {}
         Some(other) => {
@@ -211,13 +215,7 @@ pub(crate) fn parse_keypoints(v: &Value, lineno: usize, field: &str) -> Result<S
 /// Parses a frame line.
 pub fn parse_frame(line: &str, lineno: usize) -> Result<Frame, FormatError> {
     let v = parse_line(line, lineno)?;
-    let o = as_object(
-        &v,
-        At {
-            line: lineno,
-            field: "-",
-        },
-    )?;
+    let o = line_object(&v, lineno)?;
     let trial = opt_str(o, "trial", lineno, "")?;
     let t = req_f64(o, "t", lineno, "")?;
     let mut frame = Frame {
@@ -549,7 +547,7 @@ pub fn read_truth(text: &str) -> Result<Vec<Truth>, FormatError> {
     for (i, l) in text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty()) {
         let n = i + 1;
         let v = parse_line(l, n)?;
-        let o = as_object(&v, At { line: n, field: "-" })?;
+        let o = line_object(&v, n)?;
         let trial =
             opt_str(o, "trial", n, "")?.ok_or_else(|| FormatError::line(n, "trial", "missing required field"))?;
         if !o.contains_key("window") {
@@ -634,7 +632,7 @@ pub fn read_decisions(text: &str) -> Result<Vec<(String, Option<String>)>, Forma
     for (i, l) in text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty()) {
         let n = i + 1;
         let v = parse_line(l, n)?;
-        let o = as_object(&v, At { line: n, field: "-" })?;
+        let o = line_object(&v, n)?;
         let trial =
             opt_str(o, "trial", n, "")?.ok_or_else(|| FormatError::line(n, "trial", "missing required field"))?;
         if !o.contains_key("window") {

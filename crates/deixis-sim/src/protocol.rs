@@ -56,6 +56,17 @@ impl User {
         }
     }
 
+    /// The user standing at (x, y) facing the building, arms hanging.
+    pub fn standing_at(&self, position_m: [f64; 2]) -> Human {
+        Human {
+            position_m,
+            heading_rad: 0.0,
+            height_m: self.height_m,
+            pose: Pose::Hanging,
+            proportions: self.proportions,
+        }
+    }
+
     /// The user's real torso (neck to mid-hip), m: what they would measure.
     pub fn torso_m(&self) -> f64 {
         deixis_core::anthropometry::TORSO * self.height_m * self.proportions.torso
@@ -153,13 +164,7 @@ pub fn table2(repeat: usize) -> Protocol {
                 ..Building::default()
             };
             for (pi, &(x, y, row)) in TABLE2_POSITIONS.iter().enumerate() {
-                let base = Human {
-                    position_m: [x, y],
-                    heading_rad: 0.0,
-                    height_m: user.height_m,
-                    pose: Pose::Hanging,
-                    proportions: user.proportions,
-                };
+                let base = user.standing_at([x, y]);
                 let poses: Vec<(String, Pose)> = if exp == "exp3" {
                     building
                         .windows()
@@ -280,13 +285,7 @@ pub fn table3(repeat: usize, seed: u64) -> Protocol {
                     yaw_rad: yaw,
                     pitch_rad: pitch,
                 };
-                let base = Human {
-                    position_m: [x, y],
-                    heading_rad: 0.0,
-                    height_m: u.height_m,
-                    pose: Pose::Hanging,
-                    proportions: u.proportions,
-                };
+                let base = u.standing_at([x, y]);
                 let mut order: Vec<usize> = (0..windows.len()).collect();
                 for i in (1..order.len()).rev() {
                     order.swap(i, rng.gen_range(0..=i));

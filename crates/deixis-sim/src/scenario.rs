@@ -237,11 +237,8 @@ impl Scenario {
                     .and_then(|n| users.iter().position(|u| &u.name == n))
                     .unwrap_or(0);
                 let base = Human {
-                    position_m: t.position_m,
                     heading_rad: t.heading_deg.to_radians(),
-                    height_m: users[ui].height_m,
-                    pose: Pose::Hanging,
-                    proportions: users[ui].proportions,
+                    ..users[ui].standing_at(t.position_m)
                 };
                 let force = match t.arm.as_deref() {
                     Some("right") => Some(true),
