@@ -5,6 +5,7 @@ use std::process::ExitCode;
 
 mod cmd_ate;
 mod cmd_calibrate;
+mod cmd_draw;
 mod cmd_eval;
 mod cmd_import;
 mod cmd_select;
@@ -33,6 +34,8 @@ enum Command {
     Eval(cmd_eval::Args),
     /// Import other tools' output into an observation log.
     Import(cmd_import::Args),
+    /// Draw one trial of a log: what the drone saw and what was decided.
+    Draw(cmd_draw::Args),
     /// Absolute trajectory error of a SLAM run (TUM) after Sim(3) alignment.
     Ate(cmd_ate::Args),
 }
@@ -46,6 +49,7 @@ fn main() -> ExitCode {
         Command::Eval(a) => cmd_eval::run(a),
         Command::Import(a) => cmd_import::run(a),
         Command::Ate(a) => cmd_ate::run(a),
+        Command::Draw(a) => cmd_draw::run(a),
     };
     match r {
         Ok(()) => ExitCode::SUCCESS,

@@ -42,7 +42,7 @@ fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
 
 #[test]
 fn help_has_examples() {
-    for cmd in ["simulate", "select", "calibrate", "eval", "import", "ate"] {
+    for cmd in ["simulate", "select", "calibrate", "eval", "import", "ate", "draw"] {
         let o = deixis(&[cmd, "--help"]);
         assert!(o.status.success(), "{cmd} --help");
         let text = stdout(&o);
@@ -483,4 +483,40 @@ fn ate_on_the_real_orbslam_run() {
     let v: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
     assert_eq!(v["pairs"], 32);
     assert!(v["rmse_m"].as_f64().unwrap() < 0.02);
+}
+
+#[test]
+fn draw_a_trial() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path().to_str().unwrap();
+    assert!(deixis(&["simulate", "--protocol", "table2", "--write", d])
+        .status
+        .success());
+    let png = dir.path().join("t.png");
+    let log = format!("{d}/table2-gazebo.jsonl");
+    let o = deixis(&[
+        "draw",
+        "--log",
+        &log,
+        "--trial",
+        "exp3-p2-w3",
+        "-o",
+        png.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let bytes = std::fs::read(&png).unwrap();
+    assert_eq!(&bytes[1..4], b"PNG");
+    // 856 × 480, as the camera.
+    assert_eq!(u32::from_be_bytes([bytes[16], bytes[17], bytes[18], bytes[19]]), 856);
+    let o = deixis(&[
+        "draw",
+        "--log",
+        &log,
+        "--trial",
+        "nope",
+        "-o",
+        dir.path().join("x.png").to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("no trial `nope`"));
 }

@@ -1,0 +1,194 @@
+//! `deixis draw`: a picture of what the drone saw in one trial and what the
+//! selector made of it.
+
+use crate::io::read;
+use anyhow::{anyhow, bail, Context, Result};
+use deixis_core::calibration::Calibration;
+use deixis_core::engine::{Engine, FrameOut, SelectOptions};
+use deixis_core::log::{read_log, Frame};
+use deixis_core::select::Method;
+use plotters::prelude::*;
+use std::path::PathBuf;
+
+/// Draw one trial of a log: skeletons, window boxes, map points, hits, decision.
+#[derive(clap::Args)]
+#[command(
+    after_help = "Draws the trial's frame in the middle (people, window boxes, map points
+coloured by depth), every frame's pointed point (small dots), the trial's
+decision (the chosen window filled) and the fused point (cross).
+
+Example:
+  deixis simulate --protocol table2 --write out/
+  deixis draw --log out/table2-gazebo.jsonl --trial exp3-p6-w2 -o exp3-p6-w2.png"
+)]
+pub struct Args {
+    /// The observation log.
+    #[arg(long, value_name = "FILE")]
+    log: PathBuf,
+    /// The trial to draw (default: the first).
+    #[arg(long)]
+    trial: Option<String>,
+    /// The selector whose decision is drawn.
+    #[arg(long, default_value = "fused-ray")]
+    method: String,
+    /// A calibration file (default: the log's, or the general model).
+    #[arg(long, value_name = "FILE")]
+    calibration: Option<PathBuf>,
+    /// The PNG to write.
+    #[arg(short = 'o', long, value_name = "FILE.png")]
+    output: PathBuf,
+}
+
+const BONES: [(usize, usize); 14] = [
+    (0, 1),
+    (1, 2),
+    (2, 3),
+    (3, 4),
+    (1, 5),
+    (5, 6),
+    (6, 7),
+    (1, 8),
+    (8, 9),
+    (9, 10),
+    (10, 11),
+    (8, 12),
+    (12, 13),
+    (13, 14),
+];
+
+fn depth_colour(d: f64, lo: f64, hi: f64) -> RGBColor {
+    let t = if hi > lo {
+        ((d - lo) / (hi - lo)).clamp(0.0, 1.0)
+    } else {
+        0.5
+    };
+    RGBColor((255.0 * (1.0 - t)) as u8, (80.0 + 100.0 * t) as u8, (255.0 * t) as u8)
+}
+
+pub fn run(a: Args) -> Result<()> {
+    let method = Method::parse(&a.method).with_context(|| format!("unknown method `{}`", a.method))?;
+    let log = read_log(&read(&a.log)?).with_context(|| format!("{}", a.log.display()))?;
+    let trial = match &a.trial {
+        Some(t) => t.clone(),
+        None => log
+            .frames
+            .iter()
+            .find_map(|f| f.trial.clone())
+            .context("the log has no trial; pass --trial")?,
+    };
+    let frames: Vec<Frame> = log
+        .frames
+        .iter()
+        .filter(|f| f.trial.as_deref() == Some(trial.as_str()))
+        .cloned()
+        .collect();
+    if frames.is_empty() {
+        bail!("{} has no trial `{trial}`", a.log.display());
+    }
+    let cal = match &a.calibration {
+        Some(p) => Calibration::from_json_str(&read(p)?).with_context(|| format!("{}", p.display()))?,
+        None => log
+            .header
+            .calibration
+            .clone()
+            .unwrap_or_else(|| Calibration::general(&log.header.camera, None)),
+    };
+    let mut hits: Vec<[f64; 2]> = Vec::new();
+    let mut decision = None;
+    Engine::new(SelectOptions {
+        method,
+        ..SelectOptions::default()
+    })
+    .run(
+        &log.header,
+        &cal,
+        &frames,
+        |f: &FrameOut| hits.extend(f.target_px),
+        |d| decision = Some(d),
+    );
+    let decision = decision.context("no decision")?;
+    let f = &frames[frames.len() / 2];
+    let (w, h) = (log.header.camera.width, log.header.camera.height);
+    plotters::style::register_font("sans-serif", FontStyle::Normal, dejavu::sans::regular())
+        .map_err(|_| anyhow!("the embedded font does not load"))?;
+    let tmp = a.output.with_extension("tmp.png");
+    {
+        let root = BitMapBackend::new(&tmp, (w, h)).into_drawing_area();
+        let e = |e: DrawingAreaErrorKind<_>| anyhow!("{e}");
+        root.fill(&RGBColor(250, 250, 245)).map_err(e)?;
+        let (lo, hi) = f.map_points.iter().fold((f64::INFINITY, 0.0f64), |(lo, hi), p| {
+            (lo.min(p.depth), hi.max(p.depth))
+        });
+        for p in &f.map_points {
+            root.draw(&Circle::new(
+                (p.u as i32, p.v as i32),
+                2,
+                depth_colour(p.depth, lo, hi).filled(),
+            ))
+            .map_err(e)?;
+        }
+        for b in &f.windows {
+            let chosen = b.id.is_some() && b.id == decision.window;
+            let style = if chosen {
+                RGBColor(40, 170, 60).mix(0.5).filled()
+            } else {
+                BLACK.stroke_width(2)
+            };
+            root.draw(&Rectangle::new(
+                [(b.x1 as i32, b.y1 as i32), (b.x2 as i32, b.y2 as i32)],
+                style,
+            ))
+            .map_err(e)?;
+            if let Some(id) = &b.id {
+                root.draw(&Text::new(
+                    id.clone(),
+                    (b.x1 as i32 + 2, b.y1 as i32 + 2),
+                    ("sans-serif", 12),
+                ))
+                .map_err(e)?;
+            }
+        }
+        for (i, s) in f.people.iter().enumerate() {
+            let c = if i == 0 {
+                RGBColor(200, 40, 40)
+            } else {
+                RGBColor(120, 60, 160)
+            };
+            for (a, b) in BONES {
+                if let (Some(p), Some(q)) = (s.get(a), s.get(b)) {
+                    root.draw(&PathElement::new(
+                        vec![(p.x as i32, p.y as i32), (q.x as i32, q.y as i32)],
+                        c.stroke_width(2),
+                    ))
+                    .map_err(e)?;
+                }
+            }
+        }
+        for p in &hits {
+            root.draw(&Circle::new(
+                (p[0] as i32, p[1] as i32),
+                2,
+                RGBColor(255, 140, 0).filled(),
+            ))
+            .map_err(e)?;
+        }
+        if let Some(t) = decision.target_px {
+            let (x, y) = (t[0] as i32, t[1] as i32);
+            root.draw(&PathElement::new(vec![(x - 8, y), (x + 8, y)], BLACK.stroke_width(3)))
+                .map_err(e)?;
+            root.draw(&PathElement::new(vec![(x, y - 8), (x, y + 8)], BLACK.stroke_width(3)))
+                .map_err(e)?;
+        }
+        let label = format!(
+            "{trial}  {}: {}  ({} frames)",
+            method.name(),
+            decision.window.as_deref().unwrap_or("none"),
+            decision.frames
+        );
+        root.draw(&Text::new(label, (8, 8), ("sans-serif", 16))).map_err(e)?;
+        root.present().map_err(e)?;
+    }
+    std::fs::rename(&tmp, &a.output).with_context(|| format!("cannot write {}", a.output.display()))?;
+    eprintln!("deixis: wrote {}", a.output.display());
+    Ok(())
+}
