@@ -84,9 +84,16 @@ pub fn decode(
     if a.checked_mul(b) != Some(data.len()) {
         return Err(format!("the output holds {} numbers, not {a} × {b}", data.len()));
     }
-    let (n, attrs, get): (usize, usize, Box<dyn Fn(usize, usize) -> f64>) = match layout {
-        Layout::V5 => (a, b, Box::new(|i, k| f64::from(data[i * b + k]))),
-        Layout::V8 => (b, a, Box::new(|i, k| f64::from(data[k * b + i]))),
+    // V5 stores a box per row, V8 a box per column.
+    let (n, attrs) = match layout {
+        Layout::V5 => (a, b),
+        Layout::V8 => (b, a),
+    };
+    let get = |i: usize, k: usize| -> f64 {
+        f64::from(match layout {
+            Layout::V5 => data[i * b + k],
+            Layout::V8 => data[k * b + i],
+        })
     };
     let first = if layout == Layout::V5 { 5 } else { 4 };
     if attrs <= first {
