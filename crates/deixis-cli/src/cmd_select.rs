@@ -4,7 +4,7 @@ use crate::io::read;
 use anyhow::{bail, Context, Result};
 use deixis_core::calibration::Calibration;
 use deixis_core::engine::{Engine, FrameOut, SelectOptions};
-use deixis_core::log::{decision_to_json, read_log, Header, Line, StreamReader};
+use deixis_core::log::{decision_to_json, decision_to_json_3d, read_log, Decision, Header, Line, StreamReader};
 use deixis_core::select::Method;
 use serde_json::json;
 use std::io::Write;
@@ -44,6 +44,11 @@ pub struct Args {
     /// One line per frame instead of per decision.
     #[arg(long)]
     per_frame: bool,
+    /// Add `window_camera_m` to each decision: the chosen window's centre on
+    /// the facade in the camera frame (x right, y down, z forward), metres —
+    /// where to fly. fused-ray only; null otherwise.
+    #[arg(long)]
+    target_3d: bool,
     /// The user's height, m, for the general model (used when neither the log
     /// nor --calibration has a calibration).
     #[arg(long)]
@@ -66,6 +71,14 @@ fn resolve_calibration(a: &Args, method: Method, header: &Header) -> Result<Cali
             }
         },
     })
+}
+
+fn decision_line(a: &Args, d: &Decision) -> String {
+    if a.target_3d {
+        decision_to_json_3d(d)
+    } else {
+        decision_to_json(d)
+    }
 }
 
 fn frame_line(f: &FrameOut) -> String {
@@ -103,7 +116,7 @@ fn stream(a: &Args, method: Method) -> Result<()> {
                     }
                 });
                 if let Some(d) = d.filter(|_| !per_frame) {
-                    frames.push_str(&decision_to_json(&d));
+                    frames.push_str(&decision_line(a, &d));
                     frames.push('\n');
                 }
                 out.write_all(frames.as_bytes())
@@ -116,7 +129,7 @@ fn stream(a: &Args, method: Method) -> Result<()> {
         bail!("standard input: the log is empty: line 1 must be the header");
     };
     if let Some(d) = engine.flush(h, cal).filter(|_| !per_frame) {
-        writeln!(out, "{}", decision_to_json(&d)).context("cannot write to standard output")?;
+        writeln!(out, "{}", decision_line(a, &d)).context("cannot write to standard output")?;
     }
     Ok(())
 }
@@ -163,7 +176,7 @@ pub fn run(a: Args) -> Result<()> {
         |d| {
             if !per_frame {
                 let mut o = out.borrow_mut();
-                o.push_str(&decision_to_json(&d));
+                o.push_str(&decision_line(&a, &d));
                 o.push('\n');
             }
         },

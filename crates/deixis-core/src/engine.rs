@@ -85,6 +85,8 @@ pub fn fused_sigma(series: &[(f64, f64)], scratch: &mut Vec<f64>) -> f64 {
     1.2533 * mad / n_eff.sqrt()
 }
 
+type FusedDecision = (Option<u32>, Option<[f64; 2]>, Option<[f64; 3]>);
+
 /// One frame's output.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FrameOut<'a> {
@@ -313,6 +315,7 @@ impl Engine {
                             target_px,
                             weight,
                             window,
+                            ..
                         }) => {
                             self.hits_u.push((target_px[0], weight));
                             self.hits_v.push((target_px[1], weight));
@@ -332,15 +335,17 @@ impl Engine {
     }
 
     /// The fused decision of `fused-ray`: (window, fused point).
-    fn fused_decision(&mut self, header: &Header, calibration: &Calibration) -> (Option<u32>, Option<[f64; 2]>) {
+    /// The fused decision of `fused-ray`: (window, fused point, the window's
+    /// centre on the facade in metres).
+    fn fused_decision(&mut self, header: &Header, calibration: &Calibration) -> FusedDecision {
         let hits = self.hits_u.len();
         if hits == 0 || self.misses > hits {
-            return (None, None);
+            return (None, None, None);
         }
         let su = fused_sigma(&self.hits_u, &mut self.scratch);
         let sv = fused_sigma(&self.hits_v, &mut self.scratch);
         let (Some(u), Some(v)) = (weighted_median(&mut self.hits_u), weighted_median(&mut self.hits_v)) else {
-            return (None, None);
+            return (None, None, None);
         };
         // Per-window median boxes over the trial.
         self.boxes.sort_unstable_by_key(|b| b.0);
@@ -379,9 +384,9 @@ impl Engine {
         // skeleton (the pose is held) and every map point of the trial give
         // one ray. Averaging keypoints first keeps the depth of a foreshortened
         // arm unbiased; the median of per-frame hits is the fallback.
-        let (u, v) = match self.trial_ray(header, calibration, &boxes) {
-            Some(t) => (t[0], t[1]),
-            None => (u, v),
+        let (u, v, facade) = match self.trial_ray(header, calibration, &boxes) {
+            Some((t, plane)) => (t[0], t[1], Some(plane)),
+            None => (u, v, None),
         };
         let mut w = box_containing(&boxes, u, v).map(|k| consolidated[k].0);
         let snap = SNAP_SIGMAS;
@@ -402,11 +407,25 @@ impl Engine {
             }
             w = best.map(|b| b.0);
         }
-        (w, Some([u, v]))
+        // Where the chosen window is: the ray through its box's centre meets
+        // the facade.
+        let centre_m = match (w, facade) {
+            (Some(id), Some(plane)) => consolidated.iter().find(|c| c.0 == id).and_then(|c| {
+                let [cx, cy] = c.1.centre();
+                plane.intersect([0.0; 3], header.camera.ray(cx, cy))
+            }),
+            _ => None,
+        };
+        (w, Some([u, v]), centre_m)
     }
 
     /// The hit of the trial's median skeleton against all its map points.
-    fn trial_ray(&mut self, header: &Header, calibration: &Calibration, boxes: &[WindowBox]) -> Option<[f64; 2]> {
+    fn trial_ray(
+        &mut self,
+        header: &Header,
+        calibration: &Calibration,
+        boxes: &[WindowBox],
+    ) -> Option<([f64; 2], fused::Plane)> {
         let n = self.users.len();
         if n == 0 {
             return None;
@@ -443,21 +462,23 @@ impl Engine {
             map_points: &self.trial_points,
         };
         match fused::select(&input, &mut self.ws)? {
-            Ray::Hit { target_px, .. } => Some(target_px),
+            Ray::Hit {
+                target_px, facade_m, ..
+            } => Some((target_px, facade_m)),
             Ray::Miss => None,
         }
     }
 
     fn finish(&mut self, header: &Header, calibration: &Calibration) -> Option<Decision> {
         let g = self.group.take()?;
-        let (window, target_px) = match self.opts.method {
-            Method::Paper2d => (self.votes.winner(), None),
+        let (window, target_px, window_camera_m) = match self.opts.method {
+            Method::Paper2d => (self.votes.winner(), None, None),
             Method::Paper3d => {
                 let t = match (median(&mut self.targets_u), median(&mut self.targets_v)) {
                     (Some(u), Some(v)) => Some([u, v]),
                     _ => None,
                 };
-                (self.votes.winner(), t)
+                (self.votes.winner(), t, None)
             }
             Method::FusedRay => self.fused_decision(header, calibration),
         };
@@ -479,6 +500,7 @@ impl Engine {
             frames: g.frames,
             votes,
             target_px,
+            window_camera_m,
         })
     }
 }

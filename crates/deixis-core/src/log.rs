@@ -605,6 +605,11 @@ pub struct Decision {
     pub votes: Vec<(String, usize)>,
     /// The method's pointed image point for the trial, when it has one.
     pub target_px: Option<[f64; 2]>,
+    /// The chosen window's centre on the facade, camera coordinates (x right,
+    /// y down, z forward), metres, when the method knows it (`fused-ray`):
+    /// where the drone should fly. Not a field of the spec's decision line;
+    /// [`decision_to_json_3d`] writes it.
+    pub window_camera_m: Option<[f64; 3]>,
 }
 
 /// A decision as a JSON line.
@@ -624,6 +629,19 @@ pub fn decision_to_json(d: &Decision) -> String {
         d.target_px.map_or(Value::Null, |p| json!([finite(p[0]), finite(p[1])])),
     );
     Value::Object(o).to_string()
+}
+
+/// A decision as a JSON line with `window_camera_m` added (null when unknown).
+pub fn decision_to_json_3d(d: &Decision) -> String {
+    let mut v: Value = serde_json::from_str(&decision_to_json(d)).unwrap_or(Value::Null);
+    if let Value::Object(o) = &mut v {
+        o.insert(
+            "window_camera_m".into(),
+            d.window_camera_m
+                .map_or(Value::Null, |p| json!([finite(p[0]), finite(p[1]), finite(p[2])])),
+        );
+    }
+    v.to_string()
 }
 
 /// Reads a decisions file (only `trial` and `window` are needed).

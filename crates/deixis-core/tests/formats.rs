@@ -176,6 +176,7 @@ fn truth_and_decisions() {
         Err(FormatError::Line { line: 1, .. })
     ));
     let d = log::Decision {
+        window_camera_m: None,
         trial: "a".into(),
         method: "paper-3d".into(),
         window: Some("w3".into()),

@@ -374,3 +374,34 @@ fn measure() {
         );
     }
 }
+
+#[test]
+fn fused_ray_says_where_the_window_is() {
+    // Table 2's Exp3: every gesture at a known window. The decision's
+    // window_camera_m against the window's true centre in the camera frame.
+    let p = protocol::table2(1);
+    let run = protocol::run(&p, 9, CalibrationMode::True, |_, _| {});
+    let d = decide(&run, SelectOptions::default());
+    let by: std::collections::HashMap<&str, &deixis_core::log::Decision> =
+        d.iter().map(|d| (d.trial.as_str(), d)).collect();
+    let mut rel = Vec::new();
+    for (spec, _) in p.trials.iter().filter(|t| t.0.experiment == "exp3") {
+        let d = by[spec.name.as_str()];
+        let Some(w) = d.window.as_deref() else { continue };
+        let win = spec.building.windows().into_iter().find(|x| x.id == w).unwrap();
+        let truth = spec.camera.to_camera(win.centre(spec.building.distance_m));
+        let est = d.window_camera_m.expect("fused-ray gives the window's position");
+        let err = ((est[0] - truth[0]).powi(2) + (est[1] - truth[1]).powi(2) + (est[2] - truth[2]).powi(2)).sqrt();
+        rel.push(err / truth[2]);
+    }
+    rel.sort_by(f64::total_cmp);
+    let median = rel[rel.len() / 2];
+    eprintln!(
+        "window position error: median {:.1}% of the distance over {} windows, worst {:.1}%",
+        100.0 * median,
+        rel.len(),
+        100.0 * rel[rel.len() - 1]
+    );
+    assert!(rel.len() >= 28);
+    assert!(median < 0.03, "{median}");
+}

@@ -41,6 +41,10 @@ pub enum Ray {
         weight: f64,
         /// Index of the frame's window box containing the hit.
         window: Option<usize>,
+        /// The hit, camera coordinates, metres.
+        hit_m: [f64; 3],
+        /// The facade plane, camera coordinates, metres.
+        facade_m: Plane,
     },
     /// The ray points away from the facade (parallel or behind).
     Miss,
@@ -428,5 +432,7 @@ pub fn select(input: &FrameInput, ws: &mut Workspace) -> Option<Ray> {
         target_px,
         weight,
         window,
+        hit_m: hit,
+        facade_m: plane,
     })
 }
