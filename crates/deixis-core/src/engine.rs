@@ -24,9 +24,9 @@ pub struct SelectOptions {
 /// `fused-ray` takes a window whose box the fused point misses by at most
 /// this many standard errors of the fused point (estimated from the scatter
 /// of the trial's hits and their autocorrelation): about the 95% region of
-/// where the user pointed. Measured on the simulated Tables 2 and 3 (4
-/// repeats, seed 1) against 0, 1 and 3: it gains 0.11 F1 on Table 3 and
-/// keeps Table 2's MCC.
+/// where the user pointed. When it was introduced (before the trial-level
+/// ray), measured on the simulated Tables 2 and 3 (4 repeats, seed 1) against
+/// 0, 1 and 3, it gained 0.11 F1 on Table 3 and kept Table 2's MCC.
 pub const SNAP_SIGMAS: f64 = 2.0;
 
 /// The least standard error `fused-ray` assumes for its fused point, as a
@@ -52,6 +52,11 @@ impl Default for SelectOptions {
         }
     }
 }
+
+/// The most map points a trial keeps for its trial-level ray: a long trial
+/// (a stream without trial names keeps its windows short) must not grow
+/// without bound; 20 000 is over two seconds of a 150-point SLAM at 60 fps.
+pub const MAX_TRIAL_POINTS: usize = 20_000;
 
 /// A window box must appear in at least this share of a trial's frames with
 /// boxes to take part in `fused-ray`'s decision: a false box of a frame or two
@@ -282,7 +287,9 @@ impl Engine {
             if let Some(i) = picked {
                 self.users.push(f.people[i]);
             }
-            self.trial_points.extend_from_slice(&f.map_points);
+            if self.trial_points.len() + f.map_points.len() <= MAX_TRIAL_POINTS {
+                self.trial_points.extend_from_slice(&f.map_points);
+            }
         }
         let user: Option<Skeleton> = picked.map(|i| self.smoother.push(&f.people[i]));
         let (vote, target) = match user {
