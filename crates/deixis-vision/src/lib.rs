@@ -18,3 +18,4 @@
 
 pub mod ap;
 pub mod detect;
+pub mod pose;
