@@ -405,3 +405,33 @@ fn fused_ray_says_where_the_window_is() {
     assert!(rel.len() >= 28);
     assert!(median < 0.03, "{median}");
 }
+
+#[test]
+fn paper_3d_needs_the_calibration_distance_and_the_centre() {
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../examples/calibration-distance.toml"
+    ))
+    .unwrap();
+    let p = deixis_sim::scenario::parse(&text).unwrap().protocol(1);
+    let run = protocol::run(&p, 1, CalibrationMode::True, |_, _| {});
+    let f1 = |m: Method, e: &str| {
+        let d = decide(
+            &run,
+            SelectOptions {
+                method: m,
+                ..SelectOptions::default()
+            },
+        );
+        score(&run.truth, &d, |t| t.experiment.as_deref() == Some(e))
+            .f1()
+            .unwrap_or(0.0)
+    };
+    // Without noise: paper-3d is right at 3 m on the image centre only.
+    assert_eq!(f1(Method::Paper3d, "centre-3m"), 1.0);
+    assert_eq!(f1(Method::Paper3d, "centre-6m"), 0.0);
+    assert!(f1(Method::Paper3d, "off-3m") < 1.0);
+    for e in ["centre-3m", "centre-6m", "off-3m"] {
+        assert_eq!(f1(Method::FusedRay, e), 1.0, "{e}");
+    }
+}
