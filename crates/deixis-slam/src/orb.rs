@@ -1,0 +1,420 @@
+//! ORB features (Rublee et al. 2011) as ORB-SLAM extracts them: FAST-9
+//! corners on an image pyramid (scale 1.2, 8 levels), spread over the image by
+//! a grid with a lower threshold where a cell has none, oriented by the
+//! intensity centroid, described by 256 steered binary tests on a smoothed
+//! image; and Hamming matching with a ratio test.
+//!
+//! The test pattern is drawn from an isotropic Gaussian (BRIEF's G II, σ = S/5
+//! for the 31-pixel patch) with a fixed seed, not OpenCV's learned table.
+
+/// An 8-bit grey image, row-major.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Gray {
+    /// Width, px.
+    pub width: usize,
+    /// Height, px.
+    pub height: usize,
+    /// Pixels.
+    pub data: Vec<u8>,
+}
+
+impl Gray {
+    /// A grey image from an RGB or grey buffer decoded by the `image` crate.
+    pub fn from_image(img: &image::DynamicImage) -> Gray {
+        let g = img.to_luma8();
+        Gray {
+            width: g.width() as usize,
+            height: g.height() as usize,
+            data: g.into_raw(),
+        }
+    }
+
+    #[inline]
+    fn at(&self, x: usize, y: usize) -> u8 {
+        self.data[y * self.width + x]
+    }
+
+    /// Bilinear downscale to `w` × `h`.
+    pub fn resize(&self, w: usize, h: usize) -> Gray {
+        let mut out = vec![0u8; w * h];
+        if self.width == 0 || self.height == 0 {
+            return Gray {
+                width: w,
+                height: h,
+                data: out,
+            };
+        }
+        let (sx, sy) = (
+            self.width as f64 / w.max(1) as f64,
+            self.height as f64 / h.max(1) as f64,
+        );
+        for y in 0..h {
+            let fy = ((y as f64 + 0.5) * sy - 0.5).clamp(0.0, (self.height - 1) as f64);
+            let (y0, ty) = (fy.floor() as usize, fy - fy.floor());
+            let y1 = (y0 + 1).min(self.height - 1);
+            for x in 0..w {
+                let fx = ((x as f64 + 0.5) * sx - 0.5).clamp(0.0, (self.width - 1) as f64);
+                let (x0, tx) = (fx.floor() as usize, fx - fx.floor());
+                let x1 = (x0 + 1).min(self.width - 1);
+                let v = f64::from(self.at(x0, y0)) * (1.0 - tx) * (1.0 - ty)
+                    + f64::from(self.at(x1, y0)) * tx * (1.0 - ty)
+                    + f64::from(self.at(x0, y1)) * (1.0 - tx) * ty
+                    + f64::from(self.at(x1, y1)) * tx * ty;
+                out[y * w + x] = v.round().clamp(0.0, 255.0) as u8;
+            }
+        }
+        Gray {
+            width: w,
+            height: h,
+            data: out,
+        }
+    }
+
+    /// Separable Gaussian blur (7 taps, σ = 2, as ORB-SLAM blurs before the
+    /// descriptor).
+    pub fn blur(&self) -> Gray {
+        const K: [f64; 7] = [0.0702, 0.1311, 0.1907, 0.2161, 0.1907, 0.1311, 0.0702];
+        let (w, h) = (self.width, self.height);
+        let mut tmp = vec![0f64; w * h];
+        for y in 0..h {
+            for x in 0..w {
+                let mut s = 0.0;
+                for (k, c) in K.iter().enumerate() {
+                    let xx = (x as isize + k as isize - 3).clamp(0, w as isize - 1) as usize;
+                    s += c * f64::from(self.at(xx, y));
+                }
+                tmp[y * w + x] = s;
+            }
+        }
+        let mut out = vec![0u8; w * h];
+        for y in 0..h {
+            for x in 0..w {
+                let mut s = 0.0;
+                for (k, c) in K.iter().enumerate() {
+                    let yy = (y as isize + k as isize - 3).clamp(0, h as isize - 1) as usize;
+                    s += c * tmp[yy * w + x];
+                }
+                out[y * w + x] = s.round().clamp(0.0, 255.0) as u8;
+            }
+        }
+        Gray {
+            width: w,
+            height: h,
+            data: out,
+        }
+    }
+}
+
+/// Extraction settings (ORB-SLAM's defaults).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct OrbParams {
+    /// Features wanted over all levels.
+    pub features: usize,
+    /// Pyramid scale between levels.
+    pub scale: f64,
+    /// Pyramid levels.
+    pub levels: usize,
+    /// FAST threshold.
+    pub threshold: u8,
+    /// FAST threshold where a grid cell finds nothing at `threshold`.
+    pub min_threshold: u8,
+    /// Grid cell side, px.
+    pub cell: usize,
+}
+
+impl Default for OrbParams {
+    fn default() -> Self {
+        OrbParams {
+            features: 1500,
+            scale: 1.2,
+            levels: 8,
+            threshold: 20,
+            min_threshold: 7,
+            cell: 30,
+        }
+    }
+}
+
+/// A feature: position in the full-resolution image, pyramid level, angle.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Feature {
+    /// x, px (level 0).
+    pub x: f64,
+    /// y, px (level 0).
+    pub y: f64,
+    /// Pyramid level.
+    pub level: usize,
+    /// Orientation, rad.
+    pub angle: f64,
+    /// Corner strength.
+    pub response: f64,
+}
+
+/// A 256-bit binary descriptor.
+pub type Descriptor = [u32; 8];
+
+/// Half the descriptor patch (31 × 31).
+const HALF_PATCH: isize = 15;
+/// Border kept free so that a rotated patch stays inside the image.
+const EDGE: usize = 19;
+
+const CIRCLE: [(isize, isize); 16] = [
+    (0, -3),
+    (1, -3),
+    (2, -2),
+    (3, -1),
+    (3, 0),
+    (3, 1),
+    (2, 2),
+    (1, 3),
+    (0, 3),
+    (-1, 3),
+    (-2, 2),
+    (-3, 1),
+    (-3, 0),
+    (-3, -1),
+    (-2, -2),
+    (-1, -3),
+];
+
+/// FAST-9 segment test at (x, y): nine contiguous circle pixels all brighter
+/// than p + t or all darker than p − t. Returns the score (sum of the
+/// exceedances) of a corner.
+fn fast9(img: &Gray, x: usize, y: usize, t: u8) -> Option<f64> {
+    let p = i32::from(img.at(x, y));
+    let t = i32::from(t);
+    let v = |k: usize| -> i32 {
+        let (dx, dy) = CIRCLE[k];
+        i32::from(img.at((x as isize + dx) as usize, (y as isize + dy) as usize))
+    };
+    // Quick rejection: of the 4 compass pixels, at least 2 adjacent must pass.
+    let c = [v(0), v(4), v(8), v(12)];
+    let bright = c.iter().filter(|&&q| q > p + t).count();
+    let dark = c.iter().filter(|&&q| q < p - t).count();
+    if bright < 2 && dark < 2 {
+        return None;
+    }
+    let mut ring = [0i32; 16];
+    for (k, r) in ring.iter_mut().enumerate() {
+        *r = v(k);
+    }
+    for sign in [1, -1] {
+        let pass = |q: i32| if sign == 1 { q > p + t } else { q < p - t };
+        let mut run = 0;
+        for k in 0..32 {
+            if pass(ring[k % 16]) {
+                run += 1;
+                if run >= 9 {
+                    let score: i32 = ring.iter().map(|&q| ((q - p) * sign - t).max(0)).sum();
+                    return Some(f64::from(score));
+                }
+            } else {
+                run = 0;
+            }
+        }
+    }
+    None
+}
+
+/// Orientation by the intensity centroid of the circular patch.
+fn angle(img: &Gray, x: usize, y: usize) -> f64 {
+    let (mut m01, mut m10) = (0i64, 0i64);
+    for dy in -HALF_PATCH..=HALF_PATCH {
+        let span = ((HALF_PATCH * HALF_PATCH - dy * dy) as f64).sqrt() as isize;
+        for dx in -span..=span {
+            let v = i64::from(img.at((x as isize + dx) as usize, (y as isize + dy) as usize));
+            m10 += dx as i64 * v;
+            m01 += dy as i64 * v;
+        }
+    }
+    (m01 as f64).atan2(m10 as f64)
+}
+
+/// The 256 test pairs, drawn once from a seeded Gaussian.
+fn pattern() -> &'static [[(f64, f64); 2]; 256] {
+    static P: std::sync::OnceLock<[[(f64, f64); 2]; 256]> = std::sync::OnceLock::new();
+    P.get_or_init(|| {
+        // splitmix64: a fixed, portable sequence.
+        let mut s: u64 = 0x0123_4567_89ab_cdef;
+        let mut next = || {
+            s = s.wrapping_add(0x9E37_79B9_7F4A_7C15);
+            let mut z = s;
+            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+            ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let mut gauss = || {
+            let (u1, u2) = (next().max(1e-12), next());
+            (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+        };
+        let sigma = 31.0 / 5.0;
+        let mut p = [[(0.0, 0.0); 2]; 256];
+        for pair in p.iter_mut() {
+            for pt in pair.iter_mut() {
+                *pt = (
+                    (gauss() * sigma).clamp(-13.0, 13.0),
+                    (gauss() * sigma).clamp(-13.0, 13.0),
+                );
+            }
+        }
+        p
+    })
+}
+
+fn describe(img: &Gray, x: usize, y: usize, a: f64) -> Descriptor {
+    let (s, c) = a.sin_cos();
+    let mut d = [0u32; 8];
+    for (i, pair) in pattern().iter().enumerate() {
+        let v = |(px, py): (f64, f64)| {
+            let rx = (c * px - s * py).round() as isize;
+            let ry = (s * px + c * py).round() as isize;
+            img.at((x as isize + rx) as usize, (y as isize + ry) as usize)
+        };
+        if v(pair[0]) < v(pair[1]) {
+            d[i / 32] |= 1 << (i % 32);
+        }
+    }
+    d
+}
+
+/// Extracts ORB features and descriptors from a grey image.
+pub fn extract(img: &Gray, p: &OrbParams) -> (Vec<Feature>, Vec<Descriptor>) {
+    let mut feats = Vec::new();
+    let mut descs = Vec::new();
+    if img.width < 2 * EDGE + 1 || img.height < 2 * EDGE + 1 || p.levels == 0 || p.scale.is_nan() || p.scale <= 1.0 {
+        return (feats, descs);
+    }
+    // Features per level: a geometric series in 1/scale² (ORB-SLAM).
+    let f = 1.0 / (p.scale * p.scale);
+    let first = p.features as f64 * (1.0 - f) / (1.0 - f.powi(p.levels as i32));
+    let mut level_img = img.clone();
+    for level in 0..p.levels {
+        if level > 0 {
+            let s = p.scale.powi(level as i32);
+            let (w, h) = (
+                (img.width as f64 / s).round() as usize,
+                (img.height as f64 / s).round() as usize,
+            );
+            if w < 2 * EDGE + 1 || h < 2 * EDGE + 1 {
+                break;
+            }
+            level_img = img.resize(w, h);
+        }
+        let want = (first * f.powi(level as i32)).round().max(1.0) as usize;
+        let lv = &level_img;
+        // Corner scores over the usable area, cell by cell.
+        let (x0, x1, y0, y1) = (EDGE, lv.width - EDGE, EDGE, lv.height - EDGE);
+        let mut cand: Vec<(f64, usize, usize)> = Vec::new();
+        let mut cy = y0;
+        while cy < y1 {
+            let mut cx = x0;
+            while cx < x1 {
+                let (ex, ey) = ((cx + p.cell).min(x1), (cy + p.cell).min(y1));
+                for t in [p.threshold, p.min_threshold] {
+                    let before = cand.len();
+                    for y in cy..ey {
+                        for x in cx..ex {
+                            if let Some(score) = fast9(lv, x, y, t) {
+                                cand.push((score, x, y));
+                            }
+                        }
+                    }
+                    if cand.len() > before {
+                        break;
+                    }
+                }
+                cx += p.cell;
+            }
+            cy += p.cell;
+        }
+        // 3 × 3 non-maximum suppression on the score.
+        let mut score_map = vec![0f64; lv.width * lv.height];
+        for &(s, x, y) in &cand {
+            score_map[y * lv.width + x] = s;
+        }
+        cand.retain(|&(s, x, y)| {
+            for dy in -1isize..=1 {
+                for dx in -1isize..=1 {
+                    if dx == 0 && dy == 0 {
+                        continue;
+                    }
+                    let q = score_map[(y as isize + dy) as usize * lv.width + (x as isize + dx) as usize];
+                    if q > s || (q == s && (dy < 0 || (dy == 0 && dx < 0))) {
+                        return false;
+                    }
+                }
+            }
+            true
+        });
+        // Spread: the best of each cell first, then the rest by score.
+        cand.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.2.cmp(&b.2)).then(a.1.cmp(&b.1)));
+        let cols = (x1 - x0).div_ceil(p.cell);
+        let mut taken = vec![0usize; cols * (y1 - y0).div_ceil(p.cell)];
+        let per_cell = (want / taken.len().max(1)).max(1);
+        let mut chosen: Vec<(f64, usize, usize)> = Vec::with_capacity(want);
+        let mut rest = Vec::new();
+        for c in cand {
+            let cell = ((c.2 - y0) / p.cell) * cols + (c.1 - x0) / p.cell;
+            if taken[cell] < per_cell && chosen.len() < want {
+                taken[cell] += 1;
+                chosen.push(c);
+            } else {
+                rest.push(c);
+            }
+        }
+        chosen.extend(rest.into_iter().take(want.saturating_sub(chosen.len())));
+        let blurred = lv.blur();
+        let s = p.scale.powi(level as i32);
+        for (score, x, y) in chosen {
+            let a = angle(lv, x, y);
+            feats.push(Feature {
+                x: x as f64 * s,
+                y: y as f64 * s,
+                level,
+                angle: a,
+                response: score,
+            });
+            descs.push(describe(&blurred, x, y, a));
+        }
+    }
+    (feats, descs)
+}
+
+/// Hamming distance of two descriptors.
+#[inline]
+pub fn hamming(a: &Descriptor, b: &Descriptor) -> u32 {
+    a.iter().zip(b).map(|(x, y)| (x ^ y).count_ones()).sum()
+}
+
+/// Mutual nearest neighbours by Hamming distance, with Lowe's ratio test and
+/// an absolute cap: pairs (index in `a`, index in `b`).
+pub fn match_descriptors(a: &[Descriptor], b: &[Descriptor], ratio: f64, max_distance: u32) -> Vec<(usize, usize)> {
+    let best = |from: &[Descriptor], to: &[Descriptor]| -> Vec<Option<(usize, u32, u32)>> {
+        from.iter()
+            .map(|d| {
+                let (mut b1, mut b2) = ((usize::MAX, u32::MAX), u32::MAX);
+                for (j, e) in to.iter().enumerate() {
+                    let h = hamming(d, e);
+                    if h < b1.1 {
+                        b2 = b1.1;
+                        b1 = (j, h);
+                    } else if h < b2 {
+                        b2 = h;
+                    }
+                }
+                (b1.0 != usize::MAX).then_some((b1.0, b1.1, b2))
+            })
+            .collect()
+    };
+    let ab = best(a, b);
+    let ba = best(b, a);
+    let mut out = Vec::new();
+    for (i, m) in ab.iter().enumerate() {
+        let Some((j, d1, d2)) = *m else { continue };
+        let mutual = ba[j].is_some_and(|(k, _, _)| k == i);
+        if mutual && d1 <= max_distance && (f64::from(d1) < ratio * f64::from(d2)) {
+            out.push((i, j));
+        }
+    }
+    out
+}
