@@ -17,3 +17,4 @@
 
 pub mod orb;
 pub mod trajectory;
+pub mod two_view;

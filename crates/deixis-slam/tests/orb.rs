@@ -125,3 +125,66 @@ fn orb_on_degenerate_images() {
     assert!(extract(&empty, &p).0.is_empty());
     assert!(match_descriptors(&[], &[], 0.8, 64).is_empty());
 }
+
+/// The bar for consecutive Herz-Jesu pairs.
+const MAX_ROTATION_DEG: f64 = 1.0;
+const MAX_TRANSLATION_DEG: f64 = 2.0;
+
+#[test]
+fn relative_poses_of_consecutive_views() {
+    use deixis_slam::two_view::{relative_pose, RansacParams};
+    let p = OrbParams {
+        features: 2000,
+        ..OrbParams::default()
+    };
+    let feats: Vec<_> = (0..8).map(|i| extract(&image(i), &p)).collect();
+    for a in 0..7 {
+        let b = a + 1;
+        let (k1, r1, c1) = camera(a);
+        let (k2, r2, c2) = camera(b);
+        let m = match_descriptors(&feats[a].1, &feats[b].1, 0.8, 64);
+        let norm = |k: &Matrix3<f64>, x: f64, y: f64| {
+            let v = k.try_inverse().unwrap() * Vector3::new(x, y, 1.0);
+            [v.x / v.z, v.y / v.z]
+        };
+        let x1: Vec<[f64; 2]> = m
+            .iter()
+            .map(|&(i, _)| norm(&k1, feats[a].0[i].x, feats[a].0[i].y))
+            .collect();
+        let x2: Vec<[f64; 2]> = m
+            .iter()
+            .map(|&(_, j)| norm(&k2, feats[b].0[j].x, feats[b].0[j].y))
+            .collect();
+        let rp = relative_pose(
+            &x1,
+            &x2,
+            &RansacParams {
+                threshold: 2.0 / k1[(0, 0)],
+                ..RansacParams::default()
+            },
+        )
+        .unwrap_or_else(|| panic!("views {a}-{b}: no pose from {} matches", m.len()));
+        // Truth: X2 = R2ᵀ R1 X1 + R2ᵀ (C1 − C2).
+        let r_true = r2.transpose() * r1;
+        let t_true = (r2.transpose() * (c1 - c2)).normalize();
+        let dr = ((((r_true.transpose() * rp.rotation).trace() - 1.0) / 2.0).clamp(-1.0, 1.0))
+            .acos()
+            .to_degrees();
+        let dt = rp.translation.dot(&t_true).clamp(-1.0, 1.0).acos().to_degrees();
+        let inl = rp.inliers.iter().filter(|&&b| b).count();
+        let fgt = fundamental(a, b);
+        let gt_inl = m
+            .iter()
+            .filter(|&&(i, j)| {
+                sampson(
+                    &fgt,
+                    (feats[a].0[i].x, feats[a].0[i].y),
+                    (feats[b].0[j].x, feats[b].0[j].y),
+                ) < 2.0
+            })
+            .count();
+        eprintln!("views {a}-{b}: {} matches ({gt_inl} fit the true geometry within 2 px), {inl} inliers, rotation error {dr:.3}°, translation direction error {dt:.3}°", m.len());
+        assert!(dr < MAX_ROTATION_DEG, "views {a}-{b}: rotation off by {dr}°");
+        assert!(dt < MAX_TRANSLATION_DEG, "views {a}-{b}: translation off by {dt}°");
+    }
+}
