@@ -21,15 +21,7 @@ fn stderr(o: &Output) -> String {
 }
 
 fn data(rel: &str) -> PathBuf {
-    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../../../shared/data")
-        .join(rel);
-    assert!(
-        p.exists(),
-        "test data {} is missing: the tests need ../shared/data beside the project",
-        p.display()
-    );
-    p
+    deixis_core::testdata::path(rel)
 }
 
 const HEADER: &str = r#"{"format":"deixis-observations","version":1,"camera":{"width":856,"height":480,"fx":537.29,"fy":527.0,"cx":427.33,"cy":240.23}}"#;

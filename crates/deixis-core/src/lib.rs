@@ -31,6 +31,7 @@ pub mod metrics;
 pub mod openpose;
 pub mod select;
 pub mod skeleton;
+pub mod testdata;
 pub mod tracking;
 pub mod windows;
 pub mod yolo;

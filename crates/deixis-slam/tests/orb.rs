@@ -8,15 +8,7 @@ use nalgebra::{Matrix3, Vector3};
 use std::path::PathBuf;
 
 fn data(rel: &str) -> PathBuf {
-    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../../../shared/data")
-        .join(rel);
-    assert!(
-        p.exists(),
-        "test data {} is missing: the tests need ../shared/data beside the project",
-        p.display()
-    );
-    p
+    deixis_core::testdata::path(rel)
 }
 
 /// A Strecha `.camera` file: K, distortion, R, C, size. K is for the

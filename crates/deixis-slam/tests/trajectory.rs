@@ -8,15 +8,7 @@ use proptest::prelude::*;
 use std::path::PathBuf;
 
 fn data(rel: &str) -> PathBuf {
-    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../../../shared/data")
-        .join(rel);
-    assert!(
-        p.exists(),
-        "test data {} is missing: the tests need ../shared/data beside the project",
-        p.display()
-    );
-    p
+    deixis_core::testdata::path(rel)
 }
 
 proptest! {

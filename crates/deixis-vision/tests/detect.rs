@@ -126,15 +126,7 @@ fn ap_by_hand() {
 }
 
 fn data(rel: &str) -> PathBuf {
-    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../../../shared/data")
-        .join(rel);
-    assert!(
-        p.exists(),
-        "test data {} is missing: the tests need ../shared/data beside the project",
-        p.display()
-    );
-    p
+    deixis_core::testdata::path(rel)
 }
 
 #[test]
