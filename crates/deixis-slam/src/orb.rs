@@ -34,33 +34,42 @@ impl Gray {
         self.data[y * self.width + x]
     }
 
-    /// Bilinear downscale to `w` × `h`.
+    /// Bilinear resize to `w` × `h`, in 8-bit fixed point (weights in 1/256).
     pub fn resize(&self, w: usize, h: usize) -> Gray {
         let mut out = vec![0u8; w * h];
-        if self.width == 0 || self.height == 0 {
+        if self.width == 0 || self.height == 0 || w == 0 || h == 0 {
             return Gray {
                 width: w,
                 height: h,
                 data: out,
             };
         }
-        let (sx, sy) = (
-            self.width as f64 / w.max(1) as f64,
-            self.height as f64 / h.max(1) as f64,
-        );
+        let (sx, sy) = (self.width as f64 / w as f64, self.height as f64 / h as f64);
+        // Source columns and weights, once per output column.
+        let cols: Vec<(usize, usize, u32)> = (0..w)
+            .map(|x| {
+                let fx = ((x as f64 + 0.5) * sx - 0.5).clamp(0.0, (self.width - 1) as f64);
+                let x0 = fx.floor() as usize;
+                (
+                    x0,
+                    (x0 + 1).min(self.width - 1),
+                    ((fx - x0 as f64) * 256.0).round() as u32,
+                )
+            })
+            .collect();
         for y in 0..h {
             let fy = ((y as f64 + 0.5) * sy - 0.5).clamp(0.0, (self.height - 1) as f64);
-            let (y0, ty) = (fy.floor() as usize, fy - fy.floor());
+            let y0 = fy.floor() as usize;
             let y1 = (y0 + 1).min(self.height - 1);
-            for x in 0..w {
-                let fx = ((x as f64 + 0.5) * sx - 0.5).clamp(0.0, (self.width - 1) as f64);
-                let (x0, tx) = (fx.floor() as usize, fx - fx.floor());
-                let x1 = (x0 + 1).min(self.width - 1);
-                let v = f64::from(self.at(x0, y0)) * (1.0 - tx) * (1.0 - ty)
-                    + f64::from(self.at(x1, y0)) * tx * (1.0 - ty)
-                    + f64::from(self.at(x0, y1)) * (1.0 - tx) * ty
-                    + f64::from(self.at(x1, y1)) * tx * ty;
-                out[y * w + x] = v.round().clamp(0.0, 255.0) as u8;
+            let ty = ((fy - y0 as f64) * 256.0).round() as u32;
+            let (r0, r1) = (
+                &self.data[y0 * self.width..(y0 + 1) * self.width],
+                &self.data[y1 * self.width..(y1 + 1) * self.width],
+            );
+            for (o, &(x0, x1, tx)) in out[y * w..(y + 1) * w].iter_mut().zip(&cols) {
+                let top = u32::from(r0[x0]) * (256 - tx) + u32::from(r0[x1]) * tx;
+                let bottom = u32::from(r1[x0]) * (256 - tx) + u32::from(r1[x1]) * tx;
+                *o = ((top * (256 - ty) + bottom * ty + (1 << 15)) >> 16) as u8;
             }
         }
         Gray {
@@ -71,30 +80,43 @@ impl Gray {
     }
 
     /// Separable Gaussian blur (7 taps, σ = 2, as ORB-SLAM blurs before the
-    /// descriptor).
+    /// descriptor), integer weights summing to 256, edges replicated.
     pub fn blur(&self) -> Gray {
-        const K: [f64; 7] = [0.0702, 0.1311, 0.1907, 0.2161, 0.1907, 0.1311, 0.0702];
+        const K: [u32; 7] = [18, 34, 49, 54, 49, 34, 18];
         let (w, h) = (self.width, self.height);
-        let mut tmp = vec![0f64; w * h];
+        if w == 0 || h == 0 {
+            return self.clone();
+        }
+        let clampx = |x: isize| x.clamp(0, w as isize - 1) as usize;
+        let mut tmp = vec![0u32; w * h];
         for y in 0..h {
+            let row = &self.data[y * w..(y + 1) * w];
+            let t = &mut tmp[y * w..(y + 1) * w];
             for x in 0..w {
-                let mut s = 0.0;
-                for (k, c) in K.iter().enumerate() {
-                    let xx = (x as isize + k as isize - 3).clamp(0, w as isize - 1) as usize;
-                    s += c * f64::from(self.at(xx, y));
+                let mut acc = 0u32;
+                if x >= 3 && x + 3 < w {
+                    for (k, c) in K.iter().enumerate() {
+                        acc += c * u32::from(row[x + k - 3]);
+                    }
+                } else {
+                    for (k, c) in K.iter().enumerate() {
+                        acc += c * u32::from(row[clampx(x as isize + k as isize - 3)]);
+                    }
                 }
-                tmp[y * w + x] = s;
+                t[x] = acc;
             }
         }
         let mut out = vec![0u8; w * h];
         for y in 0..h {
-            for x in 0..w {
-                let mut s = 0.0;
+            let ys: [usize; 7] =
+                std::array::from_fn(|k| (y as isize + k as isize - 3).clamp(0, h as isize - 1) as usize);
+            let o = &mut out[y * w..(y + 1) * w];
+            for (x, ox) in o.iter_mut().enumerate() {
+                let mut acc = 0u32;
                 for (k, c) in K.iter().enumerate() {
-                    let yy = (y as isize + k as isize - 3).clamp(0, h as isize - 1) as usize;
-                    s += c * tmp[yy * w + x];
+                    acc += c * tmp[ys[k] * w + x];
                 }
-                out[y * w + x] = s.round().clamp(0.0, 255.0) as u8;
+                *ox = ((acc + (1 << 15)) >> 16).min(255) as u8;
             }
         }
         Gray {
@@ -177,20 +199,34 @@ const CIRCLE: [(isize, isize); 16] = [
     (-1, -3),
 ];
 
-/// FAST-9 segment test at (x, y): nine contiguous circle pixels all brighter
-/// than p + t or all darker than p − t. Returns the score (sum of the
-/// exceedances) of a corner.
-fn fast9(img: &Gray, x: usize, y: usize, t: u8) -> Option<f64> {
-    let p = i32::from(img.at(x, y));
+/// The circle's offsets in a row-major image of width `w`.
+fn circle_offsets(w: usize) -> [isize; 16] {
+    CIRCLE.map(|(dx, dy)| dy * w as isize + dx)
+}
+
+/// FAST-9 segment test at pixel index `i` (at least 3 px from every edge):
+/// nine contiguous circle pixels all brighter than p + t or all darker than
+/// p − t. Returns the score (sum of the exceedances) of a corner.
+#[inline]
+fn fast9(data: &[u8], i: usize, off: &[isize; 16], t: u8) -> Option<f64> {
+    let p = i32::from(data[i]);
     let t = i32::from(t);
-    let v = |k: usize| -> i32 {
-        let (dx, dy) = CIRCLE[k];
-        i32::from(img.at((x as isize + dx) as usize, (y as isize + dy) as usize))
-    };
-    // Quick rejection: of the 4 compass pixels, at least 2 adjacent must pass.
-    let c = [v(0), v(4), v(8), v(12)];
-    let bright = c.iter().filter(|&&q| q > p + t).count();
-    let dark = c.iter().filter(|&&q| q < p - t).count();
+    let v = |k: usize| i32::from(data[(i as isize + off[k]) as usize]);
+    // Quick rejection: any arc of nine holds one of two opposite circle
+    // pixels, and two of the four compass pixels.
+    let (hi, lo) = (p + t, p - t);
+    let out = |q: i32| q > hi || q < lo;
+    let (c0, c8) = (v(0), v(8));
+    if !out(c0) && !out(c8) {
+        return None;
+    }
+    let (c4, c12) = (v(4), v(12));
+    if !out(c4) && !out(c12) {
+        return None;
+    }
+    let c = [c0, c4, c8, c12];
+    let bright = c.iter().filter(|&&q| q > hi).count();
+    let dark = c.iter().filter(|&&q| q < lo).count();
     if bright < 2 && dark < 2 {
         return None;
     }
@@ -199,10 +235,11 @@ fn fast9(img: &Gray, x: usize, y: usize, t: u8) -> Option<f64> {
         *r = v(k);
     }
     for sign in [1, -1] {
-        let pass = |q: i32| if sign == 1 { q > p + t } else { q < p - t };
         let mut run = 0;
-        for k in 0..32 {
-            if pass(ring[k % 16]) {
+        for k in 0..25 {
+            let q = ring[k % 16];
+            let pass = if sign == 1 { q > p + t } else { q < p - t };
+            if pass {
                 run += 1;
                 if run >= 9 {
                     let score: i32 = ring.iter().map(|&q| ((q - p) * sign - t).max(0)).sum();
@@ -298,13 +335,15 @@ pub fn extract(img: &Gray, p: &OrbParams) -> (Vec<Feature>, Vec<Descriptor>) {
             if w < 2 * EDGE + 1 || h < 2 * EDGE + 1 {
                 break;
             }
-            level_img = img.resize(w, h);
+            // From the previous level: each step is a small scale change.
+            level_img = level_img.resize(w, h);
         }
         let want = (first * f.powi(level as i32)).round().max(1.0) as usize;
         let lv = &level_img;
         // Corner scores over the usable area, cell by cell.
         let (x0, x1, y0, y1) = (EDGE, lv.width - EDGE, EDGE, lv.height - EDGE);
         let mut cand: Vec<(f64, usize, usize)> = Vec::new();
+        let off = circle_offsets(lv.width);
         let mut cy = y0;
         while cy < y1 {
             let mut cx = x0;
@@ -314,7 +353,7 @@ pub fn extract(img: &Gray, p: &OrbParams) -> (Vec<Feature>, Vec<Descriptor>) {
                     let before = cand.len();
                     for y in cy..ey {
                         for x in cx..ex {
-                            if let Some(score) = fast9(lv, x, y, t) {
+                            if let Some(score) = fast9(&lv.data, y * lv.width + x, &off, t) {
                                 cand.push((score, x, y));
                             }
                         }

@@ -169,6 +169,16 @@ pub fn relative_pose(x1: &[[f64; 2]], x2: &[[f64; 2]], p: &RansacParams) -> Opti
         let cost = msac(&e);
         if cost < best.0 {
             best = (cost, Some(e));
+            // Local optimisation (LO-RANSAC): refit a new best on all its
+            // inliers while that lowers the cost.
+            for _ in 0..4 {
+                let Some(cur) = best.1 else { break };
+                let inl: Vec<usize> = (0..n).filter(|&i| sampson(&cur, x1[i], x2[i]) < p.threshold).collect();
+                match essential_8pt(x1, x2, &inl) {
+                    Some(r) if msac(&r) < best.0 => best = (msac(&r), Some(r)),
+                    _ => break,
+                }
+            }
         }
     }
     let mut e = best.1?;
@@ -206,7 +216,14 @@ pub fn relative_pose(x1: &[[f64; 2]], x2: &[[f64; 2]], p: &RansacParams) -> Opti
         }
     }
     let (_, rotation, translation) = choice?;
-    let (rotation, translation) = refine(rotation, translation.normalize(), x1, x2, &inliers);
+    // Robust refinement over every match (escapes near-degenerate fits), then
+    // least squares over its inliers (a Cauchy scale far above their
+    // residuals weighs them all alike), which is exact on exact data.
+    let (rotation, translation) = refine(rotation, translation.normalize(), x1, x2, p.threshold);
+    let e = skew(&translation) * rotation;
+    let inliers: Vec<bool> = (0..n).map(|i| sampson(&e, x1[i], x2[i]) < p.threshold).collect();
+    let (y1, y2): (Vec<[f64; 2]>, Vec<[f64; 2]>) = (0..n).filter(|&i| inliers[i]).map(|i| (x1[i], x2[i])).unzip();
+    let (rotation, translation) = refine(rotation, translation, &y1, &y2, 1e3 * p.threshold);
     Some(RelativePose {
         rotation,
         translation,
@@ -233,18 +250,19 @@ fn residual(e: &Matrix3<f64>, p: [f64; 2], q: [f64; 2]) -> f64 {
 }
 
 /// Levenberg–Marquardt on the five degrees of freedom of (R, t) — a rotation
-/// increment and a step on the sphere of directions — minimising the Sampson
-/// residuals of the inliers. The eight-point fit minimises an algebraic
-/// error; this one is geometric, and matters on near-planar scenes.
+/// increment and a step on the sphere of directions — minimising a Cauchy
+/// loss (scale `sigma`) of the Sampson residuals of every match, by
+/// iteratively reweighted least squares. The eight-point fit minimises an
+/// algebraic error on a hard inlier set; this one is geometric and robust.
 fn refine(
     r0: Matrix3<f64>,
     t0: Vector3<f64>,
     x1: &[[f64; 2]],
     x2: &[[f64; 2]],
-    inliers: &[bool],
+    sigma: f64,
 ) -> (Matrix3<f64>, Vector3<f64>) {
-    let idx: Vec<usize> = (0..x1.len()).filter(|&i| inliers[i]).collect();
-    if idx.len() < 8 {
+    let n = x1.len();
+    if n < 8 || sigma.is_nan() || sigma <= 0.0 {
         return (r0, t0);
     }
     let apply = |r: &Matrix3<f64>, t: &Vector3<f64>, d: &[f64; 5]| -> (Matrix3<f64>, Vector3<f64>) {
@@ -256,37 +274,36 @@ fn refine(
         let b2 = t.cross(&b1);
         (dr * r, (t + b1 * d[3] + b2 * d[4]).normalize())
     };
-    let cost = |r: &Matrix3<f64>, t: &Vector3<f64>| -> f64 {
+    let s2 = sigma * sigma;
+    let loss = |r: &Matrix3<f64>, t: &Vector3<f64>| -> f64 {
         let e = skew(t) * r;
-        idx.iter().map(|&i| residual(&e, x1[i], x2[i]).powi(2)).sum()
+        (0..n)
+            .map(|i| (1.0 + residual(&e, x1[i], x2[i]).powi(2) / s2).ln())
+            .sum()
     };
     let (mut r, mut t) = (r0, t0);
-    let mut c = cost(&r, &t);
+    let mut c = loss(&r, &t);
     let mut lambda = 1e-3;
-    for _ in 0..30 {
+    for _ in 0..50 {
         let e0 = skew(&t) * r;
-        let res: Vec<f64> = idx.iter().map(|&i| residual(&e0, x1[i], x2[i])).collect();
-        // Numerical Jacobian, n × 5.
+        let res: Vec<f64> = (0..n).map(|i| residual(&e0, x1[i], x2[i])).collect();
+        // IRLS weights of the Cauchy loss.
+        let w: Vec<f64> = res.iter().map(|r| 1.0 / (1.0 + r * r / s2)).collect();
         let h = 1e-7;
-        let mut jt_j = nalgebra::Matrix5::<f64>::zeros();
-        let mut jt_r = nalgebra::Vector5::<f64>::zeros();
         let mut cols: Vec<Vec<f64>> = Vec::with_capacity(5);
         for k in 0..5 {
             let mut d = [0.0; 5];
             d[k] = h;
             let (rk, tk) = apply(&r, &t, &d);
             let ek = skew(&tk) * rk;
-            cols.push(
-                idx.iter()
-                    .zip(&res)
-                    .map(|(&i, r0)| (residual(&ek, x1[i], x2[i]) - r0) / h)
-                    .collect(),
-            );
+            cols.push((0..n).map(|i| (residual(&ek, x1[i], x2[i]) - res[i]) / h).collect());
         }
+        let mut jt_j = nalgebra::Matrix5::<f64>::zeros();
+        let mut jt_r = nalgebra::Vector5::<f64>::zeros();
         for a in 0..5 {
-            jt_r[a] = cols[a].iter().zip(&res).map(|(j, r)| j * r).sum();
+            jt_r[a] = (0..n).map(|i| w[i] * cols[a][i] * res[i]).sum();
             for b in 0..5 {
-                jt_j[(a, b)] = cols[a].iter().zip(&cols[b]).map(|(x, y)| x * y).sum();
+                jt_j[(a, b)] = (0..n).map(|i| w[i] * cols[a][i] * cols[b][i]).sum();
             }
         }
         let mut improved = false;
@@ -298,7 +315,7 @@ fn refine(
             let Some(step) = m.lu().solve(&(-jt_r)) else { break };
             let d = [step[0], step[1], step[2], step[3], step[4]];
             let (rn, tn) = apply(&r, &t, &d);
-            let cn = cost(&rn, &tn);
+            let cn = loss(&rn, &tn);
             if cn < c {
                 (r, t, c) = (rn, tn, cn);
                 lambda = (lambda * 0.3).max(1e-9);
