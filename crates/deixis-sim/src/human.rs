@@ -2,7 +2,7 @@
 //! (`deixis_core::anthropometry`), standing, with one arm pointing, both arms
 //! open (T-pose) or both hanging.
 
-use crate::geom::{add, unit, V3};
+use crate::geom::{unit, V3};
 use deixis_core::anthropometry::{pose_arm_with, standing_body_with, Proportions};
 use deixis_core::skeleton::{joint, JOINTS};
 
@@ -101,20 +101,10 @@ impl Human {
         Some((j[s], unit(crate::geom::sub(j[w], j[s]))))
     }
 
-    /// The shoulder of the arm that would point at `target` (right for
-    /// targets on the right or straight ahead), and that choice.
-    pub fn shoulder_for(&self, target: V3) -> (V3, bool) {
-        let j = self.joints();
-        let rel = crate::geom::sub(target, add([self.position_m[0], self.position_m[1], 0.0], [0.0; 3]));
-        let body = self.dir_to_body(rel);
-        let right = body[0] >= 0.0;
-        (
-            if right {
-                j[joint::R_SHOULDER]
-            } else {
-                j[joint::L_SHOULDER]
-            },
-            right,
-        )
+    /// Whether `target` is on the person's right (or straight ahead): the
+    /// side whose arm points at it.
+    pub fn on_right(&self, target: V3) -> bool {
+        let rel = crate::geom::sub(target, [self.position_m[0], self.position_m[1], 0.0]);
+        self.dir_to_body(rel)[0] >= 0.0
     }
 }

@@ -121,15 +121,12 @@ pub fn angles_dir(az_deg: f64, el_deg: f64) -> V3 {
 /// Points the arm of `h` at world point `target` (right arm for targets on
 /// the right or ahead, unless `right` forces one).
 pub fn point_at(h: &Human, target: V3, right: Option<bool>) -> Pose {
-    let (sh, r) = h.shoulder_for(target);
-    let right = right.unwrap_or(r);
-    let j = h.joints();
-    let s = if right {
-        j[deixis_core::skeleton::joint::R_SHOULDER]
+    let right = right.unwrap_or_else(|| h.on_right(target));
+    let s = h.joints()[if right {
+        deixis_core::skeleton::joint::R_SHOULDER
     } else {
-        j[deixis_core::skeleton::joint::L_SHOULDER]
-    };
-    let _ = sh;
+        deixis_core::skeleton::joint::L_SHOULDER
+    }];
     Pose::Point {
         right,
         dir: unit(sub(target, s)),

@@ -33,19 +33,19 @@ fn dist(a: (f64, f64), b: (f64, f64)) -> f64 {
     ((a.0 - b.0).powi(2) + (a.1 - b.1).powi(2)).sqrt()
 }
 
+/// Bounding box `[x0, y0, x1, y1]` of points.
+fn bounds(p: &[(f64, f64)]) -> [f64; 4] {
+    p.iter().fold([f64::MAX, f64::MAX, f64::MIN, f64::MIN], |b, q| {
+        [b[0].min(q.0), b[1].min(q.1), b[2].max(q.0), b[3].max(q.1)]
+    })
+}
+
 fn area(s: &[Kp]) -> f64 {
     let p: Vec<(f64, f64)> = s.iter().flatten().copied().collect();
     if p.is_empty() {
         return -1.0;
     }
-    let (x0, x1) = (
-        p.iter().map(|q| q.0).fold(f64::MAX, f64::min),
-        p.iter().map(|q| q.0).fold(f64::MIN, f64::max),
-    );
-    let (y0, y1) = (
-        p.iter().map(|q| q.1).fold(f64::MAX, f64::min),
-        p.iter().map(|q| q.1).fold(f64::MIN, f64::max),
-    );
+    let [x0, y0, x1, y1] = bounds(&p);
     (x1 - x0) * (y1 - y0)
 }
 
@@ -152,14 +152,7 @@ fn paper3d(s: &[Kp], f: &[Kp], df: f64, t_real: f64, bx: &Boxes, map: &[(f64, f6
         z.push(z[i - 1] + (e * e - c * c).max(0.0).sqrt());
     }
     let p: Vec<(f64, f64)> = s.iter().flatten().copied().collect();
-    let (x0, x1) = (
-        p.iter().map(|q| q.0).fold(f64::MAX, f64::min),
-        p.iter().map(|q| q.0).fold(f64::MIN, f64::max),
-    );
-    let (y0, y1) = (
-        p.iter().map(|q| q.1).fold(f64::MAX, f64::min),
-        p.iter().map(|q| q.1).fold(f64::MIN, f64::max),
-    );
+    let [x0, y0, x1, y1] = bounds(&p);
     let user: Vec<f64> = map
         .iter()
         .filter(|m| m.0 >= x0 && m.0 <= x1 && m.1 >= y0 && m.1 <= y1)
