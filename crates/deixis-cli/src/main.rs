@@ -8,6 +8,7 @@ mod cmd_calibrate;
 mod cmd_draw;
 mod cmd_eval;
 mod cmd_import;
+mod cmd_pose;
 mod cmd_select;
 mod cmd_simulate;
 mod io;
@@ -36,6 +37,8 @@ enum Command {
     Import(cmd_import::Args),
     /// Draw one trial of a log: what the drone saw and what was decided.
     Draw(cmd_draw::Args),
+    /// Find people's BODY_25 skeletons in images or video (BlazePose).
+    Pose(cmd_pose::Args),
     /// Absolute trajectory error of a SLAM run (TUM) after Sim(3) alignment.
     Ate(cmd_ate::Args),
 }
@@ -49,6 +52,7 @@ fn main() -> ExitCode {
         Command::Eval(a) => cmd_eval::run(a),
         Command::Import(a) => cmd_import::run(a),
         Command::Ate(a) => cmd_ate::run(a),
+        Command::Pose(a) => cmd_pose::run(a),
         Command::Draw(a) => cmd_draw::run(a),
     };
     match r {

@@ -17,5 +17,10 @@
 #![deny(missing_docs)]
 
 pub mod ap;
+pub mod blazepose;
 pub mod detect;
+pub mod draw;
+pub mod infer;
+pub mod media;
 pub mod pose;
+pub mod tflite;

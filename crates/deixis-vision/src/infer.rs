@@ -1,0 +1,137 @@
+//! Running a neural network on the CPU behind one small trait, so that the
+//! pose and detection stages do not care which runtime executes the model.
+//! [`Tract`] is pure Rust and always available; ONNX Runtime comes behind the
+//! `ort` cargo feature.
+
+use std::path::Path;
+use std::sync::Arc;
+
+use tract_onnx::prelude::InferenceModelExt;
+use tract_tflite::prelude::*;
+
+/// A failure to load or run a model.
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+pub struct InferError(pub String);
+
+/// A loaded model that maps one f32 input tensor to its f32 outputs.
+pub trait Backend: Send {
+    /// The runtime's name, for reports.
+    fn name(&self) -> &'static str;
+    /// The input tensor's shape (NHWC for the models here).
+    fn input_shape(&self) -> &[usize];
+    /// Runs the model on `input` (row-major, `input_shape` elements) and
+    /// writes every output, flattened, into `outputs` (resized to the
+    /// model's output count; the vectors are reused between calls).
+    fn run(&mut self, input: &[f32], outputs: &mut Vec<Vec<f32>>) -> Result<(), InferError>;
+}
+
+/// Which runtime to use.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Runtime {
+    /// tract (pure Rust).
+    #[default]
+    Tract,
+    /// ONNX Runtime through the `ort` crate (cargo feature `ort`).
+    Ort,
+}
+
+impl std::str::FromStr for Runtime {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "tract" => Ok(Runtime::Tract),
+            "ort" | "onnxruntime" => Ok(Runtime::Ort),
+            _ => Err(format!("unknown backend {s:?} (tract, ort)")),
+        }
+    }
+}
+
+/// A model run by tract.
+pub struct Tract {
+    plan: Arc<TypedRunnableModel>,
+    shape: Vec<usize>,
+}
+
+impl Tract {
+    /// Loads a TFLite model, preparing MediaPipe's f16/sparse weights on the way.
+    pub fn from_tflite_bytes(bytes: &[u8]) -> Result<Self, InferError> {
+        let (prepared, _) = crate::tflite::prepare_bytes(bytes).map_err(|e| InferError(e.0))?;
+        let model = tract_tflite::tflite()
+            .model_for_read(&mut &prepared[..])
+            .map_err(|e| InferError(format!("tract cannot read the model: {e:#}")))?;
+        Self::from_typed(model)
+    }
+
+    /// Loads an ONNX model.
+    pub fn from_onnx_bytes(bytes: &[u8]) -> Result<Self, InferError> {
+        let model = tract_onnx::onnx()
+            .model_for_read(&mut &bytes[..])
+            .and_then(|m| m.into_typed())
+            .map_err(|e| InferError(format!("tract cannot read the ONNX model: {e:#}")))?;
+        Self::from_typed(model)
+    }
+
+    fn from_typed(model: TypedModel) -> Result<Self, InferError> {
+        let fact = model
+            .input_fact(0)
+            .map_err(|e| InferError(format!("model has no input: {e}")))?;
+        let shape: Vec<usize> = fact
+            .shape
+            .as_concrete()
+            .ok_or_else(|| InferError(format!("model input shape {:?} is not fixed", fact.shape)))?
+            .to_vec();
+        let plan = model
+            .into_optimized()
+            .and_then(|m| m.into_runnable())
+            .map_err(|e| InferError(format!("tract cannot optimise the model: {e:#}")))?;
+        Ok(Tract { plan, shape })
+    }
+
+    /// Loads a model file (`.tflite` or `.onnx`, by extension).
+    pub fn load(path: &Path) -> Result<Self, InferError> {
+        let bytes =
+            std::fs::read(path).map_err(|e| InferError(format!("cannot read model {}: {e}", path.display())))?;
+        let r = if path.extension().is_some_and(|e| e.eq_ignore_ascii_case("onnx")) {
+            Self::from_onnx_bytes(&bytes)
+        } else {
+            Self::from_tflite_bytes(&bytes)
+        };
+        r.map_err(|e| InferError(format!("{}: {}", path.display(), e.0)))
+    }
+}
+
+impl Backend for Tract {
+    fn name(&self) -> &'static str {
+        "tract"
+    }
+    fn input_shape(&self) -> &[usize] {
+        &self.shape
+    }
+    fn run(&mut self, input: &[f32], outputs: &mut Vec<Vec<f32>>) -> Result<(), InferError> {
+        let n: usize = self.shape.iter().product();
+        if input.len() != n {
+            return Err(InferError(format!(
+                "input has {} values, the model takes {n}",
+                input.len()
+            )));
+        }
+        let t = Tensor::from_shape(&self.shape, input).map_err(|e| InferError(format!("{e}")))?;
+        let res = self
+            .plan
+            .run(tvec![t.into()])
+            .map_err(|e| InferError(format!("tract: {e:#}")))?;
+        outputs.resize_with(res.len(), Vec::new);
+        for (o, r) in outputs.iter_mut().zip(res.iter()) {
+            let view = r
+                .try_as_plain_ram()
+                .map_err(|e| InferError(format!("model output: {e}")))?;
+            let v = view
+                .as_slice::<f32>()
+                .map_err(|e| InferError(format!("model output is not f32: {e}")))?;
+            o.clear();
+            o.extend_from_slice(v);
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,220 @@
+//! The BlazePose stage against the real thing: MediaPipe's own landmarks
+//! (golden file made by tools/mediapipe_golden.py with mediapipe 0.10.14)
+//! and OpenPose's own BODY_25 output on the same photo and video. Needs the
+//! models: `scripts/fetch-models.sh` (scripts/test.sh runs it).
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use deixis_core::testdata;
+use deixis_vision::blazepose::{default_model_dir, PoseEstimator, PoseOptions};
+use deixis_vision::media::{read_image, Frames};
+use std::path::Path;
+
+fn estimator(options: PoseOptions) -> PoseEstimator {
+    PoseEstimator::load_tract(&default_model_dir(), options)
+        .unwrap_or_else(|e| panic!("{e} — the pose tests need the models: run scripts/fetch-models.sh"))
+}
+
+fn still() -> PoseOptions {
+    PoseOptions {
+        tracking: false,
+        ..PoseOptions::default()
+    }
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v[v.len() / 2]
+}
+
+#[test]
+fn agrees_with_mediapipe_on_its_own_photos() {
+    let golden: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/mediapipe-people.json")).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(golden["mediapipe"], "0.10.14");
+    // MediaPipe has no tiled second look: compare like with like.
+    let mut est = estimator(PoseOptions {
+        tiles: false,
+        ..still()
+    });
+    let (mut all, mut compared, mut worst) = (Vec::new(), 0, 0.0f64);
+    for e in golden["images"].as_array().unwrap() {
+        let name = e["image"].as_str().unwrap();
+        let img = read_image(&testdata::path(&format!("people/{name}"))).unwrap();
+        let people = est.process(&img).unwrap();
+        let Some(g) = e["landmarks"].as_array() else {
+            assert!(
+                people.is_empty(),
+                "{name}: MediaPipe finds nobody, we find {}",
+                people.len()
+            );
+            continue;
+        };
+        assert!(!people.is_empty(), "{name}: MediaPipe finds a person, we find nobody");
+        // MediaPipe reports one person: compare with ours nearest to it.
+        let errors = people
+            .iter()
+            .map(|p| {
+                (0..33)
+                    .filter(|&k| g[k][3].as_f64().unwrap() > 0.5)
+                    .map(|k| {
+                        let (x, y) = (g[k][0].as_f64().unwrap(), g[k][1].as_f64().unwrap());
+                        (p.landmarks[k].x - x).hypot(p.landmarks[k].y - y)
+                    })
+                    .collect::<Vec<f64>>()
+            })
+            .min_by(|a, b| median(a.clone()).total_cmp(&median(b.clone())))
+            .unwrap();
+        let m = median(errors.clone());
+        eprintln!("{name}: median {m:.2} px over {} visible landmarks", errors.len());
+        worst = worst.max(m);
+        all.extend(errors);
+        compared += 1;
+    }
+    let m = median(all.clone());
+    eprintln!(
+        "{compared} photos, {} visible landmarks: median {m:.2} px, worst photo's median {worst:.2} px",
+        all.len()
+    );
+    assert!(compared >= 14, "only {compared} photos compared");
+    assert!(m < 2.0, "median {m:.2} px");
+    assert!(worst < 5.0, "a photo's median is {worst:.2} px");
+}
+
+/// Per joint 1..=8 (OpenPose's indices), the distances in units of the
+/// person's torso: neck to mid-hip where OpenPose sees the mid-hip, else the
+/// shoulder width (the video shows no hips; the shoulders are narrower
+/// than the torso is long, so the bound is stricter, not looser).
+fn compare_with_openpose(
+    ours: &deixis_core::skeleton::Skeleton,
+    theirs: &deixis_core::skeleton::Skeleton,
+) -> Vec<(usize, f64)> {
+    let torso = match (theirs.get(1), theirs.get(8)) {
+        (Some(n), Some(h)) => n.dist(&h),
+        _ => theirs
+            .get(2)
+            .zip(theirs.get(5))
+            .map(|(a, b)| a.dist(&b))
+            .expect("OpenPose has shoulders"),
+    };
+    (1..=8)
+        .filter_map(|j| Some((j, ours.get(j)?.dist(&theirs.get(j)?) / torso)))
+        .collect()
+}
+
+#[test]
+fn agrees_with_openpose_on_a_photo_and_a_video() {
+    let mut per_joint: Vec<Vec<f64>> = vec![Vec::new(); 9];
+    // The photo: a small person MediaPipe's one look at the frame misses;
+    // the tiled second look finds them.
+    let mut est = estimator(still());
+    let img = read_image(&testdata::path("openpose/COCO_val2014_000000000192.jpg")).unwrap();
+    let theirs = deixis_core::openpose::parse_people(
+        &std::fs::read_to_string(testdata::path("openpose/COCO_val2014_000000000192_keypoints.json")).unwrap(),
+        "photo",
+    )
+    .unwrap();
+    let people = est.process(&img).unwrap();
+    assert_eq!(people.len(), 1, "one person in the photo");
+    let mut frames = vec![("photo".to_string(), people[0].body25(), theirs[0])];
+    // The video, tracked.
+    let mut est = estimator(PoseOptions::default());
+    let dir = testdata::path("openpose/sign-video/json");
+    let mut files: Vec<_> = std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().path()).collect();
+    files.sort();
+    let video = Frames::open(&testdata::path("openpose/sign-video/video.mp4"), None).unwrap();
+    let mut n = 0;
+    for (f, file) in video.zip(files.iter()) {
+        let f = f.unwrap();
+        let theirs = deixis_core::openpose::parse_people(&std::fs::read_to_string(file).unwrap(), "video").unwrap();
+        let people = est.process(&f.image).unwrap();
+        assert_eq!(people.len(), 1, "frame {}", f.index);
+        frames.push((format!("frame {}", f.index), people[0].body25(), theirs[0]));
+        n += 1;
+    }
+    assert_eq!(n, 9, "all 9 video frames");
+    assert_eq!(est.detector_runs, 1, "tracking: the detector ran once");
+    for (what, ours, theirs) in &frames {
+        let d = compare_with_openpose(ours, theirs);
+        for &(j, v) in &d {
+            per_joint[j].push(v);
+        }
+        let m = median(d.iter().map(|x| x.1).collect());
+        eprintln!("{what}: {} joints compared, median {:.3} torso", d.len(), m);
+        assert!(d.len() >= 6, "{what}: only {} of joints 1-8 in both", d.len());
+        assert!(m < 0.10, "{what}: median {m:.3} of the torso");
+    }
+    for (j, v) in per_joint.iter().enumerate().skip(1) {
+        if !v.is_empty() {
+            eprintln!(
+                "joint {j}: median {:.3}, max {:.3} torso over {} frames",
+                median(v.clone()),
+                v.iter().cloned().fold(0.0, f64::max),
+                v.len()
+            );
+        }
+    }
+}
+
+#[test]
+fn bad_input_is_an_error_or_nobody_never_a_panic() {
+    // Missing models: the message says how to fetch them.
+    let e = PoseEstimator::load_tract(Path::new("/nonexistent/models"), still())
+        .err()
+        .unwrap();
+    assert!(e.to_string().contains("fetch-models.sh"), "{e}");
+    // A corrupt model file.
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("pose_detection.tflite"), b"garbage, not a flatbuffer").unwrap();
+    std::fs::write(dir.path().join("pose_landmark_full.tflite"), b"").unwrap();
+    let e = PoseEstimator::load_tract(dir.path(), still()).err().unwrap();
+    assert!(e.to_string().contains("pose_detection.tflite"), "{e}");
+    // A model that is a real TFLite file but the wrong one.
+    let models = default_model_dir();
+    std::fs::copy(
+        models.join("pose_landmark_full.tflite"),
+        dir.path().join("pose_detection.tflite"),
+    )
+    .unwrap();
+    std::fs::copy(
+        models.join("pose_landmark_full.tflite"),
+        dir.path().join("pose_landmark_full.tflite"),
+    )
+    .unwrap();
+    let e = PoseEstimator::load_tract(dir.path(), still()).err().unwrap();
+    assert!(e.to_string().contains("detector takes"), "{e}");
+    // A corrupt image.
+    let bad = dir.path().join("bad.jpg");
+    let mut bytes = std::fs::read(testdata::path("people/COCO_val2014_000000000241.jpg")).unwrap();
+    bytes.truncate(300);
+    std::fs::write(&bad, &bytes).unwrap();
+    assert!(read_image(&bad).unwrap_err().to_string().contains("bad.jpg"));
+    // Nobody there, and a 1-pixel image: zero people.
+    let mut est = estimator(still());
+    assert!(est
+        .process(&image::RgbImage::from_pixel(856, 480, image::Rgb([90, 120, 160])))
+        .unwrap()
+        .is_empty());
+    assert!(est.process(&image::RgbImage::new(1, 1)).unwrap().is_empty());
+    assert!(est.process(&image::RgbImage::new(3, 2000)).unwrap().is_empty());
+    // A video cut short: an error, no panic, frames before it intact.
+    let video = std::fs::read(testdata::path("openpose/sign-video/video.mp4")).unwrap();
+    for keep in [100, video.len() / 2, video.len() - 200] {
+        let cut = dir.path().join("cut.mp4");
+        std::fs::write(&cut, &video[..keep]).unwrap();
+        match Frames::open(&cut, None) {
+            Err(e) => assert!(e.to_string().contains("cut.mp4"), "{e}"),
+            Ok(frames) => {
+                let results: Vec<_> = frames.collect();
+                assert!(
+                    results.iter().any(|r| r.is_err()) || results.len() < 9,
+                    "{keep} bytes: no error"
+                );
+            }
+        }
+    }
+}
