@@ -1,40 +1,58 @@
 #!/usr/bin/env bash
-# Fetches the BlazePose models deixis's pose stage runs from the
-# PyPI wheel of mediapipe 0.10.14 (Apache-2.0), pinned by version and
-# checksum, into models/ (not committed). Needs python3 with pip; downloads
-# ~36 MB once. Nothing else in deixis downloads anything.
+# Fetches what deixis's pose stage runs, pinned by version and checksum, into
+# models/ (not committed): the BlazePose models from the PyPI wheel of
+# mediapipe 0.10.14 (Apache-2.0), and with --ort also ONNX Runtime's shared
+# library from the PyPI wheel of onnxruntime 1.31.1 (MIT) for the optional
+# `ort` backend. Needs python3 with pip; downloads ~36 MB (+16 MB) once.
+# Nothing else in deixis downloads anything.
 #
 #   scripts/fetch-models.sh            # into ./models
+#   scripts/fetch-models.sh --ort      # also libonnxruntime.so
 #   scripts/fetch-models.sh DIR        # into DIR
 set -euo pipefail
 cd "$(dirname "$0")/.."
-out="${1:-models}"
-wheel="mediapipe-0.10.14-cp311-cp311-manylinux_2_17_x86_64.manylinux2014_x86_64.whl"
-wheel_sha="a807328339e7356fda0bb14df12fedbf1d33bdf81649c5f8666b0026b1cc30b4"
-declare -A files=(
-  [mediapipe/modules/pose_detection/pose_detection.tflite]=9ba9dd3d42efaaba86b4ff0122b06f29c4122e756b329d89dca1e297fd8f866c
-  [mediapipe/modules/pose_landmark/pose_landmark_full.tflite]=e9a5c5cb17f736fafd4c2ec1da3b3d331d6edbe8a0d32395855aeb2cdfd64b9f
-)
-mkdir -p "$out"
-have_all=1
-for f in "${!files[@]}"; do
-  t="$out/$(basename "$f")"
-  if [ ! -f "$t" ] || [ "$(sha256sum "$t" | cut -d' ' -f1)" != "${files[$f]}" ]; then have_all=0; fi
+ort=0
+out=models
+for a in "$@"; do
+  case "$a" in
+    --ort) ort=1 ;;
+    *) out="$a" ;;
+  esac
 done
-if [ "$have_all" = 1 ]; then echo "models already in $out"; exit 0; fi
+mkdir -p "$out"
 tmp="$(mktemp -d)"
 trap 'rm -rf "$tmp"' EXIT
-python3 -m pip download "mediapipe==0.10.14" --no-deps --only-binary=:all: \
-  --platform manylinux2014_x86_64 --python-version 311 -d "$tmp" -q
-[ "$(sha256sum "$tmp/$wheel" | cut -d' ' -f1)" = "$wheel_sha" ] || { echo "checksum mismatch for $wheel" >&2; exit 1; }
-for f in "${!files[@]}"; do
-  python3 - "$tmp/$wheel" "$f" "$out" <<'PY'
-import os, sys, zipfile
-wheel, member, out = sys.argv[1:]
-with zipfile.ZipFile(wheel) as z, open(os.path.join(out, os.path.basename(member)), "wb") as f:
+
+# fetch SPEC WHEEL WHEEL_SHA256 MEMBER TARGET TARGET_SHA256
+fetch() {
+  local spec="$1" wheel="$2" wheel_sha="$3" member="$4" target="$5" sha="$6"
+  if [ -f "$out/$target" ] && [ "$(sha256sum "$out/$target" | cut -d' ' -f1)" = "$sha" ]; then
+    return 0
+  fi
+  if [ ! -f "$tmp/$wheel" ]; then
+    python3 -m pip download "$spec" --no-deps --only-binary=:all: \
+      --platform manylinux_2_28_x86_64 --platform manylinux2014_x86_64 --python-version 311 -d "$tmp" -q
+  fi
+  [ "$(sha256sum "$tmp/$wheel" | cut -d' ' -f1)" = "$wheel_sha" ] || { echo "checksum mismatch for $wheel" >&2; exit 1; }
+  python3 - "$tmp/$wheel" "$member" "$out/$target" <<'PY'
+import sys, zipfile
+wheel, member, target = sys.argv[1:]
+with zipfile.ZipFile(wheel) as z, open(target, "wb") as f:
     f.write(z.read(member))
 PY
-  t="$out/$(basename "$f")"
-  [ "$(sha256sum "$t" | cut -d' ' -f1)" = "${files[$f]}" ] || { echo "checksum mismatch for $t" >&2; exit 1; }
-  echo "fetched $t"
-done
+  [ "$(sha256sum "$out/$target" | cut -d' ' -f1)" = "$sha" ] || { echo "checksum mismatch for $out/$target" >&2; exit 1; }
+  echo "fetched $out/$target"
+}
+
+mp=mediapipe-0.10.14-cp311-cp311-manylinux_2_17_x86_64.manylinux2014_x86_64.whl
+mp_sha=a807328339e7356fda0bb14df12fedbf1d33bdf81649c5f8666b0026b1cc30b4
+fetch mediapipe==0.10.14 "$mp" "$mp_sha" mediapipe/modules/pose_detection/pose_detection.tflite \
+  pose_detection.tflite 9ba9dd3d42efaaba86b4ff0122b06f29c4122e756b329d89dca1e297fd8f866c
+fetch mediapipe==0.10.14 "$mp" "$mp_sha" mediapipe/modules/pose_landmark/pose_landmark_full.tflite \
+  pose_landmark_full.tflite e9a5c5cb17f736fafd4c2ec1da3b3d331d6edbe8a0d32395855aeb2cdfd64b9f
+if [ "$ort" = 1 ]; then
+  fetch onnxruntime==1.31.1 onnxruntime-1.31.1-cp311-cp311-manylinux_2_28_x86_64.whl \
+    5752bd508126ae7c49894d3b9d2e83f0c3d487319246d04c444b393308d7ad7f onnxruntime/capi/libonnxruntime.so.1.31.1 \
+    libonnxruntime.so fc44112fbe06d7d689c57e11d3862031f64711007e4ee020f8eed5185fd2c1d3
+fi
+echo "models in $out"

@@ -242,6 +242,17 @@ pub fn roi_from_alignment(hip: (f64, f64), top: (f64, f64)) -> Roi {
     roi_from_detection(&d, 1, 1)
 }
 
+/// Reads a model file, saying how to fetch it when it is missing.
+fn read_model(p: &Path) -> Result<Vec<u8>, PoseError> {
+    if !p.exists() {
+        return Err(PoseError(format!(
+            "model {} not found: run scripts/fetch-models.sh (or set DEIXIS_MODELS to the folder holding {DETECTOR_FILE} and {LANDMARK_FILE})",
+            p.display()
+        )));
+    }
+    std::fs::read(p).map_err(|e| PoseError(format!("cannot read model {}: {e}", p.display())))
+}
+
 /// A failure of the pose stage.
 #[derive(Debug, thiserror::Error)]
 #[error("{0}")]
@@ -306,24 +317,38 @@ impl PoseEstimator {
     pub fn load_tract(dir: &Path, options: PoseOptions) -> Result<Self, PoseError> {
         let load = |f: &str| -> Result<Box<dyn Backend>, PoseError> {
             let p = dir.join(f);
-            if !p.exists() {
-                return Err(PoseError(format!(
-                    "model {} not found: run scripts/fetch-models.sh (or set DEIXIS_MODELS to the folder holding {DETECTOR_FILE} and {LANDMARK_FILE})",
-                    p.display()
-                )));
-            }
-            Ok(Box::new(crate::infer::Tract::load(&p)?))
+            let bytes = read_model(&p)?;
+            let m = crate::infer::Tract::from_tflite_bytes(&bytes)
+                .map_err(|e| PoseError(format!("{}: {}", p.display(), e.0)))?;
+            Ok(Box::new(m))
         };
         Self::new(load(DETECTOR_FILE)?, load(LANDMARK_FILE)?, options)
     }
 
     /// Loads both models for ONNX Runtime (cargo feature `ort`).
+    /// The TFLite files are converted to ONNX in memory
+    /// ([`crate::onnx`]); the runtime library comes from
+    /// [`crate::infer::ort_library`]. Two intra-op threads.
     pub fn load_ort(dir: &Path, options: PoseOptions) -> Result<Self, PoseError> {
-        let _ = (dir, options);
-        Err(PoseError(
-            "this deixis was built without the `ort` feature: rebuild with `--features ort`, or use --backend tract"
-                .into(),
-        ))
+        #[cfg(feature = "ort")]
+        {
+            let lib = crate::infer::ort_library(dir);
+            let load = |f: &str| -> Result<Box<dyn Backend>, PoseError> {
+                let bytes = read_model(&dir.join(f))?;
+                let m = crate::infer::Ort::from_tflite_bytes(&lib, &bytes, 2)
+                    .map_err(|e| PoseError(format!("{}: {}", dir.join(f).display(), e.0)))?;
+                Ok(Box::new(m))
+            };
+            Self::new(load(DETECTOR_FILE)?, load(LANDMARK_FILE)?, options)
+        }
+        #[cfg(not(feature = "ort"))]
+        {
+            let _ = (dir, options);
+            Err(PoseError(
+                "this deixis was built without the `ort` feature: rebuild with `--features ort`, or use --backend tract"
+                    .into(),
+            ))
+        }
     }
 
     /// The backends' name.

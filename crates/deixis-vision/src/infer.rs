@@ -135,3 +135,87 @@ impl Backend for Tract {
         Ok(())
     }
 }
+
+/// Where ONNX Runtime's shared library is looked for: `$ORT_DYLIB_PATH`, else
+/// `libonnxruntime.so` in the model folder (`scripts/fetch-models.sh --ort`
+/// puts the one of the pinned PyPI wheel there).
+pub fn ort_library(model_dir: &Path) -> std::path::PathBuf {
+    std::env::var_os("ORT_DYLIB_PATH").map_or_else(|| model_dir.join("libonnxruntime.so"), std::path::PathBuf::from)
+}
+
+/// A model run by ONNX Runtime (loaded at run time from its shared library).
+#[cfg(feature = "ort")]
+pub struct Ort {
+    session: ort::session::Session,
+    shape: Vec<usize>,
+}
+
+#[cfg(feature = "ort")]
+static ORT_ENV: std::sync::OnceLock<Result<ort::environment::Environment, String>> = std::sync::OnceLock::new();
+
+#[cfg(feature = "ort")]
+impl Ort {
+    /// Loads an ONNX model from memory; `threads` intra-op threads.
+    pub fn from_onnx_bytes(library: &Path, bytes: &[u8], threads: usize) -> Result<Self, InferError> {
+        use ort::session::builder::GraphOptimizationLevel;
+        let env = ORT_ENV.get_or_init(|| {
+            if !library.exists() {
+                return Err(format!(
+                    "ONNX Runtime library {} not found: run scripts/fetch-models.sh --ort, or set ORT_DYLIB_PATH",
+                    library.display()
+                ));
+            }
+            ort::init_from(library)
+                .map_err(|e| format!("cannot load ONNX Runtime from {}: {e}", library.display()))?
+                .build()
+                .map_err(|e| format!("ONNX Runtime: {e}"))
+        });
+        let env = env.as_ref().map_err(|e| InferError(e.clone()))?;
+        let e = |e: ort::Error| InferError(format!("ONNX Runtime: {e}"));
+        let session = ort::session::Session::builder(env)
+            .map_err(e)?
+            .with_optimization_level(GraphOptimizationLevel::All)
+            .map_err(|x| InferError(format!("ONNX Runtime: {x}")))?
+            .with_intra_threads(threads.max(1))
+            .map_err(|x| InferError(format!("ONNX Runtime: {x}")))?
+            .commit_from_memory(bytes)
+            .map_err(e)?;
+        let shape = session
+            .inputs()
+            .first()
+            .and_then(|i| i.dtype().tensor_shape())
+            .map(|s| s.iter().map(|&d| usize::try_from(d).unwrap_or(0)).collect::<Vec<_>>())
+            .filter(|s| !s.is_empty() && s.iter().all(|&d| d > 0))
+            .ok_or_else(|| InferError("the ONNX model's input shape is not fixed".into()))?;
+        Ok(Ort { session, shape })
+    }
+
+    /// Loads a MediaPipe TFLite model, converted to ONNX in memory.
+    pub fn from_tflite_bytes(library: &Path, bytes: &[u8], threads: usize) -> Result<Self, InferError> {
+        let onnx = crate::onnx::tflite_to_onnx(bytes).map_err(|e| InferError(e.0))?;
+        Self::from_onnx_bytes(library, &onnx, threads)
+    }
+}
+
+#[cfg(feature = "ort")]
+impl Backend for Ort {
+    fn name(&self) -> &'static str {
+        "ort"
+    }
+    fn input_shape(&self) -> &[usize] {
+        &self.shape
+    }
+    fn run(&mut self, input: &[f32], outputs: &mut Vec<Vec<f32>>) -> Result<(), InferError> {
+        let e = |e: ort::Error| InferError(format!("ONNX Runtime: {e}"));
+        let shape: Vec<i64> = self.shape.iter().map(|&d| d as i64).collect();
+        let t = ort::value::TensorRef::from_array_view((shape, input)).map_err(e)?;
+        let res = self.session.run(ort::inputs![t]).map_err(e)?;
+        outputs.resize_with(res.len(), Vec::new);
+        for (k, o) in outputs.iter_mut().enumerate() {
+            let (_, v) = res[k].try_extract_tensor::<f32>().map_err(e)?;
+            o.clear();
+            o.extend_from_slice(v);
+        }
+        Ok(())
+    }
+}

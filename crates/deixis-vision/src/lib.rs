@@ -22,5 +22,6 @@ pub mod detect;
 pub mod draw;
 pub mod infer;
 pub mod media;
+pub mod onnx;
 pub mod pose;
 pub mod tflite;

@@ -14,6 +14,12 @@ fn estimator(options: PoseOptions) -> PoseEstimator {
         .unwrap_or_else(|e| panic!("{e} — the pose tests need the models: run scripts/fetch-models.sh"))
 }
 
+#[cfg(feature = "ort")]
+fn ort_estimator(options: PoseOptions) -> PoseEstimator {
+    PoseEstimator::load_ort(&default_model_dir(), options)
+        .unwrap_or_else(|e| panic!("{e} — the ort tests need ONNX Runtime: run scripts/fetch-models.sh --ort"))
+}
+
 fn still() -> PoseOptions {
     PoseOptions {
         tracking: false,
@@ -31,6 +37,22 @@ fn median(mut v: Vec<f64>) -> f64 {
 
 #[test]
 fn agrees_with_mediapipe_on_its_own_photos() {
+    mediapipe_check(estimator);
+}
+
+#[cfg(feature = "ort")]
+#[test]
+fn ort_agrees_with_mediapipe_on_its_own_photos() {
+    mediapipe_check(ort_estimator);
+}
+
+#[cfg(feature = "ort")]
+#[test]
+fn ort_agrees_with_openpose() {
+    openpose_check(ort_estimator);
+}
+
+fn mediapipe_check(estimator: fn(PoseOptions) -> PoseEstimator) {
     let golden: serde_json::Value = serde_json::from_str(
         &std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/mediapipe-people.json")).unwrap(),
     )
@@ -108,6 +130,10 @@ fn compare_with_openpose(
 
 #[test]
 fn agrees_with_openpose_on_a_photo_and_a_video() {
+    openpose_check(estimator);
+}
+
+fn openpose_check(estimator: fn(PoseOptions) -> PoseEstimator) {
     let mut per_joint: Vec<Vec<f64>> = vec![Vec::new(); 9];
     // The photo: a small person MediaPipe's one look at the frame misses;
     // the tiled second look finds them.
@@ -156,6 +182,34 @@ fn agrees_with_openpose_on_a_photo_and_a_video() {
                 v.iter().cloned().fold(0.0, f64::max),
                 v.len()
             );
+        }
+    }
+}
+
+/// The ONNX conversion (for ONNX Runtime) computes what the TFLite graph
+/// does: both run by tract on the same input.
+#[test]
+fn onnx_conversion_matches_the_tflite_graph() {
+    use deixis_vision::infer::{Backend, Tract};
+    for f in ["pose_detection.tflite", "pose_landmark_full.tflite"] {
+        let bytes = std::fs::read(default_model_dir().join(f)).expect("models: run scripts/fetch-models.sh");
+        let onnx = deixis_vision::onnx::tflite_to_onnx(&bytes).unwrap();
+        let (mut a, mut b) = (
+            Tract::from_tflite_bytes(&bytes).unwrap(),
+            Tract::from_onnx_bytes(&onnx).unwrap(),
+        );
+        assert_eq!(a.input_shape(), b.input_shape());
+        let n: usize = a.input_shape().iter().product();
+        let input: Vec<f32> = (0..n).map(|i| ((i * 7919) % 255) as f32 / 255.0).collect();
+        let (mut oa, mut ob) = (Vec::new(), Vec::new());
+        a.run(&input, &mut oa).unwrap();
+        b.run(&input, &mut ob).unwrap();
+        assert_eq!(oa.len(), ob.len());
+        for (x, y) in oa.iter().zip(&ob) {
+            assert_eq!(x.len(), y.len());
+            let scale = x.iter().map(|v| v.abs()).fold(1e-6f32, f32::max);
+            let d = x.iter().zip(y).map(|(p, q)| (p - q).abs()).fold(0f32, f32::max);
+            assert!(d <= 1e-4 * scale, "{f}: output differs by {d} (scale {scale})");
         }
     }
 }
