@@ -242,6 +242,13 @@ pub fn roi_from_alignment(hip: (f64, f64), top: (f64, f64)) -> Roi {
     roi_from_detection(&d, 1, 1)
 }
 
+/// The model outputs the pipeline reads: all of the detector's; the landmark
+/// model's without the segmentation mask (output 2), whose decoder is then
+/// not computed at all.
+fn outputs_used(file: &str) -> Option<&'static [usize]> {
+    (file == LANDMARK_FILE).then_some(&[0, 1, 3, 4])
+}
+
 /// Reads a model file, saying how to fetch it when it is missing.
 fn read_model(p: &Path) -> Result<Vec<u8>, PoseError> {
     if !p.exists() {
@@ -318,7 +325,7 @@ impl PoseEstimator {
         let load = |f: &str| -> Result<Box<dyn Backend>, PoseError> {
             let p = dir.join(f);
             let bytes = read_model(&p)?;
-            let m = crate::infer::Tract::from_tflite_bytes(&bytes)
+            let m = crate::infer::Tract::from_tflite_bytes(&bytes, outputs_used(f))
                 .map_err(|e| PoseError(format!("{}: {}", p.display(), e.0)))?;
             Ok(Box::new(m))
         };
@@ -335,7 +342,7 @@ impl PoseEstimator {
             let lib = crate::infer::ort_library(dir);
             let load = |f: &str| -> Result<Box<dyn Backend>, PoseError> {
                 let bytes = read_model(&dir.join(f))?;
-                let m = crate::infer::Ort::from_tflite_bytes(&lib, &bytes, 2)
+                let m = crate::infer::Ort::from_tflite_bytes(&lib, &bytes, outputs_used(f), 2)
                     .map_err(|e| PoseError(format!("{}: {}", dir.join(f).display(), e.0)))?;
                 Ok(Box::new(m))
             };
@@ -452,8 +459,10 @@ impl PoseEstimator {
             &mut self.input,
         );
         self.landmarker.run(&self.input, &mut self.outputs)?;
-        let [lm, flag, _seg, heat, world, ..] = self.outputs.as_slice() else {
-            return Err(PoseError("the landmark model gave fewer than five outputs".into()));
+        // Landmarks, pose flag, heatmap, world landmarks (the segmentation
+        // mask is pruned at load).
+        let [lm, flag, heat, world, ..] = self.outputs.as_slice() else {
+            return Err(PoseError("the landmark model gave fewer than four outputs".into()));
         };
         if lm.len() != MODEL_LANDMARKS * 5 || world.len() != MODEL_LANDMARKS * 3 || flag.is_empty() {
             return Err(PoseError(format!(

@@ -54,9 +54,10 @@ pub struct Tract {
 }
 
 impl Tract {
-    /// Loads a TFLite model, preparing MediaPipe's f16/sparse weights on the way.
-    pub fn from_tflite_bytes(bytes: &[u8]) -> Result<Self, InferError> {
-        let (prepared, _) = crate::tflite::prepare_bytes(bytes).map_err(|e| InferError(e.0))?;
+    /// Loads a TFLite model, preparing MediaPipe's f16/sparse weights on the
+    /// way; `outputs` keeps only those of the model's outputs.
+    pub fn from_tflite_bytes(bytes: &[u8], outputs: Option<&[usize]>) -> Result<Self, InferError> {
+        let (prepared, _) = crate::tflite::prepare_bytes(bytes, outputs).map_err(|e| InferError(e.0))?;
         let model = tract_tflite::tflite()
             .model_for_read(&mut &prepared[..])
             .map_err(|e| InferError(format!("tract cannot read the model: {e:#}")))?;
@@ -95,7 +96,7 @@ impl Tract {
         let r = if path.extension().is_some_and(|e| e.eq_ignore_ascii_case("onnx")) {
             Self::from_onnx_bytes(&bytes)
         } else {
-            Self::from_tflite_bytes(&bytes)
+            Self::from_tflite_bytes(&bytes, None)
         };
         r.map_err(|e| InferError(format!("{}: {}", path.display(), e.0)))
     }
@@ -190,9 +191,15 @@ impl Ort {
         Ok(Ort { session, shape })
     }
 
-    /// Loads a MediaPipe TFLite model, converted to ONNX in memory.
-    pub fn from_tflite_bytes(library: &Path, bytes: &[u8], threads: usize) -> Result<Self, InferError> {
-        let onnx = crate::onnx::tflite_to_onnx(bytes).map_err(|e| InferError(e.0))?;
+    /// Loads a MediaPipe TFLite model, converted to ONNX in memory (keeping
+    /// only `outputs`, when given).
+    pub fn from_tflite_bytes(
+        library: &Path,
+        bytes: &[u8],
+        outputs: Option<&[usize]>,
+        threads: usize,
+    ) -> Result<Self, InferError> {
+        let onnx = crate::onnx::tflite_to_onnx(bytes, outputs).map_err(|e| InferError(e.0))?;
         Self::from_onnx_bytes(library, &onnx, threads)
     }
 }

@@ -517,9 +517,13 @@ pub fn to_onnx(g: &Graph) -> Result<Vec<u8>, PrepareError> {
     Ok(model.encode_to_vec())
 }
 
-/// Reads a MediaPipe TFLite file, prepares it and converts it to ONNX.
-pub fn tflite_to_onnx(bytes: &[u8]) -> Result<Vec<u8>, PrepareError> {
+/// Reads a MediaPipe TFLite file, prepares it and converts it to ONNX;
+/// `outputs` keeps only those graph outputs (all when `None`).
+pub fn tflite_to_onnx(bytes: &[u8], outputs: Option<&[usize]>) -> Result<Vec<u8>, PrepareError> {
     let mut g = crate::tflite::read(bytes)?;
     crate::tflite::prepare(&mut g)?;
+    if let Some(keep) = outputs {
+        g.retain_outputs(keep)?;
+    }
     to_onnx(&g)
 }

@@ -626,6 +626,45 @@ pub fn prepare(g: &mut Graph) -> Result<usize, PrepareError> {
     Ok(folded)
 }
 
+impl Graph {
+    /// Keeps only the graph outputs at `keep` (in that order) and drops every
+    /// operator that no longer leads to one, so that a runtime computes only
+    /// what is used (BlazePose's segmentation mask, say).
+    pub fn retain_outputs(&mut self, keep: &[usize]) -> Result<(), PrepareError> {
+        let outs: Vec<i32> = keep
+            .iter()
+            .map(|&k| {
+                self.outputs
+                    .get(k)
+                    .copied()
+                    .ok_or_else(|| PrepareError(format!("no graph output {k}")))
+            })
+            .collect::<Result<_, _>>()?;
+        let mut needed = vec![false; self.tensors.len()];
+        for &o in &outs {
+            needed[o as usize] = true;
+        }
+        let mut live = vec![false; self.operators.len()];
+        for (k, op) in self.operators.iter().enumerate().rev() {
+            if op.outputs.iter().any(|&o| usize::try_from(o).is_ok_and(|o| needed[o])) {
+                live[k] = true;
+                for &i in &op.inputs {
+                    if let Ok(i) = usize::try_from(i) {
+                        needed[i] = true;
+                    }
+                }
+            }
+        }
+        let mut k = 0;
+        self.operators.retain(|_| {
+            k += 1;
+            live[k - 1]
+        });
+        self.outputs = outs;
+        Ok(())
+    }
+}
+
 /// Writes the graph as a TFLite flatbuffer (one subgraph, no metadata).
 pub fn write(g: &Graph) -> Vec<u8> {
     use flatbuffers::{FlatBufferBuilder, WIPOffset};
@@ -856,10 +895,14 @@ pub fn write(g: &Graph) -> Vec<u8> {
     b.finished_data().to_vec()
 }
 
-/// Reads, prepares and writes a model in one step.
-pub fn prepare_bytes(bytes: &[u8]) -> Result<(Vec<u8>, usize), PrepareError> {
+/// Reads, prepares and writes a model in one step; `outputs` keeps only
+/// those graph outputs (all when `None`).
+pub fn prepare_bytes(bytes: &[u8], outputs: Option<&[usize]>) -> Result<(Vec<u8>, usize), PrepareError> {
     let mut g = read(bytes)?;
     let n = prepare(&mut g)?;
+    if let Some(keep) = outputs {
+        g.retain_outputs(keep)?;
+    }
     Ok((write(&g), n))
 }
 

@@ -193,9 +193,9 @@ fn onnx_conversion_matches_the_tflite_graph() {
     use deixis_vision::infer::{Backend, Tract};
     for f in ["pose_detection.tflite", "pose_landmark_full.tflite"] {
         let bytes = std::fs::read(default_model_dir().join(f)).expect("models: run scripts/fetch-models.sh");
-        let onnx = deixis_vision::onnx::tflite_to_onnx(&bytes).unwrap();
+        let onnx = deixis_vision::onnx::tflite_to_onnx(&bytes, None).unwrap();
         let (mut a, mut b) = (
-            Tract::from_tflite_bytes(&bytes).unwrap(),
+            Tract::from_tflite_bytes(&bytes, None).unwrap(),
             Tract::from_onnx_bytes(&onnx).unwrap(),
         );
         assert_eq!(a.input_shape(), b.input_shape());

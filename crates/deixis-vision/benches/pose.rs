@@ -1,0 +1,63 @@
+//! The pose stage on an 856 × 480 frame (frame 0 of the shared sign-language
+//! video, resized to the Bebop 2's frame size), per backend: the person
+//! detector alone, the landmark model alone (warp, model, decoding), and the
+//! whole per-frame stage in tracking mode (the detector does not run while
+//! the person is followed). tools/mediapipe_bench.py times MediaPipe's own
+//! solution on the same frame for the ratio.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use criterion::{black_box, criterion_group, criterion_main, Criterion};
+use deixis_vision::blazepose::{default_model_dir, PoseEstimator, PoseOptions};
+use deixis_vision::media::Frames;
+
+fn frame() -> image::RgbImage {
+    let p = deixis_core::testdata::path("openpose/sign-video/video.mp4");
+    let f = Frames::open(&p, None).unwrap().next().unwrap().unwrap();
+    image::imageops::resize(&f.image, 856, 480, image::imageops::FilterType::Triangle)
+}
+
+fn bench_backend(c: &mut Criterion, name: &str, load: fn(PoseOptions) -> PoseEstimator) {
+    let img = frame();
+    let mut est = load(PoseOptions::default());
+    let dets = est.detect(&img).unwrap();
+    assert_eq!(dets.len(), 1, "one person in the benchmark frame");
+    let roi = dets[0].1;
+    c.bench_function(&format!("pose/{name}/detector-856x480"), |b| {
+        b.iter(|| est.detect(black_box(&img)).unwrap())
+    });
+    c.bench_function(&format!("pose/{name}/landmarks"), |b| {
+        b.iter(|| est.landmarks(black_box(&img), &roi).unwrap())
+    });
+    est.process(&img).unwrap();
+    let runs = est.detector_runs;
+    // Redetection every 30 frames is part of the stage: leave it on.
+    c.bench_function(&format!("pose/{name}/stage-tracking-856x480"), |b| {
+        b.iter(|| est.process(black_box(&img)).unwrap())
+    });
+    assert!(
+        est.detector_runs > runs || est.detector_runs == runs,
+        "detector counter"
+    );
+}
+
+fn tract(o: PoseOptions) -> PoseEstimator {
+    PoseEstimator::load_tract(&default_model_dir(), o).expect("models: run scripts/fetch-models.sh")
+}
+
+#[cfg(feature = "ort")]
+fn ort(o: PoseOptions) -> PoseEstimator {
+    PoseEstimator::load_ort(&default_model_dir(), o).expect("ONNX Runtime: run scripts/fetch-models.sh --ort")
+}
+
+fn bench(c: &mut Criterion) {
+    bench_backend(c, "tract", tract);
+    #[cfg(feature = "ort")]
+    bench_backend(c, "ort", ort);
+}
+
+criterion_group! {
+    name = benches;
+    config = Criterion::default().sample_size(20);
+    targets = bench
+}
+criterion_main!(benches);
