@@ -29,15 +29,10 @@ fn bench_backend(c: &mut Criterion, name: &str, load: fn(PoseOptions) -> PoseEst
         b.iter(|| est.landmarks(black_box(&img), &roi).unwrap())
     });
     est.process(&img).unwrap();
-    let runs = est.detector_runs;
     // Redetection every 30 frames is part of the stage: leave it on.
     c.bench_function(&format!("pose/{name}/stage-tracking-856x480"), |b| {
         b.iter(|| est.process(black_box(&img)).unwrap())
     });
-    assert!(
-        est.detector_runs > runs || est.detector_runs == runs,
-        "detector counter"
-    );
 }
 
 fn tract(o: PoseOptions) -> PoseEstimator {
