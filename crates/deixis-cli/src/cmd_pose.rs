@@ -11,18 +11,18 @@ use serde_json::{json, Value};
 use std::path::PathBuf;
 
 /// Find people and their BODY_25 skeletons in images or a video.
-///
-/// Runs MediaPipe's BlazePose (person detector, then the full landmark model
-/// on each person's region) and maps its 33 landmarks to OpenPose's BODY_25.
-/// In a video each person is followed from frame to frame, so the detector
-/// runs only when somebody is lost. Models come from scripts/fetch-models.sh.
-///
-/// Examples:
-///   deixis pose --input flight.mp4 --json > people.jsonl
-///   deixis pose --input photos/ --openpose-dir json/ --draw seen/
-///   deixis pose --input flight.mp4 --camera bebop2.yaml --log flight.jsonl
 #[derive(clap::Args)]
-#[command(verbatim_doc_comment)]
+#[command(
+    after_help = "Runs MediaPipe's BlazePose (person detector, then the full landmark model
+on each person's region) and maps its 33 landmarks to OpenPose's BODY_25.
+In a video each person is followed from frame to frame, so the detector
+runs only when somebody is lost. Models come from scripts/fetch-models.sh.
+
+Examples:
+  deixis pose --input flight.mp4 --json > people.jsonl
+  deixis pose --input photos/ --openpose-dir json/ --draw seen/
+  deixis pose --input flight.mp4 --camera bebop2.yaml --log flight.jsonl"
+)]
 pub struct Args {
     /// An image, a folder of images (name order) or an MP4/MOV H.264 video.
     #[arg(long, value_name = "PATH")]

@@ -5,6 +5,7 @@ use std::process::ExitCode;
 
 mod cmd_ate;
 mod cmd_calibrate;
+mod cmd_detect;
 mod cmd_draw;
 mod cmd_eval;
 mod cmd_import;
@@ -37,6 +38,8 @@ enum Command {
     Import(cmd_import::Args),
     /// Draw one trial of a log: what the drone saw and what was decided.
     Draw(cmd_draw::Args),
+    /// Find windows in images or video with a YOLO model (ONNX).
+    Detect(cmd_detect::Args),
     /// Find people's BODY_25 skeletons in images or video (BlazePose).
     Pose(cmd_pose::Args),
     /// Absolute trajectory error of a SLAM run (TUM) after Sim(3) alignment.
@@ -53,6 +56,7 @@ fn main() -> ExitCode {
         Command::Import(a) => cmd_import::run(a),
         Command::Ate(a) => cmd_ate::run(a),
         Command::Pose(a) => cmd_pose::run(a),
+        Command::Detect(a) => cmd_detect::run(a),
         Command::Draw(a) => cmd_draw::run(a),
     };
     match r {

@@ -34,7 +34,17 @@ fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
 
 #[test]
 fn help_has_examples() {
-    for cmd in ["simulate", "select", "calibrate", "eval", "import", "ate", "draw"] {
+    for cmd in [
+        "simulate",
+        "select",
+        "calibrate",
+        "eval",
+        "import",
+        "ate",
+        "draw",
+        "pose",
+        "detect",
+    ] {
         let o = deixis(&[cmd, "--help"]);
         assert!(o.status.success(), "{cmd} --help");
         let text = stdout(&o);
@@ -511,4 +521,159 @@ fn draw_a_trial() {
     ]);
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("no trial `nope`"));
+}
+
+/// `deixis pose` on the real video: a JSON line per frame with BODY_25
+/// people, OpenPose files that `import openpose` reads back, drawings, an
+/// observation log that `select` replays; and clear errors on bad input.
+#[test]
+fn pose_on_the_real_video() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let cam = write(
+        d,
+        "cam.yaml",
+        "image_width: 1280\nimage_height: 720\ncamera_matrix:\n  rows: 3\n  cols: 3\n  data: [1000.0, 0.0, 640.0, 0.0, 1000.0, 360.0, 0.0, 0.0, 1.0]\n",
+    );
+    let (json, draw, log) = (d.join("json"), d.join("seen"), d.join("log.jsonl"));
+    let video = data("openpose/sign-video/video.mp4");
+    let o = deixis(&[
+        "pose",
+        "--input",
+        video.to_str().unwrap(),
+        "--json",
+        "--openpose-dir",
+        json.to_str().unwrap(),
+        "--draw",
+        draw.to_str().unwrap(),
+        "--camera",
+        cam.to_str().unwrap(),
+        "--log",
+        log.to_str().unwrap(),
+        "--trial",
+        "sign",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let lines: Vec<serde_json::Value> = stdout(&o).lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    assert_eq!(lines.len(), 9);
+    for (i, l) in lines.iter().enumerate() {
+        assert_eq!(l["frame"], i as u64);
+        assert_eq!(l["image"], "video.mp4");
+        assert_eq!((l["width"].as_u64(), l["height"].as_u64()), (Some(1280), Some(720)));
+        let people = l["people"].as_array().unwrap();
+        assert_eq!(people.len(), 1);
+        let k = people[0]["pose_keypoints_2d"].as_array().unwrap();
+        assert_eq!(k.len(), 75);
+        // The neck is seen, near the top-middle of the frame.
+        let (x, y, c) = (k[3].as_f64().unwrap(), k[4].as_f64().unwrap(), k[5].as_f64().unwrap());
+        assert!(
+            c > 0.5 && (500.0..800.0).contains(&x) && (250.0..450.0).contains(&y),
+            "neck {x} {y} {c}"
+        );
+        assert_eq!(people[0]["landmarks"].as_array().unwrap().len(), 33);
+        assert_eq!(people[0]["world_landmarks"].as_array().unwrap().len(), 33);
+    }
+    assert_eq!(std::fs::read_dir(&draw).unwrap().count(), 9);
+    assert!(draw.join("video_000000000000.png").exists());
+    // The OpenPose files read back through the importer.
+    let back = d.join("back.jsonl");
+    let o = deixis(&[
+        "import",
+        "openpose",
+        json.to_str().unwrap(),
+        "--camera",
+        cam.to_str().unwrap(),
+        "--fps",
+        "24",
+        "-o",
+        back.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(std::fs::read_to_string(&back).unwrap().lines().count(), 10);
+    // The log replays.
+    let o = deixis(&["select", "--log", log.to_str().unwrap(), "--method", "paper-2d"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stdout(&o).contains("\"trial\":\"sign\""), "{}", stdout(&o));
+    // Bad input: exit 2 with a message, nothing written.
+    let o = deixis(&["pose", "--input", "/nonexistent.mp4"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("nonexistent"), "{}", stderr(&o));
+    let bad = write(d, "bad.jpg", "not a jpeg");
+    let o = deixis(&["pose", "--input", bad.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("bad.jpg"), "{}", stderr(&o));
+    let o = deixis(&["pose", "--input", video.to_str().unwrap(), "--models", "/nonexistent"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("fetch-models.sh"), "{}", stderr(&o));
+}
+
+/// `deixis detect` with a model brought by the user (here a tiny ONNX model
+/// whose YOLOv8 output is a fixed table), on an image, in JSON, drawn, and
+/// `--eval` on a folder in YOLO layout.
+#[test]
+fn detect_with_an_onnx_model() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    // One window at (32, 32) 16×8 in the 64×64 input, 8 empty columns.
+    let mut t = vec![0f32; 6 * 9];
+    for (k, v) in [32.0, 32.0, 16.0, 8.0, 0.9, 0.0].iter().enumerate() {
+        t[k * 9] = *v;
+    }
+    let model = d.join("m.onnx");
+    std::fs::write(&model, deixis_vision::onnx::constant_output_model(64, &[1, 6, 9], &t)).unwrap();
+    std::fs::create_dir_all(d.join("set/images")).unwrap();
+    std::fs::create_dir_all(d.join("set/labels")).unwrap();
+    let img = d.join("set/images/a.png");
+    image::RgbImage::new(128, 64).save(&img).unwrap();
+    // The truth: the same box (48..80 × 24..40 of 128 × 64), class 4.
+    write(&d.join("set/labels"), "a.txt", "4 0.5 0.5 0.25 0.25\n");
+    let o = deixis(&[
+        "detect",
+        "--input",
+        img.to_str().unwrap(),
+        "--detector-model",
+        model.to_str().unwrap(),
+        "--json",
+        "--draw",
+        d.join("seen").to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_str(stdout(&o).trim()).unwrap();
+    assert_eq!(v["image"], "a.png");
+    assert_eq!((v["width"].as_u64(), v["height"].as_u64()), (Some(128), Some(64)));
+    let w = &v["windows"][0];
+    assert_eq!(
+        (w["x1"].as_f64(), w["y1"].as_f64(), w["x2"].as_f64(), w["y2"].as_f64()),
+        (Some(48.0), Some(24.0), Some(80.0), Some(40.0))
+    );
+    assert!(d.join("seen/a.png").exists());
+    let o = deixis(&[
+        "detect",
+        "--eval",
+        d.join("set").to_str().unwrap(),
+        "--detector-model",
+        model.to_str().unwrap(),
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_str(stdout(&o).trim()).unwrap();
+    assert_eq!(v["ap50"].as_f64(), Some(1.0));
+    // A model that is not a detector, a missing one.
+    let o = deixis(&[
+        "detect",
+        "--input",
+        img.to_str().unwrap(),
+        "--detector-model",
+        img.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    let o = deixis(&[
+        "detect",
+        "--input",
+        img.to_str().unwrap(),
+        "--detector-model",
+        "/nonexistent.onnx",
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("nonexistent.onnx"), "{}", stderr(&o));
 }

@@ -51,6 +51,7 @@ impl std::str::FromStr for Runtime {
 pub struct Tract {
     plan: Arc<TypedRunnableModel>,
     shape: Vec<usize>,
+    out_shapes: Vec<Option<Vec<usize>>>,
 }
 
 impl Tract {
@@ -82,11 +83,28 @@ impl Tract {
             .as_concrete()
             .ok_or_else(|| InferError(format!("model input shape {:?} is not fixed", fact.shape)))?
             .to_vec();
+        let out_shapes = (0..model.outputs.len())
+            .map(|i| {
+                model
+                    .output_fact(i)
+                    .ok()
+                    .and_then(|f| f.shape.as_concrete().map(|s| s.to_vec()))
+            })
+            .collect();
         let plan = model
             .into_optimized()
             .and_then(|m| m.into_runnable())
             .map_err(|e| InferError(format!("tract cannot optimise the model: {e:#}")))?;
-        Ok(Tract { plan, shape })
+        Ok(Tract {
+            plan,
+            shape,
+            out_shapes,
+        })
+    }
+
+    /// The shape of output `i`, when fixed.
+    pub fn output_shape(&self, i: usize) -> Option<Vec<usize>> {
+        self.out_shapes.get(i).cloned().flatten()
     }
 
     /// Loads a model file (`.tflite` or `.onnx`, by extension).

@@ -25,3 +25,4 @@ pub mod media;
 pub mod onnx;
 pub mod pose;
 pub mod tflite;
+pub mod windows;

@@ -152,6 +152,14 @@ impl Builder<'_> {
     fn is_const(&self, t: i32) -> bool {
         self.tensor(t).is_ok_and(|x| x.data.is_some())
     }
+    /// Whether activation `t` is held in NCHW (an error for a bad index).
+    fn layout(&self, t: i32) -> Result<bool, PrepareError> {
+        usize::try_from(t)
+            .ok()
+            .and_then(|i| self.nchw.get(i).copied())
+            .ok_or_else(|| PrepareError(format!("no tensor {t}")))
+    }
+
     /// The name of an activation input (constants are not expected there).
     fn act_in(&self, t: i32) -> Result<String, PrepareError> {
         if self.is_const(t) {
@@ -165,7 +173,7 @@ impl Builder<'_> {
     /// A 4-D tensor in NHWC order (transposing it back if held in NCHW).
     fn nhwc(&mut self, t: i32) -> Result<String, PrepareError> {
         let n = self.act_in(t)?;
-        if !self.nchw[t as usize] {
+        if !self.layout(t)? {
             return Ok(n);
         }
         let o = self.tmp("nhwc");
@@ -275,6 +283,9 @@ pub fn to_onnx(g: &Graph) -> Result<Vec<u8>, PrepareError> {
                 let [_, ih, iw, cin] = xs[..] else {
                     return err(format!("input of shape {xs:?}"));
                 };
+                if ws.iter().any(|&d| d <= 0) || w.len() != ws.iter().map(|&d| d as usize).product::<usize>() {
+                    return err(format!("weights of shape {ws:?} hold {} values", w.len()));
+                }
                 let (o, kh_u, kw_u) = (ws[0] as usize, kh as usize, kw as usize);
                 let (wname, group, dims, wt): (String, i64, Vec<i64>, Vec<f32>);
                 if op.code == Op::CONV_2D {
@@ -379,21 +390,22 @@ pub fn to_onnx(g: &Graph) -> Result<Vec<u8>, PrepareError> {
                     Act::NONE
                 };
                 let (l, r) = (ins[0], ins[1]);
-                if b.nchw[l as usize] != b.nchw[r as usize] {
+                if b.layout(l)? != b.layout(r)? {
                     return err("ADD of tensors in different layouts");
                 }
                 let y = b.tmp("add");
                 let (ln, rn) = (b.name(l), b.name(r));
                 b.node("Add", &[&ln, &rn], &[&y], vec![]);
-                let layout = b.nchw[l as usize];
+                let layout = b.layout(l)?;
                 b.activation(act, &y, out)?;
                 b.nchw[out as usize] = layout;
             }
             (Op::CONCATENATION, Options::Concat { axis, act }) => {
                 let rank = b.shape(out)?.len() as i32;
                 let axis = if axis < 0 { axis + rank } else { axis };
-                let all_nchw = ins.iter().all(|&t| b.nchw[t as usize]);
-                let any_nchw = ins.iter().any(|&t| b.nchw[t as usize]);
+                let layouts: Vec<bool> = ins.iter().map(|&t| b.layout(t)).collect::<Result<_, _>>()?;
+                let all_nchw = layouts.iter().all(|&l| l);
+                let any_nchw = layouts.iter().any(|&l| l);
                 if any_nchw && !all_nchw {
                     return err("CONCATENATION of tensors in different layouts");
                 }
@@ -414,7 +426,10 @@ pub fn to_onnx(g: &Graph) -> Result<Vec<u8>, PrepareError> {
                 let p = b.i32s(input(1)?)?;
                 let xn = b.act_in(x)?;
                 let rank = p.len() / 2;
-                let order: Vec<usize> = if b.nchw[x as usize] {
+                if p.len() != 2 * b.shape(x)?.len() || (b.layout(x)? && rank != 4) {
+                    return err(format!("PAD with {} paddings for shape {:?}", p.len(), b.shape(x)?));
+                }
+                let order: Vec<usize> = if b.layout(x)? {
                     vec![0, 3, 1, 2]
                 } else {
                     (0..rank).collect()
@@ -425,7 +440,7 @@ pub fn to_onnx(g: &Graph) -> Result<Vec<u8>, PrepareError> {
                 b.init_i64(&pn, &pads);
                 let o = b.name(out);
                 b.node("Pad", &[&xn, &pn], &[&o], vec![attr_s("mode", "constant")]);
-                b.nchw[out as usize] = b.nchw[x as usize];
+                b.nchw[out as usize] = b.layout(x)?;
             }
             (Op::RESHAPE, _) => {
                 let x = b.nhwc(input(0)?)?;
@@ -451,10 +466,13 @@ pub fn to_onnx(g: &Graph) -> Result<Vec<u8>, PrepareError> {
                 },
             ) => {
                 let x = input(0)?;
-                if !b.nchw[x as usize] {
+                if !b.layout(x)? {
                     return err("RESIZE_BILINEAR of a tensor that is not 4-D");
                 }
                 let os = b.shape(out)?;
+                if os.len() != 4 {
+                    return err(format!("RESIZE_BILINEAR to shape {os:?}"));
+                }
                 let sizes = [os[0], os[3], os[1], os[2]].map(i64::from);
                 let sn = b.tmp("sizes");
                 b.init_i64(&sn, &sizes);
@@ -484,7 +502,7 @@ pub fn to_onnx(g: &Graph) -> Result<Vec<u8>, PrepareError> {
                 let xn = b.act_in(x)?;
                 let o = b.name(out);
                 b.node("Sigmoid", &[&xn], &[&o], vec![]);
-                b.nchw[out as usize] = b.nchw[x as usize];
+                b.nchw[out as usize] = b.layout(x)?;
             }
             (code, _) => return err(format!("operator {code:?} cannot be converted to ONNX")),
         }
@@ -526,4 +544,52 @@ pub fn tflite_to_onnx(bytes: &[u8], outputs: Option<&[usize]>) -> Result<Vec<u8>
         g.retain_outputs(keep)?;
     }
     to_onnx(&g)
+}
+
+/// An ONNX model taking one `[1, 3, side, side]` image whose output
+/// (`output0`, shape `dims`) is `table` whatever the image — mean(image)·0 +
+/// table — for testing detector decoding end to end through a real runtime.
+pub fn constant_output_model(side: i64, dims: &[i64], table: &[f32]) -> Vec<u8> {
+    let to_i32 = |v: &[i64]| v.iter().map(|&d| i32::try_from(d).unwrap_or(0)).collect::<Vec<i32>>();
+    let node = |op: &str, i: &[&str], o: &str, attribute: Vec<pb::AttributeProto>| pb::NodeProto {
+        input: i.iter().map(|s| s.to_string()).collect(),
+        output: vec![o.into()],
+        op_type: op.into(),
+        attribute,
+        ..Default::default()
+    };
+    let init = |name: &str, dims: &[i64], v: &[f32]| pb::TensorProto {
+        dims: dims.to_vec(),
+        data_type: FLOAT,
+        name: name.into(),
+        raw_data: v.iter().flat_map(|x| x.to_le_bytes()).collect(),
+        ..Default::default()
+    };
+    let graph = pb::GraphProto {
+        node: vec![
+            node(
+                "ReduceMean",
+                &["images"],
+                "m",
+                vec![attr_ints("axes", &[1, 2, 3]), attr_i("keepdims", 0)],
+            ),
+            node("Mul", &["m", "zero"], "z", vec![]),
+            node("Add", &["z", "table"], "output0", vec![]),
+        ],
+        name: "constant".into(),
+        initializer: vec![init("zero", &[], &[0.0]), init("table", dims, table)],
+        input: vec![value_info("images", &to_i32(&[1, 3, side, side]))],
+        output: vec![value_info("output0", &to_i32(dims))],
+        ..Default::default()
+    };
+    pb::ModelProto {
+        ir_version: 8,
+        opset_import: vec![pb::OperatorSetIdProto {
+            domain: String::new(),
+            version: 13,
+        }],
+        graph: Some(graph),
+        ..Default::default()
+    }
+    .encode_to_vec()
 }

@@ -578,10 +578,13 @@ pub fn prepare(g: &mut Graph) -> Result<usize, PrepareError> {
                 let [n, h, w, c] = shape[..] else {
                     return err(format!("DEPTH_TO_SPACE of shape {shape:?}"));
                 };
-                if b <= 0 || c % (b * b) != 0 {
+                let (Some(bb), Some(hb), Some(wb)) = (b.checked_mul(b), h.checked_mul(b), w.checked_mul(b)) else {
+                    return err(format!("DEPTH_TO_SPACE block {b} overflows"));
+                };
+                if b <= 0 || c % bb != 0 {
                     return err(format!("DEPTH_TO_SPACE block {b} for {c} channels"));
                 }
-                let c2 = c / (b * b);
+                let c2 = c / bb;
                 let dtype = g.tensors[o as usize].dtype;
                 let name = g.tensors[o as usize].name.clone();
                 let add = |g: &mut Graph, suffix: &str, shape: Vec<i32>, dtype, data: Option<Vec<i32>>| {
@@ -598,7 +601,7 @@ pub fn prepare(g: &mut Graph) -> Result<usize, PrepareError> {
                 let t6 = add(g, "split", vec![n, h, w, b, b, c2], dtype, None);
                 let perm = add(g, "perm", vec![6], TensorType::INT32, Some(vec![0, 1, 3, 2, 4, 5]));
                 let p6 = add(g, "interleaved", vec![n, h, b, w, b, c2], dtype, None);
-                let s4 = add(g, "shape4", vec![4], TensorType::INT32, Some(vec![n, h * b, w * b, c2]));
+                let s4 = add(g, "shape4", vec![4], TensorType::INT32, Some(vec![n, hb, wb, c2]));
                 kept.push(Operator {
                     code: Op::RESHAPE,
                     inputs: vec![i, s6],
