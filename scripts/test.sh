@@ -1,10 +1,10 @@
 #!/usr/bin/env bash
 # The README's test command: fetches the pinned BlazePose models and ONNX
-# Runtime's library once (the pose tests run both backends), then runs every
-# test of the workspace, and the pose tests again with the `ort` backend.
-# Extra arguments go to both `cargo test` runs.
+# Runtime's library once, then runs every test of the workspace, built with
+# the optional `ort` backend so that the pose tests run on both backends (one
+# build: the feature is on for the whole workspace). Extra arguments go to
+# `cargo test`.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/fetch-models.sh --ort
-cargo test --workspace "$@"
-cargo test -p deixis-vision --features ort --test blazepose "$@"
+cargo test --workspace --features deixis-vision/ort "$@"
