@@ -278,7 +278,7 @@ fn identical_input_gives_identical_output() {
     let img = read_image(&testdata::path("people/COCO_val2014_000000000536.jpg")).unwrap();
     let (mut a, mut b) = (estimator(still()), estimator(still()));
     let (pa, pb) = (a.process(&img).unwrap(), b.process(&img).unwrap());
-    assert_eq!(pa.len(), 2, "two of the three people (the third's box merges with a neighbour's in NMS)");
+    assert_eq!(pa.len(), 2, "the detector finds two of the three people");
     assert_eq!(pa, pb);
     assert_eq!(a.process(&img).unwrap(), pa, "still mode keeps no state");
 }

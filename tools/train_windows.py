@@ -1,0 +1,299 @@
+#!/usr/bin/env python3
+"""Trains deixis's window detector and exports it to ONNX.
+
+A small anchor-free one-stage detector (FCOS-like, one stride-8 head on a
+light FPN), trained from scratch on ../shared/data/facades/train (classes 0
+window and 4 window covered by an advertisement, both "window"). Inference is
+Rust (deixis detect): the exported graph ends in the YOLOv8 output layout
+[1, 4 + 1, N] (cx, cy, w, h in input pixels, sigmoid score), so the same
+decoder reads it as any ultralytics export.
+
+    python3 -m venv /tmp/t && /tmp/t/bin/pip install torch==2.9.1 onnx==1.19.1 numpy pillow
+    /tmp/t/bin/python tools/train_windows.py --out models/windows.onnx
+
+Everything is seeded (--seed); the config is written beside the model.
+"""
+import argparse
+import glob
+import json
+import math
+import os
+import random
+import time
+
+import numpy as np
+import torch
+import torch.nn as nn
+import torch.nn.functional as F
+from PIL import Image
+
+WINDOW_CLASSES = (0, 4)
+
+
+def load_split(folder, size):
+    """Letterboxes every image to size x size (grey 114) once; boxes in pixels."""
+    imgs, boxes = [], []
+    for p in sorted(glob.glob(os.path.join(folder, "images", "*"))):
+        im = Image.open(p).convert("RGB")
+        w, h = im.size
+        s = size / max(w, h)
+        nw, nh = round(w * s), round(h * s)
+        canvas = Image.new("RGB", (size, size), (114, 114, 114))
+        px, py = (size - nw) // 2, (size - nh) // 2
+        canvas.paste(im.resize((nw, nh), Image.BILINEAR), (px, py))
+        imgs.append(np.asarray(canvas))
+        stem = os.path.splitext(os.path.basename(p))[0]
+        lf = os.path.join(folder, "labels", stem + ".txt")
+        b = []
+        if os.path.exists(lf):
+            for line in open(lf):
+                v = line.split()
+                if len(v) >= 5 and int(v[0]) in WINDOW_CLASSES:
+                    cx, cy, bw, bh = (float(x) for x in v[1:5])
+                    b.append([px + (cx - bw / 2) * nw, py + (cy - bh / 2) * nh,
+                              px + (cx + bw / 2) * nw, py + (cy + bh / 2) * nh])
+        boxes.append(np.array(b, dtype=np.float32).reshape(-1, 4))
+    return np.stack(imgs), boxes
+
+
+def conv(ci, co, s=1):
+    return nn.Sequential(nn.Conv2d(ci, co, 3, s, 1, bias=False), nn.BatchNorm2d(co), nn.SiLU())
+
+
+class Block(nn.Module):
+    """Depthwise-separable residual block."""
+
+    def __init__(self, c):
+        super().__init__()
+        self.dw = nn.Sequential(nn.Conv2d(c, c, 3, 1, 1, groups=c, bias=False), nn.BatchNorm2d(c), nn.SiLU())
+        self.pw = nn.Sequential(nn.Conv2d(c, c, 1, bias=False), nn.BatchNorm2d(c), nn.SiLU())
+
+    def forward(self, x):
+        return x + self.pw(self.dw(x))
+
+
+class Net(nn.Module):
+    STRIDE = 8
+
+    def __init__(self, w=(16, 32, 64, 96, 128)):
+        super().__init__()
+        self.s2 = conv(3, w[0], 2)
+        self.s4 = nn.Sequential(conv(w[0], w[1], 2), Block(w[1]))
+        self.s8 = nn.Sequential(conv(w[1], w[2], 2), Block(w[2]), Block(w[2]))
+        self.s16 = nn.Sequential(conv(w[2], w[3], 2), Block(w[3]), Block(w[3]))
+        self.s32 = nn.Sequential(conv(w[3], w[4], 2), Block(w[4]), Block(w[4]))
+        self.lat16 = conv(w[4] + w[3], w[3])
+        self.lat8 = conv(w[3] + w[2], 64)
+        self.head = nn.Sequential(conv(64, 64), Block(64), nn.Conv2d(64, 5, 1))
+        nn.init.constant_(self.head[-1].bias[:1], -4.0)
+
+    def raw(self, x):
+        x8 = self.s8(self.s4(self.s2(x)))
+        x16 = self.s16(x8)
+        x32 = self.s32(x16)
+        p16 = self.lat16(torch.cat([F.interpolate(x32, scale_factor=2.0, mode="nearest"), x16], 1))
+        p8 = self.lat8(torch.cat([F.interpolate(p16, scale_factor=2.0, mode="nearest"), x8], 1))
+        return self.head(p8)  # [B, 5, H/8, W/8]: score logit, l t r b (log, stride units)
+
+
+class Export(nn.Module):
+    """The trained net with decoding to the YOLOv8 layout [1, 5, N]."""
+
+    def __init__(self, net, size):
+        super().__init__()
+        self.net = net
+        g = size // Net.STRIDE
+        ys, xs = torch.meshgrid(torch.arange(g), torch.arange(g), indexing="ij")
+        self.register_buffer("cx", ((xs.flatten() + 0.5) * Net.STRIDE).float())
+        self.register_buffer("cy", ((ys.flatten() + 0.5) * Net.STRIDE).float())
+
+    def forward(self, x):
+        o = self.net.raw(x).flatten(2)  # [1, 5, N]
+        d = torch.exp(o[:, 1:5].clamp(max=6.0)) * Net.STRIDE
+        x1, y1, x2, y2 = self.cx - d[:, 0], self.cy - d[:, 1], self.cx + d[:, 2], self.cy + d[:, 3]
+        return torch.stack([(x1 + x2) / 2, (y1 + y2) / 2, x2 - x1, y2 - y1, torch.sigmoid(o[:, 0])], 1)
+
+
+def random_warp(rng, size):
+    """A random homography output -> input: scale, shift, small rotation,
+    perspective, flip (numpy 3x3)."""
+    s = math.exp(rng.uniform(math.log(0.55), math.log(1.6)))
+    a = math.radians(rng.uniform(-6, 6))
+    tx, ty = rng.uniform(-0.3, 0.3) * size, rng.uniform(-0.3, 0.3) * size
+    c = size / 2
+    flip = -1.0 if rng.random() < 0.5 else 1.0
+    # output pixel -> centred -> rotate/scale/flip -> input pixel
+    A = np.array([[flip * math.cos(a) / s, -math.sin(a) / s, 0], [math.sin(a) / s * flip, math.cos(a) / s, 0], [0, 0, 1]])
+    T = np.array([[1, 0, c + tx], [0, 1, c + ty], [0, 0, 1]]) @ A @ np.array([[1, 0, -c], [0, 1, -c], [0, 0, 1]])
+    P = np.eye(3)
+    P[2, 0], P[2, 1] = rng.uniform(-4e-4, 4e-4), rng.uniform(-4e-4, 4e-4)
+    return T @ P
+
+
+def warp_batch(imgs, boxes, rng, size):
+    """Applies a random homography per image (grid_sample) and moves the boxes."""
+    n = imgs.shape[0]
+    ys, xs = torch.meshgrid(torch.arange(size, dtype=torch.float32) + 0.5, torch.arange(size, dtype=torch.float32) + 0.5, indexing="ij")
+    pts = torch.stack([xs.flatten(), ys.flatten(), torch.ones(size * size)], 0)  # [3, S*S]
+    grids, out_boxes = [], []
+    for i in range(n):
+        H = random_warp(rng, size)
+        src = torch.from_numpy(H).float() @ pts
+        src = src[:2] / src[2:]
+        grids.append((src.T.reshape(size, size, 2) / size) * 2 - 1)
+        Hinv = np.linalg.inv(H)
+        b = boxes[i]
+        if len(b):
+            corners = np.stack([np.stack([b[:, 0], b[:, 1]], 1), np.stack([b[:, 2], b[:, 1]], 1),
+                                np.stack([b[:, 2], b[:, 3]], 1), np.stack([b[:, 0], b[:, 3]], 1)], 1)  # [K,4,2]
+            c = np.concatenate([corners, np.ones((*corners.shape[:2], 1))], 2) @ Hinv.T
+            c = c[..., :2] / c[..., 2:]
+            nb = np.concatenate([c.min(1), c.max(1)], 1)
+            area0 = (nb[:, 2] - nb[:, 0]) * (nb[:, 3] - nb[:, 1])
+            nb = np.clip(nb, 0, size)
+            area1 = (nb[:, 2] - nb[:, 0]) * (nb[:, 3] - nb[:, 1])
+            keep = (area1 > 0.4 * np.maximum(area0, 1e-6)) & (nb[:, 2] - nb[:, 0] > 2) & (nb[:, 3] - nb[:, 1] > 2)
+            out_boxes.append(nb[keep].astype(np.float32))
+        else:
+            out_boxes.append(b)
+    x = imgs.permute(0, 3, 1, 2).float() / 255.0
+    x = F.grid_sample(x - 114 / 255.0, torch.stack(grids), mode="bilinear", padding_mode="zeros", align_corners=False) + 114 / 255.0
+    # Photometric: brightness, contrast, colour, blur.
+    g = torch.from_numpy(rng.uniform(0.6, 1.4, (n, 1, 1, 1))).float()
+    bsh = torch.from_numpy(rng.uniform(-0.12, 0.12, (n, 1, 1, 1))).float()
+    col = torch.from_numpy(rng.uniform(0.85, 1.15, (n, 3, 1, 1))).float()
+    m = x.mean((1, 2, 3), keepdim=True)
+    x = ((x - m) * g + m + bsh) * col
+    blur = torch.from_numpy(rng.random(n) < 0.3)
+    if blur.any():
+        k = torch.ones(3, 1, 3, 3) / 9.0
+        xb = F.conv2d(F.pad(x, (1, 1, 1, 1), mode="replicate"), k, groups=3)
+        x = torch.where(blur.view(n, 1, 1, 1), xb, x)
+    return x.clamp(0, 1), out_boxes
+
+
+def targets(boxes, size):
+    """Per stride-8 cell: positive if its centre lies in a box's central
+    region (radius 1.5 cells, clipped to the box) — the smallest such box."""
+    g = size // Net.STRIDE
+    c = (torch.arange(g, dtype=torch.float32) + 0.5) * Net.STRIDE
+    cy, cx = torch.meshgrid(c, c, indexing="ij")
+    n = len(boxes)
+    pos = torch.zeros(n, g, g, dtype=torch.bool)
+    tb = torch.zeros(n, 4, g, g)
+    for i, b in enumerate(boxes):
+        if len(b) == 0:
+            continue
+        b = torch.from_numpy(b)
+        area = (b[:, 2] - b[:, 0]) * (b[:, 3] - b[:, 1])
+        bcx, bcy = (b[:, 0] + b[:, 2]) / 2, (b[:, 1] + b[:, 3]) / 2
+        r = 1.5 * Net.STRIDE
+        inside = ((cx[None] > torch.maximum(b[:, 0], bcx - r)[:, None, None]) & (cx[None] < torch.minimum(b[:, 2], bcx + r)[:, None, None]) &
+                  (cy[None] > torch.maximum(b[:, 1], bcy - r)[:, None, None]) & (cy[None] < torch.minimum(b[:, 3], bcy + r)[:, None, None]))
+        # The cell holding each centre is always positive (tiny windows).
+        for k in range(len(b)):
+            gx, gy = int(bcx[k] // Net.STRIDE), int(bcy[k] // Net.STRIDE)
+            if 0 <= gx < g and 0 <= gy < g:
+                inside[k, gy, gx] = True
+        a = torch.where(inside, area[:, None, None], torch.full_like(inside, float("inf"), dtype=torch.float32))
+        best = a.argmin(0)
+        pos[i] = inside.any(0)
+        tb[i] = b[best].permute(2, 0, 1)
+    return pos, tb
+
+
+def giou(p, t):
+    ix1, iy1 = torch.maximum(p[:, 0], t[:, 0]), torch.maximum(p[:, 1], t[:, 1])
+    ix2, iy2 = torch.minimum(p[:, 2], t[:, 2]), torch.minimum(p[:, 3], t[:, 3])
+    inter = (ix2 - ix1).clamp(0) * (iy2 - iy1).clamp(0)
+    ap = (p[:, 2] - p[:, 0]) * (p[:, 3] - p[:, 1])
+    at = (t[:, 2] - t[:, 0]) * (t[:, 3] - t[:, 1])
+    union = ap + at - inter + 1e-6
+    iou = inter / union
+    cx1, cy1 = torch.minimum(p[:, 0], t[:, 0]), torch.minimum(p[:, 1], t[:, 1])
+    cx2, cy2 = torch.maximum(p[:, 2], t[:, 2]), torch.maximum(p[:, 3], t[:, 3])
+    enc = (cx2 - cx1) * (cy2 - cy1) + 1e-6
+    return iou - (enc - union) / enc, iou
+
+
+def loss_fn(raw, pos, tb):
+    n, _, g, _ = raw.shape
+    c = (torch.arange(g, dtype=torch.float32) + 0.5) * Net.STRIDE
+    cy, cx = torch.meshgrid(c, c, indexing="ij")
+    d = torch.exp(raw[:, 1:5].clamp(max=6.0)) * Net.STRIDE
+    pb = torch.stack([cx - d[:, 0], cy - d[:, 1], cx + d[:, 2], cy + d[:, 3]], 1)
+    logit = raw[:, 0]
+    npos = max(int(pos.sum()), 1)
+    target = torch.zeros_like(logit)
+    box_loss = torch.zeros(())
+    if pos.any():
+        p = pb.permute(0, 2, 3, 1)[pos]
+        t = tb.permute(0, 2, 3, 1)[pos]
+        gi, iou = giou(p, t)
+        box_loss = (1 - gi).sum() / npos
+        target[pos] = iou.detach().clamp(0.05, 1.0)  # IoU-aware score
+    # Quality focal loss (varifocal-like): BCE to the soft target, focused.
+    prob = torch.sigmoid(logit)
+    weight = torch.where(target > 0, target, prob.detach() ** 2 * 0.75)
+    cls_loss = (F.binary_cross_entropy_with_logits(logit, target, reduction="none") * weight).sum() / npos
+    return cls_loss + 2.0 * box_loss, cls_loss.item(), box_loss.item()
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--data", default="../shared/data/facades")
+    ap.add_argument("--out", default="models/windows.onnx")
+    ap.add_argument("--size", type=int, default=320)
+    ap.add_argument("--epochs", type=int, default=60)
+    ap.add_argument("--batch", type=int, default=16)
+    ap.add_argument("--lr", type=float, default=3e-3)
+    ap.add_argument("--seed", type=int, default=7)
+    ap.add_argument("--threads", type=int, default=2)
+    a = ap.parse_args()
+    random.seed(a.seed)
+    np.random.seed(a.seed)
+    torch.manual_seed(a.seed)
+    torch.set_num_threads(a.threads)
+    torch.use_deterministic_algorithms(True)
+    rng = np.random.default_rng(a.seed)
+    t0 = time.time()
+    imgs, boxes = load_split(os.path.join(a.data, "train"), a.size)
+    imgs = torch.from_numpy(imgs)
+    print(f"{len(boxes)} training images, {sum(len(b) for b in boxes)} windows, cached in {time.time() - t0:.1f} s", flush=True)
+    net = Net()
+    print(f"{sum(p.numel() for p in net.parameters())} parameters", flush=True)
+    opt = torch.optim.AdamW(net.parameters(), lr=a.lr, weight_decay=5e-4)
+    steps = a.epochs * math.ceil(len(boxes) / a.batch)
+    sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=a.lr, total_steps=steps, pct_start=0.1)
+    for ep in range(a.epochs):
+        net.train()
+        order = rng.permutation(len(boxes))
+        tot = [0.0, 0.0, 0]
+        te = time.time()
+        for k in range(0, len(order), a.batch):
+            idx = order[k:k + a.batch]
+            x, bx = warp_batch(imgs[idx], [boxes[i] for i in idx], rng, a.size)
+            pos, tb = targets(bx, a.size)
+            loss, lc, lb = loss_fn(net.raw(x), pos, tb)
+            opt.zero_grad()
+            loss.backward()
+            torch.nn.utils.clip_grad_norm_(net.parameters(), 10.0)
+            opt.step()
+            sched.step()
+            tot[0] += lc
+            tot[1] += lb
+            tot[2] += 1
+        print(f"epoch {ep + 1}/{a.epochs}: cls {tot[0] / tot[2]:.3f} box {tot[1] / tot[2]:.3f} ({time.time() - te:.1f} s)", flush=True)
+    net.eval()
+    os.makedirs(os.path.dirname(a.out) or ".", exist_ok=True)
+    torch.onnx.export(Export(net, a.size), torch.zeros(1, 3, a.size, a.size), a.out, input_names=["images"],
+                      output_names=["output0"], opset_version=13, dynamo=False)
+    cfg = dict(vars(a), model="fcos-lite stride 8, light FPN", parameters=sum(p.numel() for p in net.parameters()),
+               classes="window (labels 0 and 4)", train_seconds=round(time.time() - t0), torch=torch.__version__)
+    with open(os.path.splitext(a.out)[0] + ".json", "w") as f:
+        json.dump(cfg, f, indent=1)
+    print(f"wrote {a.out} after {time.time() - t0:.0f} s", flush=True)
+
+
+if __name__ == "__main__":
+    main()
