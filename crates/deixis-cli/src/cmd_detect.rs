@@ -2,13 +2,13 @@
 
 use crate::io::out;
 use anyhow::{bail, Context, Result};
-use deixis_vision::ap::{ap50_and_ap50_95, ImageBoxes};
+use deixis_vision::ap::{ap50_and_ap50_95, precision_recall_at, ImageBoxes};
 use deixis_vision::media::{read_image, Frames};
 use deixis_vision::windows::{DetectOptions, WindowDetector};
 use serde_json::json;
 use std::path::{Path, PathBuf};
 
-/// Find windows in images or a video with a YOLO detector (ONNX).
+/// Find windows in images or a video (our detector, or a YOLO model of yours).
 #[derive(clap::Args)]
 #[command(
     after_help = "Any ultralytics ONNX export works (YOLOv5/v7, YOLOv8/v11, YOLOv3-tiny): one
@@ -25,13 +25,16 @@ pub struct Args {
     /// An image, a folder of images (name order) or an MP4/MOV H.264 video.
     #[arg(long, value_name = "PATH", required_unless_present = "eval")]
     input: Option<PathBuf>,
-    /// The detector: an ONNX file.
+    /// A detector of your own: an ONNX file [default: the built-in one].
     #[arg(long, value_name = "FILE")]
-    detector_model: PathBuf,
-    /// The model's classes that are windows, comma-separated.
+    detector_model: Option<PathBuf>,
+    /// The model's classes that are windows, comma-separated (the built-in
+    /// model has one, 0).
     #[arg(long, default_value = "0")]
     window_class: String,
-    /// Drop boxes scoring below this (0.001 under --eval, as COCO scores).
+    /// Drop boxes scoring below this [default: 0.5 for the built-in model,
+    /// whose scores estimate the box's IoU; 0.25 for yours; 0.001 under
+    /// --eval, as COCO scores].
     #[arg(long)]
     min_score: Option<f64>,
     /// Print one JSON line per image or frame.
@@ -64,10 +67,17 @@ fn classes(s: &str, what: &str) -> Result<Vec<usize>> {
 pub fn run(a: Args) -> Result<()> {
     let options = DetectOptions {
         classes: classes(&a.window_class, "--window-class")?,
-        min_score: a.min_score.unwrap_or(if a.eval.is_some() { 0.001 } else { 0.25 }),
+        min_score: a.min_score.unwrap_or(match (&a.eval, &a.detector_model) {
+            (Some(_), _) => 0.001,
+            (None, None) => 0.5,
+            (None, Some(_)) => 0.25,
+        }),
         ..DetectOptions::default()
     };
-    let mut det = WindowDetector::load_onnx(&a.detector_model, options)?;
+    let mut det = match &a.detector_model {
+        Some(p) => WindowDetector::load_onnx(p, options)?,
+        None => WindowDetector::builtin(options)?,
+    };
     if let Some(d) = &a.draw {
         std::fs::create_dir_all(d).with_context(|| format!("cannot create {}", d.display()))?;
     }
@@ -149,16 +159,27 @@ fn eval(det: &mut WindowDetector, dir: &Path, truth_classes: &[usize], json_out:
     let truths: usize = per_image.iter().map(|i| i.truth.len()).sum();
     let (ap50, ap) =
         ap50_and_ap50_95(&per_image).with_context(|| format!("{} holds no window labels", labels.display()))?;
+    // Precision and recall at IoU 0.5 for a few score thresholds.
+    let pr: Vec<(f64, f64, f64)> = [0.1, 0.25, 0.4, 0.5, 0.7]
+        .iter()
+        .filter_map(|&t| precision_recall_at(&per_image, 0.5, t).map(|(p, r)| (t, p, r)))
+        .collect();
     if json_out {
-        out(&format!(
-            "{}\n",
-            json!({"images": files.len(), "windows": truths, "ap50": ap50, "ap50_95": ap})
-        ))?;
+        let pr: Vec<_> = pr
+            .iter()
+            .map(|&(t, p, r)| json!({"min_score": t, "precision": p, "recall": r}))
+            .collect();
+        let line = json!({"images": files.len(), "windows": truths, "ap50": ap50, "ap50_95": ap, "pr_iou50": pr});
+        out(&format!("{line}\n"))?;
     } else {
-        out(&format!(
+        let mut text = format!(
             "{} images, {truths} windows: AP50 {ap50:.3}, AP50:95 {ap:.3}\n",
             files.len()
-        ))?;
+        );
+        for (t, p, r) in pr {
+            text += &format!("  score >= {t:.2}: precision {p:.3}, recall {r:.3} (IoU 0.5)\n");
+        }
+        out(&text)?;
     }
     Ok(())
 }

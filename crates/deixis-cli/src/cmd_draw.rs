@@ -39,22 +39,12 @@ pub struct Args {
     output: PathBuf,
 }
 
-const BONES: [(usize, usize); 14] = [
-    (0, 1),
-    (1, 2),
-    (2, 3),
-    (3, 4),
-    (1, 5),
-    (5, 6),
-    (6, 7),
-    (1, 8),
-    (8, 9),
-    (9, 10),
-    (10, 11),
-    (8, 12),
-    (12, 13),
-    (13, 14),
-];
+/// The body's limbs (BODY_25's without face and feet).
+fn bones() -> impl Iterator<Item = (usize, usize)> {
+    deixis_vision::draw::BODY25_LIMBS
+        .into_iter()
+        .filter(|&(a, b)| a <= 14 && b <= 14)
+}
 
 fn depth_colour(d: f64, lo: f64, hi: f64) -> RGBColor {
     let t = if hi > lo {
@@ -154,7 +144,7 @@ pub fn run(a: Args) -> Result<()> {
             } else {
                 RGBColor(120, 60, 160)
             };
-            for (a, b) in BONES {
+            for (a, b) in bones() {
                 if let (Some(p), Some(q)) = (s.get(a), s.get(b)) {
                     root.draw(&PathElement::new(
                         vec![(p.x as i32, p.y as i32), (q.x as i32, q.y as i32)],

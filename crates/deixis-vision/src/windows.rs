@@ -38,6 +38,10 @@ pub struct Window {
     pub class: usize,
 }
 
+/// The built-in model: ONNX, input 1×3×288×288, output 1×5×1296 (YOLOv8
+/// layout, one class).
+pub const BUILTIN_MODEL: &[u8] = include_bytes!("../weights/windows.onnx");
+
 /// Settings of the detector.
 #[derive(Debug, Clone, PartialEq)]
 pub struct DetectOptions {
@@ -133,6 +137,17 @@ impl WindowDetector {
         })
     }
 
+    /// deixis's own window detector (trained by `tools/train_windows.py`,
+    /// weights in `crates/deixis-vision/weights/`, built into the binary):
+    /// one class, window.
+    pub fn builtin(options: DetectOptions) -> Result<Self, DetectError> {
+        let m = crate::infer::Tract::from_onnx_bytes(BUILTIN_MODEL)?;
+        let shape = m
+            .output_shape(0)
+            .ok_or_else(|| DetectError("the built-in model's output is not fixed".into()))?;
+        Self::new(Box::new(m), shape, options)
+    }
+
     /// Loads an ONNX model file with tract.
     pub fn load_onnx(path: &std::path::Path, options: DetectOptions) -> Result<Self, DetectError> {
         let m = crate::infer::Tract::load(path)?;
@@ -189,6 +204,18 @@ impl WindowDetector {
     }
 }
 
+/// The two source pixels and the weight of the second for input pixel `i`
+/// along an axis of `n` pixels (pixel centres aligned); `None` in the padding.
+fn taps(i: usize, pad: f64, scale: f64, n: usize) -> Option<(usize, usize, f32)> {
+    let t = (i as f64 + 0.5 - pad) / scale - 0.5;
+    if t < -0.5 || t > n as f64 - 0.5 {
+        return None;
+    }
+    let t = t.clamp(0.0, (n - 1) as f64);
+    let i0 = t.floor() as usize;
+    Some((i0, (i0 + 1).min(n - 1), (t - t.floor()) as f32))
+}
+
 /// The letterboxed image as an NCHW RGB tensor in 0…1, grey (114) padding,
 /// bilinear resampling (pixel centres aligned).
 pub fn letterbox_nchw(img: &RgbImage, lb: &Letterbox, out: &mut Vec<f32>) {
@@ -198,21 +225,13 @@ pub fn letterbox_nchw(img: &RgbImage, lb: &Letterbox, out: &mut Vec<f32>) {
     let (iw, ih) = (img.width() as usize, img.height() as usize);
     let raw = img.as_raw();
     for y in 0..s {
-        let sy = (y as f64 + 0.5 - lb.pad_y) / lb.scale - 0.5;
-        if sy < -0.5 || sy > ih as f64 - 0.5 {
+        let Some((y0, y1, fy)) = taps(y, lb.pad_y, lb.scale, ih) else {
             continue;
-        }
-        let sy = sy.clamp(0.0, (ih - 1) as f64);
-        let (y0, fy) = (sy.floor() as usize, (sy - sy.floor()) as f32);
-        let y1 = (y0 + 1).min(ih - 1);
+        };
         for x in 0..s {
-            let sx = (x as f64 + 0.5 - lb.pad_x) / lb.scale - 0.5;
-            if sx < -0.5 || sx > iw as f64 - 0.5 {
+            let Some((x0, x1, fx)) = taps(x, lb.pad_x, lb.scale, iw) else {
                 continue;
-            }
-            let sx = sx.clamp(0.0, (iw - 1) as f64);
-            let (x0, fx) = (sx.floor() as usize, (sx - sx.floor()) as f32);
-            let x1 = (x0 + 1).min(iw - 1);
+            };
             for c in 0..3 {
                 let p = |xx: usize, yy: usize| f32::from(raw[(yy * iw + xx) * 3 + c]);
                 let top = p(x0, y0) * (1.0 - fx) + p(x1, y0) * fx;

@@ -1,0 +1,25 @@
+//! The built-in window detector on one 856 × 480 frame end to end
+//! (letterbox to 288, network, decoding, NMS): a validation facade photo
+//! resized to the Bebop 2's frame size.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use criterion::{black_box, criterion_group, criterion_main, Criterion};
+use deixis_vision::windows::{DetectOptions, WindowDetector};
+
+fn bench(c: &mut Criterion) {
+    let p = deixis_core::testdata::path("facades/val/images/img_1.jpg");
+    let img = deixis_vision::media::read_image(&p).unwrap();
+    let img = image::imageops::resize(&img, 856, 480, image::imageops::FilterType::Triangle);
+    let mut det = WindowDetector::builtin(DetectOptions::default()).unwrap();
+    assert!(!det.detect(&img).unwrap().is_empty(), "windows in the benchmark frame");
+    c.bench_function("windows/builtin-856x480", |b| {
+        b.iter(|| det.detect(black_box(&img)).unwrap())
+    });
+}
+
+criterion_group! {
+    name = benches;
+    config = Criterion::default().sample_size(30);
+    targets = bench
+}
+criterion_main!(benches);

@@ -1,0 +1,51 @@
+//! deixis's own window detector (built in) on the validation photos of
+//! ../shared/data/facades: COCO-style AP, precision and recall.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use deixis_core::testdata;
+use deixis_vision::ap::{ap50_and_ap50_95, precision_recall_at, ImageBoxes};
+use deixis_vision::media::{read_image, Frames};
+use deixis_vision::windows::{DetectOptions, WindowDetector};
+
+#[test]
+fn builtin_detector_on_the_validation_photos() {
+    let mut det = WindowDetector::builtin(DetectOptions {
+        min_score: 0.001,
+        ..DetectOptions::default()
+    })
+    .unwrap();
+    assert_eq!(det.input_size(), 288);
+    let dir = testdata::path("facades/val");
+    let Frames::Images { files, .. } = Frames::open(&dir.join("images"), None).unwrap() else {
+        panic!("a folder")
+    };
+    let mut images = Vec::new();
+    for f in &files {
+        let img = read_image(f).unwrap();
+        let stem = f.file_stem().unwrap().to_str().unwrap();
+        let text = std::fs::read_to_string(dir.join(format!("labels/{stem}.txt"))).unwrap_or_default();
+        let truth = deixis_core::yolo::parse(&text, stem)
+            .unwrap()
+            .iter()
+            .filter(|d| d.class == 0 || d.class == 4)
+            .filter_map(|d| d.to_box(img.width(), img.height()))
+            .map(|b| [b.x1, b.y1, b.x2, b.y2])
+            .collect();
+        let found = det.detect(&img).unwrap();
+        assert_eq!(found, det.detect(&img).unwrap(), "deterministic");
+        images.push(ImageBoxes {
+            truth,
+            detections: found.iter().map(|w| ([w.x1, w.y1, w.x2, w.y2], w.score)).collect(),
+        });
+    }
+    let (ap50, ap) = ap50_and_ap50_95(&images).unwrap();
+    let (p, r) = precision_recall_at(&images, 0.5, 0.5).unwrap();
+    eprintln!(
+        "{} photos: AP50 {ap50:.3}, AP50:95 {ap:.3}; at score 0.5: precision {p:.3}, recall {r:.3}",
+        files.len()
+    );
+    assert_eq!(files.len(), 57);
+    assert!(ap50 >= 0.80, "AP50 {ap50:.3}");
+    assert!(ap >= 0.40, "AP50:95 {ap:.3}");
+    assert!(p >= 0.65 && r >= 0.85, "precision {p:.3}, recall {r:.3} at score 0.5");
+}
