@@ -7,7 +7,7 @@ the region follows the landmarks) and still mode (detector every call).
 Prints medians in milliseconds, to set beside `cargo bench -p deixis-vision
 --features ort --bench pose` (pose/*/stage-tracking-856x480).
 
-    python3 -m venv /tmp/mp && /tmp/mp/bin/pip install mediapipe==0.10.14
+    python3 -m venv /tmp/mp && /tmp/mp/bin/pip install -r tools/requirements-mediapipe.txt
     /tmp/mp/bin/python tools/mediapipe_bench.py [ROUNDS]
 """
 import statistics

@@ -3,7 +3,7 @@
 models come from) on still images and writes its landmarks as the golden file
 deixis's pose stage is checked against (crates/deixis-vision/tests/).
 
-    python3 -m venv /tmp/mp && /tmp/mp/bin/pip install mediapipe==0.10.14
+    python3 -m venv /tmp/mp && /tmp/mp/bin/pip install -r tools/requirements-mediapipe.txt
     /tmp/mp/bin/python tools/mediapipe_golden.py ../shared/data/people \
         > crates/deixis-vision/tests/data/mediapipe-people.json
 

@@ -8,10 +8,14 @@ Rust (deixis detect): the exported graph ends in the YOLOv8 output layout
 [1, 4 + 1, N] (cx, cy, w, h in input pixels, sigmoid score), so the same
 decoder reads it as any ultralytics export.
 
-    python3 -m venv /tmp/t && /tmp/t/bin/pip install torch==2.9.1 onnx==1.19.1 numpy pillow
-    /tmp/t/bin/python tools/train_windows.py --out models/windows.onnx
+    python3 -m venv /tmp/t && /tmp/t/bin/pip install -r tools/requirements-train.txt
+    /tmp/t/bin/python tools/train_windows.py --epochs 24 --size 288 \
+        --out crates/deixis-vision/weights/windows.onnx
 
-Everything is seeded (--seed); the config is written beside the model.
+That command made the shipped weights (375 s on 2 cores). Everything is
+seeded (--seed 7) and deterministic: two runs gave byte-identical files. The
+config is written beside the model (the shipped windows.json adds the
+validation figures from `deixis detect --eval ../shared/data/facades/val`).
 """
 import argparse
 import glob
