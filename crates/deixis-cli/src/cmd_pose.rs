@@ -4,6 +4,7 @@ use crate::io::{out, write_atomic};
 use anyhow::{bail, Context, Result};
 use deixis_core::camera::Camera;
 use deixis_core::log::{write_log, Frame as LogFrame, Header, Log};
+use deixis_core::skeleton::Skeleton;
 use deixis_vision::blazepose::{default_model_dir, Person, PoseEstimator, PoseOptions};
 use deixis_vision::infer::Runtime;
 use deixis_vision::media::{is_video, Frames};
@@ -66,8 +67,7 @@ pub struct Args {
     max_people: usize,
 }
 
-fn person_json(p: &Person) -> Value {
-    let s = p.body25();
+fn person_json(p: &Person, s: &Skeleton) -> Value {
     let r3 = |v: f64| (v * 1000.0).round() / 1000.0;
     json!({
         "pose_keypoints_2d": s.to_flat().iter().map(|&v| r3(v)).collect::<Vec<_>>(),
@@ -122,14 +122,16 @@ pub fn run(a: Args) -> Result<()> {
         n += 1;
         found += people.len();
         let (w, h) = (f.image.width(), f.image.height());
+        // BODY_25 once per person, for every output below.
+        let skeletons: Vec<Skeleton> = people.iter().map(Person::body25).collect();
         if a.json {
             let line = json!({
                 "image": f.source, "frame": f.index, "t": f.t, "width": w, "height": h,
-                "people": people.iter().map(person_json).collect::<Vec<_>>(),
+                "people": people.iter().zip(&skeletons).map(|(p, s)| person_json(p, s)).collect::<Vec<_>>(),
             });
             out(&format!("{line}\n"))?;
         } else {
-            let joints: Vec<String> = people.iter().map(|p| format!("{}/25", p.body25().present())).collect();
+            let joints: Vec<String> = skeletons.iter().map(|s| format!("{}/25", s.present())).collect();
             out(&format!(
                 "{} frame {} t={:.3}s: {} people{}{}\n",
                 f.source,
@@ -146,18 +148,19 @@ pub fn run(a: Args) -> Result<()> {
             stem(&f.source).to_string()
         };
         if let Some(d) = &a.openpose_dir {
-            let doc = json!({"version": 1.3, "people": people.iter().map(|p| json!({
+            let doc = json!({"version": 1.3, "people": skeletons.iter().map(|s| json!({
                 "person_id": [-1],
-                "pose_keypoints_2d": p.body25().to_flat().to_vec(),
+                "pose_keypoints_2d": s.to_flat().to_vec(),
                 "face_keypoints_2d": [], "hand_left_keypoints_2d": [], "hand_right_keypoints_2d": [],
                 "pose_keypoints_3d": [], "face_keypoints_3d": [], "hand_left_keypoints_3d": [], "hand_right_keypoints_3d": [],
             })).collect::<Vec<_>>()});
             write_atomic(&d.join(format!("{name}_keypoints.json")), &format!("{doc}\n"))?;
         }
         if let Some(d) = &a.draw {
-            let mut img = f.image.clone();
-            for p in &people {
-                deixis_vision::draw::skeleton(&mut img, &p.body25());
+            // The frame's last use: draw on it rather than on a copy.
+            let mut img = f.image;
+            for s in &skeletons {
+                deixis_vision::draw::skeleton(&mut img, s);
             }
             let path = d.join(format!("{name}.png"));
             img.save(&path)
@@ -173,7 +176,7 @@ pub fn run(a: Args) -> Result<()> {
                     c.camera.height
                 );
             }
-            let mut skel: Vec<_> = people.iter().map(Person::body25).collect();
+            let mut skel = skeletons;
             crate::cmd_import::undistort_people(c, &mut skel);
             log_frames.push(LogFrame {
                 trial: a.trial.clone(),

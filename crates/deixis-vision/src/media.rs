@@ -126,7 +126,6 @@ pub struct VideoReader {
     length_size: usize,
     fps: f64,
     index: u64,
-    rgb: Vec<u8>,
     pending: std::collections::VecDeque<RgbImage>,
     flushed: bool,
     failed: bool,
@@ -195,7 +194,6 @@ impl VideoReader {
             length_size,
             fps: if fps.is_finite() && fps > 0.0 { fps } else { 30.0 },
             index: 0,
-            rgb: Vec::new(),
             pending: Default::default(),
             flushed: false,
             failed: false,
@@ -208,12 +206,14 @@ impl VideoReader {
         self.fps
     }
 
-    fn to_rgb(rgb: &mut Vec<u8>, yuv: &openh264::decoder::DecodedYUV<'_>) -> Option<RgbImage> {
+    /// The decoded picture as an image of its own (each frame is handed out
+    /// owned, so it is written straight into its buffer, no copy).
+    fn to_rgb(yuv: &openh264::decoder::DecodedYUV<'_>) -> Option<RgbImage> {
         use openh264::formats::YUVSource;
         let (w, h) = yuv.dimensions();
-        rgb.resize(w * h * 3, 0);
-        yuv.write_rgb8(rgb);
-        RgbImage::from_raw(w as u32, h as u32, rgb.clone())
+        let mut rgb = vec![0; w * h * 3];
+        yuv.write_rgb8(&mut rgb);
+        RgbImage::from_raw(w as u32, h as u32, rgb)
     }
 
     fn frame(&mut self, image: RgbImage) -> Frame {
@@ -246,7 +246,7 @@ impl Iterator for VideoReader {
                 match self.decoder.flush_remaining() {
                     Ok(frames) => {
                         for y in frames {
-                            if let Some(img) = Self::to_rgb(&mut self.rgb, &y) {
+                            if let Some(img) = Self::to_rgb(&y) {
                                 self.pending.push_back(img);
                             }
                         }
@@ -289,7 +289,7 @@ impl Iterator for VideoReader {
             }
             match self.decoder.decode(&self.packet) {
                 Ok(Some(y)) => {
-                    if let Some(img) = Self::to_rgb(&mut self.rgb, &y) {
+                    if let Some(img) = Self::to_rgb(&y) {
                         self.pending.push_back(img);
                     }
                 }
