@@ -105,7 +105,7 @@ pub fn run(a: Args) -> Result<()> {
             out(&format!("{} frame {}: {} windows\n", f.source, f.index, windows.len()))?;
         }
         if let Some(d) = &a.draw {
-            let mut img = f.image.clone();
+            let mut img = f.image; // its last use: draw on it, not on a copy
             let width = (f64::from(img.width().max(img.height())) / 400.0).max(2.0);
             for w in &windows {
                 deixis_vision::draw::rect(&mut img, [w.x1, w.y1, w.x2, w.y2], width, [0, 230, 255]);
