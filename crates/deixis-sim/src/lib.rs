@@ -17,5 +17,6 @@ pub mod geom;
 pub mod human;
 pub mod observe;
 pub mod protocol;
+pub mod render;
 pub mod scenario;
 pub mod scene;

@@ -15,6 +15,14 @@
 //! ```
 #![deny(missing_docs)]
 
+pub mod ba;
+pub mod geometry;
+pub mod homography;
+pub mod initialise;
+pub mod map;
+pub mod mapping;
 pub mod orb;
+pub mod pnp;
+pub mod system;
 pub mod trajectory;
 pub mod two_view;

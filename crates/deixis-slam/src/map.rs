@@ -1,0 +1,318 @@
+//! The map: keyframes (a pose and the features of one frame), map points
+//! (a position, a descriptor, the keyframes that see it) and the searches
+//! that relate a frame's features to them.
+
+use crate::geometry::{Intrinsics, Se3};
+use crate::orb::{hamming, Descriptor};
+use nalgebra::Vector3;
+use std::sync::Arc;
+
+/// Hamming distance under which two descriptors may be the same point
+/// (ORB-SLAM's `TH_HIGH`).
+pub const TH_HIGH: u32 = 100;
+/// Strict Hamming threshold (ORB-SLAM's `TH_LOW`).
+pub const TH_LOW: u32 = 50;
+
+/// One keypoint, undistorted.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Keypoint {
+    /// Undistorted pixel x.
+    pub u: f64,
+    /// Undistorted pixel y.
+    pub v: f64,
+    /// Pyramid level.
+    pub level: u8,
+}
+
+/// A grid over the image for radius searches: cell `c` holds
+/// `index[start[c]..start[c + 1]]`.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Grid {
+    cell: f64,
+    cols: usize,
+    rows: usize,
+    start: Vec<u32>,
+    index: Vec<u32>,
+}
+
+impl Grid {
+    /// The grid of `kps` over a `width` × `height` image.
+    pub fn new(kps: &[Keypoint], width: usize, height: usize, cell: f64) -> Grid {
+        let cols = ((width as f64 / cell).ceil() as usize).max(1);
+        let rows = ((height as f64 / cell).ceil() as usize).max(1);
+        let cell_of = |k: &Keypoint| -> Option<usize> {
+            let (cx, cy) = ((k.u / cell).floor(), (k.v / cell).floor());
+            (cx >= 0.0 && cy >= 0.0 && (cx as usize) < cols && (cy as usize) < rows)
+                .then(|| cy as usize * cols + cx as usize)
+        };
+        let mut count = vec![0u32; cols * rows + 1];
+        for k in kps {
+            if let Some(c) = cell_of(k) {
+                count[c + 1] += 1;
+            }
+        }
+        for c in 0..cols * rows {
+            count[c + 1] += count[c];
+        }
+        let mut fill = count.clone();
+        let mut index = vec![0u32; count[cols * rows] as usize];
+        for (i, k) in kps.iter().enumerate() {
+            if let Some(c) = cell_of(k) {
+                index[fill[c] as usize] = i as u32;
+                fill[c] += 1;
+            }
+        }
+        Grid {
+            cell,
+            cols,
+            rows,
+            start: count,
+            index,
+        }
+    }
+
+    /// Calls `f` with every keypoint index in the cells touching the square
+    /// of half-side `r` around (u, v).
+    pub fn around(&self, u: f64, v: f64, r: f64, mut f: impl FnMut(usize)) {
+        if self.cols == 0 || !(u.is_finite() && v.is_finite()) {
+            return;
+        }
+        let c0 = ((u - r) / self.cell).floor().max(0.0) as usize;
+        let c1 = (((u + r) / self.cell).floor().max(0.0) as usize).min(self.cols - 1);
+        let r0 = ((v - r) / self.cell).floor().max(0.0) as usize;
+        let r1 = (((v + r) / self.cell).floor().max(0.0) as usize).min(self.rows - 1);
+        for row in r0..=r1 {
+            for col in c0..=c1 {
+                let c = row * self.cols + col;
+                for &i in &self.index[self.start[c] as usize..self.start[c + 1] as usize] {
+                    f(i as usize);
+                }
+            }
+        }
+    }
+}
+
+/// The features of one frame.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Features {
+    /// Keypoints.
+    pub kps: Vec<Keypoint>,
+    /// Their descriptors.
+    pub desc: Vec<Descriptor>,
+    /// Radius-search grid.
+    pub grid: Grid,
+    /// Image width, px.
+    pub width: usize,
+    /// Image height, px.
+    pub height: usize,
+}
+
+/// A keyframe.
+#[derive(Debug, Clone, PartialEq)]
+pub struct KeyFrame {
+    /// Index of the frame it was made from.
+    pub frame: usize,
+    /// `camera_from_world`.
+    pub pose: Se3,
+    /// Its features (shared with the frame it was made from).
+    pub features: Arc<Features>,
+    /// The map point of each keypoint, if any.
+    pub points: Vec<Option<usize>>,
+}
+
+/// A map point.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MapPoint {
+    /// Position in the world.
+    pub pos: Vector3<f64>,
+    /// Descriptor (of its first observation).
+    pub desc: Descriptor,
+    /// Observations: (keyframe, keypoint).
+    pub obs: Vec<(usize, usize)>,
+    /// The keyframe that created it.
+    pub first_kf: usize,
+    /// Frames in whose view it was predicted to be.
+    pub visible: u32,
+    /// Frames in which it was matched.
+    pub found: u32,
+    /// Culled.
+    pub bad: bool,
+}
+
+/// Keyframes and map points.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Map {
+    /// Keyframes, in order of creation.
+    pub keyframes: Vec<KeyFrame>,
+    /// Map points (culled ones stay, flagged `bad`, so that ids are stable).
+    pub points: Vec<MapPoint>,
+}
+
+impl Map {
+    /// Adds an observation of point `p` by keyframe `kf` at keypoint `kp`.
+    pub fn observe(&mut self, p: usize, kf: usize, kp: usize) {
+        if let (Some(pt), Some(k)) = (self.points.get_mut(p), self.keyframes.get_mut(kf)) {
+            if k.points.get(kp).is_some_and(|s| s.is_none()) && !pt.obs.iter().any(|o| o.0 == kf) {
+                k.points[kp] = Some(p);
+                pt.obs.push((kf, kp));
+            }
+        }
+    }
+
+    /// Removes the observation of point `p` by keyframe `kf`.
+    pub fn forget(&mut self, p: usize, kf: usize) {
+        let Some(pt) = self.points.get_mut(p) else { return };
+        if let Some(at) = pt.obs.iter().position(|o| o.0 == kf) {
+            let (_, kp) = pt.obs.remove(at);
+            if let Some(slot) = self.keyframes.get_mut(kf).and_then(|k| k.points.get_mut(kp)) {
+                *slot = None;
+            }
+        }
+        if self.points[p].obs.len() < 2 {
+            self.cull(p);
+        }
+    }
+
+    /// Culls a point and frees its keypoints.
+    pub fn cull(&mut self, p: usize) {
+        let Some(pt) = self.points.get_mut(p) else { return };
+        pt.bad = true;
+        let obs = std::mem::take(&mut pt.obs);
+        for (kf, kp) in obs {
+            if let Some(slot) = self.keyframes.get_mut(kf).and_then(|k| k.points.get_mut(kp)) {
+                *slot = None;
+            }
+        }
+    }
+
+    /// Keyframes that share points with `kf`, most shared first (ties by
+    /// index), with the count.
+    pub fn covisible(&self, kf: usize) -> Vec<(usize, usize)> {
+        let mut count = vec![0usize; self.keyframes.len()];
+        if let Some(k) = self.keyframes.get(kf) {
+            for p in k.points.iter().flatten() {
+                for &(o, _) in &self.points[*p].obs {
+                    count[o] += 1;
+                }
+            }
+        }
+        let mut out: Vec<(usize, usize)> = count
+            .iter()
+            .enumerate()
+            .filter(|&(i, &c)| i != kf && c > 0)
+            .map(|(i, &c)| (i, c))
+            .collect();
+        out.sort_by(|a, b| b.1.cmp(&a.1).then(a.0.cmp(&b.0)));
+        out
+    }
+
+    /// Good points of the map.
+    pub fn good_points(&self) -> usize {
+        self.points.iter().filter(|p| !p.bad).count()
+    }
+}
+
+/// Matches map points to a frame's features by projecting them with `pose`:
+/// for each point, the nearest descriptor among keypoints within `radius`
+/// px (scaled by the keypoint's level) under `max_dist`, and the best point
+/// per keypoint. Fills `matched[kp] = Some((point, distance))` where empty or
+/// worse; returns how many points found a keypoint.
+#[allow(clippy::too_many_arguments)]
+pub fn search_by_projection(
+    k: &Intrinsics,
+    f: &Features,
+    pose: &Se3,
+    map: &Map,
+    candidates: &[usize],
+    radius: f64,
+    max_dist: u32,
+    matched: &mut [Option<(usize, u32)>],
+) -> usize {
+    let mut n = 0;
+    for &p in candidates {
+        let mp = &map.points[p];
+        if mp.bad {
+            continue;
+        }
+        let c = pose.apply(&mp.pos);
+        let Some([u, v]) = k.project(&c) else { continue };
+        if u < 0.0 || v < 0.0 || u >= f.width as f64 || v >= f.height as f64 {
+            continue;
+        }
+        let (mut best, mut best_i, mut second) = (u32::MAX, usize::MAX, u32::MAX);
+        let r_max = radius * 1.2f64.powi(4);
+        f.grid.around(u, v, r_max, |i| {
+            let kp = &f.kps[i];
+            let r = radius * 1.2f64.powi(i32::from(kp.level));
+            if (kp.u - u).abs() > r || (kp.v - v).abs() > r {
+                return;
+            }
+            if matched[i].is_some_and(|(q, _)| q == p) {
+                return;
+            }
+            let d = hamming(&mp.desc, &f.desc[i]);
+            if d < best {
+                second = best;
+                best = d;
+                best_i = i;
+            } else if d < second {
+                second = d;
+            }
+        });
+        if best_i == usize::MAX || best > max_dist || (second != u32::MAX && f64::from(best) > 0.9 * f64::from(second))
+        {
+            continue;
+        }
+        match matched[best_i] {
+            Some((_, d)) if d <= best => {}
+            _ => {
+                if matched[best_i].is_none() {
+                    n += 1;
+                }
+                matched[best_i] = Some((p, best));
+            }
+        }
+    }
+    n
+}
+
+/// Matches a frame's descriptors to the descriptors of `points` (brute
+/// force, nearest under `max_dist` and Lowe's ratio); the best point per
+/// keypoint. Returns (keypoint, point) pairs.
+pub fn search_by_descriptor(
+    f: &Features,
+    map: &Map,
+    points: &[usize],
+    max_dist: u32,
+    ratio: f64,
+) -> Vec<(usize, usize)> {
+    let mut best_for_kp: Vec<Option<(usize, u32)>> = vec![None; f.kps.len()];
+    for &p in points {
+        let mp = &map.points[p];
+        if mp.bad {
+            continue;
+        }
+        let (mut b1, mut b1i, mut b2) = (u32::MAX, usize::MAX, u32::MAX);
+        for (i, d) in f.desc.iter().enumerate() {
+            let h = hamming(&mp.desc, d);
+            if h < b1 {
+                b2 = b1;
+                b1 = h;
+                b1i = i;
+            } else if h < b2 {
+                b2 = h;
+            }
+        }
+        if b1i == usize::MAX || b1 > max_dist || (b2 != u32::MAX && f64::from(b1) >= ratio * f64::from(b2)) {
+            continue;
+        }
+        if best_for_kp[b1i].is_none_or(|(_, d)| b1 < d) {
+            best_for_kp[b1i] = Some((p, b1));
+        }
+    }
+    best_for_kp
+        .iter()
+        .enumerate()
+        .filter_map(|(i, m)| m.map(|(p, _)| (i, p)))
+        .collect()
+}

@@ -1,0 +1,153 @@
+//! The SLAM on rendered sequences with exact ground truth (deixis-sim's
+//! textured facade, ground and person-sized box; the paper's flight: a 1 m
+//! slide sideways, then hovering with drift).
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use deixis_core::camera::{Camera, Distortion};
+use deixis_sim::render::{slide_and_hover, CameraPose, Rendered, Surface, TexturedScene};
+use deixis_slam::orb::Gray;
+use deixis_slam::system::{FrameResult, Slam, SlamParams, State};
+use deixis_slam::trajectory::{align_and_ate, path_length, Pose};
+use std::sync::OnceLock;
+
+const FPS: f64 = 30.0;
+
+struct Run {
+    truth: Vec<CameraPose>,
+    frames: Vec<Rendered>,
+    results: Vec<FrameResult>,
+}
+
+fn run() -> &'static Run {
+    static RUN: OnceLock<Run> = OnceLock::new();
+    RUN.get_or_init(|| {
+        let cam = Camera::BEBOP2;
+        let scene = TexturedScene::default();
+        let truth = slide_and_hover(45, 75, 1.0, 0.05, 1.8);
+        let frames: Vec<Rendered> = truth.iter().map(|p| scene.render(&cam, p)).collect();
+        let mut slam = Slam::new(cam, Distortion::default(), SlamParams::default()).unwrap();
+        let mut results = Vec::new();
+        for f in &frames {
+            let g = Gray {
+                width: f.width,
+                height: f.height,
+                data: f.gray.clone(),
+            };
+            let r = slam.track(&g).unwrap();
+            eprintln!(
+                "frame {:3} {:15} kf {} features {} points {}",
+                r.index,
+                r.state.name(),
+                r.keyframe,
+                r.features,
+                r.map_points.len()
+            );
+            results.push(r);
+        }
+        slam.finish_mapping();
+        eprintln!("{slam:?}");
+        Run { truth, frames, results }
+    })
+}
+
+fn tum_truth(p: &CameraPose, t: f64) -> Pose {
+    Pose {
+        t,
+        position: p.centre,
+        rotation: p.world_from_camera_quaternion(),
+    }
+}
+
+#[test]
+fn initialises_during_the_slide_and_tracks_every_frame_after() {
+    let r = run();
+    let first = r.results.iter().position(|f| f.state.has_pose()).unwrap();
+    assert!(first < 45, "initialised at frame {first}");
+    let lost = r.results[first..].iter().filter(|f| !f.state.has_pose()).count();
+    assert_eq!(lost, 0);
+    assert!(r.results.iter().all(|f| f.resets == 0));
+}
+
+#[test]
+fn trajectory_error_is_under_two_percent_of_the_path() {
+    let r = run();
+    let est: Vec<Pose> = r
+        .results
+        .iter()
+        .filter_map(|f| {
+            let w = f.world_from_camera()?;
+            let c = w.t;
+            Some(Pose {
+                t: f.index as f64 / FPS,
+                position: [c.x, c.y, c.z],
+                rotation: w.quaternion_xyzw(),
+            })
+        })
+        .collect();
+    let gt: Vec<Pose> = r
+        .truth
+        .iter()
+        .enumerate()
+        .map(|(i, p)| tum_truth(p, i as f64 / FPS))
+        .collect();
+    let ate = align_and_ate(&est, &gt, 1e-3).unwrap();
+    let len = path_length(&gt);
+    eprintln!(
+        "ATE rmse {:.4} m over {} poses, path {:.3} m: {:.2} %",
+        ate.rmse_m,
+        est.len(),
+        len,
+        100.0 * ate.rmse_m / len
+    );
+    assert!(ate.rmse_m < 0.02 * len);
+}
+
+#[test]
+fn person_to_facade_depth_ratio_within_three_percent() {
+    let r = run();
+    let mut checked = 0;
+    for (f, img) in r.results.iter().zip(&r.frames).skip(45).step_by(15) {
+        let (mut est_p, mut est_f, mut tru_p, mut tru_f) = (vec![], vec![], vec![], vec![]);
+        for &[u, v, d] in &f.map_points {
+            let (x, y) = (u.round() as usize, v.round() as usize);
+            if x >= img.width || y >= img.height {
+                continue;
+            }
+            let i = y * img.width + x;
+            match img.surface[i] {
+                Surface::Person => {
+                    est_p.push(d);
+                    tru_p.push(f64::from(img.depth[i]));
+                }
+                Surface::Facade => {
+                    est_f.push(d);
+                    tru_f.push(f64::from(img.depth[i]));
+                }
+                _ => {}
+            }
+        }
+        let med = |v: &mut Vec<f64>| {
+            v.sort_by(f64::total_cmp);
+            v[v.len() / 2]
+        };
+        assert!(
+            est_p.len() >= 10 && est_f.len() >= 50,
+            "frame {}: {} person, {} facade",
+            f.index,
+            est_p.len(),
+            est_f.len()
+        );
+        let est = med(&mut est_p) / med(&mut est_f);
+        let tru = med(&mut tru_p) / med(&mut tru_f);
+        eprintln!(
+            "frame {}: ratio {est:.4} truth {tru:.4} ({} person, {} facade points)",
+            f.index,
+            est_p.len(),
+            est_f.len()
+        );
+        assert!((est / tru - 1.0).abs() < 0.03);
+        checked += 1;
+        assert_eq!(f.state, State::Tracking);
+    }
+    assert!(checked >= 4);
+}
