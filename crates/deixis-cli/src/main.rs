@@ -10,8 +10,10 @@ mod cmd_draw;
 mod cmd_eval;
 mod cmd_import;
 mod cmd_pose;
+mod cmd_render;
 mod cmd_select;
 mod cmd_simulate;
+mod cmd_slam;
 mod io;
 mod plot;
 mod report;
@@ -42,6 +44,10 @@ enum Command {
     Detect(cmd_detect::Args),
     /// Find people's BODY_25 skeletons in images or video (BlazePose).
     Pose(cmd_pose::Args),
+    /// Track the camera and map the scene (monocular ORB SLAM).
+    Slam(cmd_slam::Args),
+    /// Render a synthetic flight past a textured facade (frames + ground truth).
+    Render(cmd_render::Args),
     /// Absolute trajectory error of a SLAM run (TUM) after Sim(3) alignment.
     Ate(cmd_ate::Args),
 }
@@ -55,6 +61,8 @@ fn main() -> ExitCode {
         Command::Eval(a) => cmd_eval::run(a),
         Command::Import(a) => cmd_import::run(a),
         Command::Ate(a) => cmd_ate::run(a),
+        Command::Slam(a) => cmd_slam::run(a),
+        Command::Render(a) => cmd_render::run(a),
         Command::Pose(a) => cmd_pose::run(a),
         Command::Detect(a) => cmd_detect::run(a),
         Command::Draw(a) => cmd_draw::run(a),

@@ -29,6 +29,16 @@ impl Gray {
         }
     }
 
+    /// A grey image from an 8-bit RGB image (the `image` crate's luma weights).
+    pub fn from_rgb(img: &image::RgbImage) -> Gray {
+        let g = image::imageops::grayscale(img);
+        Gray {
+            width: g.width() as usize,
+            height: g.height() as usize,
+            data: g.into_raw(),
+        }
+    }
+
     #[inline]
     fn at(&self, x: usize, y: usize) -> u8 {
         self.data[y * self.width + x]

@@ -76,6 +76,9 @@ pub struct FrameResult {
     pub features: usize,
     /// Times the map has been reset (re-initialised) so far.
     pub resets: usize,
+    /// On the frame that initialised the map: the earlier frame it was
+    /// initialised with, which is the map's origin (identity pose).
+    pub initialised_from: Option<usize>,
 }
 
 impl FrameResult {
@@ -313,6 +316,7 @@ impl Slam {
             keyframe: false,
             features: f.kps.len(),
             resets: self.resets,
+            initialised_from: None,
         };
         if self.map.keyframes.is_empty() {
             self.try_initialise(index, f, &mut out);
@@ -449,6 +453,7 @@ impl Slam {
         map.keyframes[1].pose.t *= s2;
         let pose = map.keyframes[1].pose;
         out.state = State::Initialised;
+        out.initialised_from = Some(ref_index);
         out.pose = Some(pose);
         out.keyframe = true;
         for q in map.keyframes[1].points.iter().flatten() {

@@ -1,0 +1,212 @@
+//! `deixis slam`: monocular SLAM over a video or a folder of images.
+
+use crate::io::{out, write_atomic};
+use anyhow::{bail, Context, Result};
+use deixis_core::camera::{Camera, CameraFile};
+use deixis_core::log::{write_log, Frame as LogFrame, Header, Log, MapPoint};
+use deixis_slam::orb::{Gray, OrbParams};
+use deixis_slam::system::{FrameResult, Slam, SlamParams};
+use deixis_slam::trajectory::{write_tum, Pose};
+use deixis_vision::media::Frames;
+use serde_json::json;
+use std::path::PathBuf;
+
+/// Track the camera and map the scene with monocular ORB SLAM.
+#[derive(clap::Args)]
+#[command(after_help = "Extracts ORB features, initialises a map from two views with enough
+parallax (essential matrix or homography, as ORB-SLAM), tracks each frame
+against the map (constant velocity, projection search, P3P RANSAC and
+motion-only bundle adjustment), and maps keyframes in a second thread
+(triangulation, culling, local bundle adjustment). The map's unit is the
+first keyframe's median depth.
+
+Examples:
+  deixis slam --input flight.mp4 --camera bebop2.yaml --log flight.jsonl --trajectory flight.tum
+  deixis slam --input photos/ --camera camera.yaml --trajectory photos.tum --draw seen/")]
+pub struct Args {
+    /// A folder of images (name order) or an MP4/MOV H.264 video.
+    #[arg(long, value_name = "PATH")]
+    input: PathBuf,
+    /// Camera file (ROS camera_info or ORB-SLAM settings YAML): intrinsics
+    /// and plumb_bob distortion.
+    #[arg(long, value_name = "FILE")]
+    camera: PathBuf,
+    /// Write an observation log whose frames carry the map points seen.
+    #[arg(long, value_name = "LOG")]
+    log: Option<PathBuf>,
+    /// Write the tracked poses (world_from_camera) as a TUM trajectory.
+    #[arg(long, value_name = "FILE")]
+    trajectory: Option<PathBuf>,
+    /// Frame rate of a folder of images (timestamps); videos carry their
+    /// own. Without it an image's timestamp is its index.
+    #[arg(long)]
+    fps: Option<f64>,
+    /// Trial name for the log's frames.
+    #[arg(long)]
+    trial: Option<String>,
+    /// Print one JSON line per frame instead of a summary line.
+    #[arg(long)]
+    json: bool,
+    /// Write each frame with its map points drawn (colour by depth), as PNG.
+    #[arg(long, value_name = "DIR")]
+    draw: Option<PathBuf>,
+    /// ORB features per frame.
+    #[arg(long, default_value_t = 1500)]
+    features: usize,
+}
+
+fn camera(path: &std::path::Path) -> Result<CameraFile> {
+    let c = Camera::from_yaml_str(&crate::io::read(path)?).with_context(|| format!("{}", path.display()))?;
+    c.camera
+        .validate()
+        .map_err(anyhow::Error::msg)
+        .with_context(|| format!("{}", path.display()))?;
+    Ok(c)
+}
+
+/// Colour of a depth relative to the frame's median: near red, far blue.
+fn depth_colour(d: f64, med: f64) -> [u8; 3] {
+    let s = ((d / med).ln() / 0.7).clamp(-1.0, 1.0);
+    let t = 0.5 * (s + 1.0);
+    [
+        (255.0 * (1.0 - t)) as u8,
+        (160.0 * (1.0 - (2.0 * t - 1.0).abs())) as u8,
+        (255.0 * t) as u8,
+    ]
+}
+
+fn draw(img: &mut image::RgbImage, c: &CameraFile, r: &FrameResult) {
+    let mut d: Vec<f64> = r.map_points.iter().map(|p| p[2]).collect();
+    d.sort_by(f64::total_cmp);
+    let med = d.get(d.len() / 2).copied().unwrap_or(1.0);
+    let k = &c.camera;
+    let radius = (f64::from(img.width()) / 350.0).max(2.5);
+    for &[u, v, z] in &r.map_points {
+        // Back to the distorted image the frame is.
+        let (x, y) = c.distortion.distort((u - k.cx) / k.fx, (v - k.cy) / k.fy);
+        deixis_vision::draw::disc(img, k.cx + k.fx * x, k.cy + k.fy * y, radius, depth_colour(z, med));
+    }
+}
+
+pub fn run(a: Args) -> Result<()> {
+    let cf = camera(&a.camera)?;
+    let params = SlamParams {
+        orb: OrbParams {
+            features: a.features.max(100),
+            ..OrbParams::default()
+        },
+        ..SlamParams::default()
+    };
+    let mut slam = Slam::new(cf.camera, cf.distortion, params).with_context(|| format!("{}", a.camera.display()))?;
+    if let Some(d) = &a.draw {
+        std::fs::create_dir_all(d).with_context(|| format!("cannot create {}", d.display()))?;
+    }
+    let frames = Frames::open(&a.input, a.fps)?;
+    let (mut log_frames, mut poses) = (Vec::new(), Vec::new());
+    let (mut n, mut tracked, mut keyframes) = (0usize, 0usize, 0usize);
+    let mut failure = None;
+    // Timestamps so far: the map's origin is an earlier frame.
+    let mut times: Vec<f64> = Vec::new();
+    for f in frames {
+        let f = match f {
+            Ok(f) => f,
+            Err(e) => {
+                // A video cut short: what was tracked stays written.
+                failure = Some(e);
+                break;
+            }
+        };
+        let gray = Gray::from_rgb(&f.image);
+        let r = slam
+            .track(&gray)
+            .with_context(|| format!("{} frame {}", f.source, f.index))?;
+        n += 1;
+        times.push(f.t);
+        keyframes += usize::from(r.keyframe);
+        if let Some(t0) = r.initialised_from.and_then(|i| times.get(i)) {
+            // The frame the map was initialised from is its origin.
+            poses.push(Pose {
+                t: *t0,
+                position: [0.0; 3],
+                rotation: [0.0, 0.0, 0.0, 1.0],
+            });
+            tracked += 1;
+        }
+        let pose = r.world_from_camera().map(|w| Pose {
+            t: f.t,
+            position: [w.t.x, w.t.y, w.t.z],
+            rotation: w.quaternion_xyzw(),
+        });
+        if let Some(p) = pose {
+            tracked += 1;
+            poses.push(p);
+        }
+        if a.json {
+            let r6 = |v: f64| (v * 1e6).round() / 1e6;
+            let line = json!({
+                "image": f.source, "frame": f.index, "t": f.t, "state": r.state.name(),
+                "keyframe": r.keyframe, "features": r.features, "map_points": r.map_points.len(),
+                "resets": r.resets,
+                "world_from_camera": pose.map(|p| [p.position[0], p.position[1], p.position[2], p.rotation[0], p.rotation[1], p.rotation[2], p.rotation[3]].map(r6)),
+            });
+            out(&format!("{line}\n"))?;
+        } else {
+            out(&format!(
+                "{} frame {} t={:.3}s: {}, {} map points{}\n",
+                f.source,
+                f.index,
+                f.t,
+                r.state.name(),
+                r.map_points.len(),
+                if r.keyframe { ", keyframe" } else { "" }
+            ))?;
+        }
+        if let Some(d) = &a.draw {
+            let mut img = f.image;
+            draw(&mut img, &cf, &r);
+            let path = d.join(format!("{:06}.png", f.index));
+            img.save(&path)
+                .with_context(|| format!("cannot write {}", path.display()))?;
+        }
+        if a.log.is_some() {
+            log_frames.push(LogFrame {
+                trial: a.trial.clone(),
+                t: f.t,
+                map_points: r
+                    .map_points
+                    .iter()
+                    .map(|&[u, v, depth]| MapPoint { u, v, depth })
+                    .collect(),
+                ..LogFrame::default()
+            });
+        }
+    }
+    slam.finish_mapping();
+    if let Some(p) = &a.log {
+        let header = Header {
+            camera: cf.camera,
+            calibration: None,
+            meta: Some(
+                json!({"source": "deixis slam", "input": a.input.display().to_string(), "map_unit": "median depth of the first keyframe"}),
+            ),
+        };
+        write_atomic(
+            p,
+            &write_log(&Log {
+                header,
+                frames: log_frames,
+            }),
+        )?;
+    }
+    if let Some(p) = &a.trajectory {
+        write_atomic(p, &write_tum(&poses))?;
+    }
+    eprintln!(
+        "deixis: {n} frames, {tracked} with a pose, {keyframes} keyframes, {} map points",
+        slam.map().good_points()
+    );
+    if let Some(e) = failure {
+        bail!("{e} ({n} frames before it were processed and written)");
+    }
+    Ok(())
+}
