@@ -34,7 +34,10 @@ pub struct Args {
     /// Write an observation log whose frames carry the map points seen.
     #[arg(long, value_name = "LOG")]
     log: Option<PathBuf>,
-    /// Write the tracked poses (world_from_camera) as a TUM trajectory.
+    /// Write the trajectory (world_from_camera) as TUM lines, one per frame
+    /// with a pose, after the last frame: each frame's pose relative to its
+    /// keyframe composed with the keyframe's adjusted pose. --json prints the
+    /// poses as tracked, frame by frame.
     #[arg(long, value_name = "FILE")]
     trajectory: Option<PathBuf>,
     /// Frame rate of a folder of images (timestamps); videos carry their
@@ -102,7 +105,7 @@ pub fn run(a: Args) -> Result<()> {
         std::fs::create_dir_all(d).with_context(|| format!("cannot create {}", d.display()))?;
     }
     let frames = Frames::open(&a.input, a.fps)?;
-    let (mut log_frames, mut poses) = (Vec::new(), Vec::new());
+    let mut log_frames = Vec::new();
     let (mut n, mut tracked, mut keyframes) = (0usize, 0usize, 0usize);
     let mut failure = None;
     // Timestamps so far: the map's origin is an earlier frame.
@@ -123,24 +126,13 @@ pub fn run(a: Args) -> Result<()> {
         n += 1;
         times.push(f.t);
         keyframes += usize::from(r.keyframe);
-        if let Some(t0) = r.initialised_from.and_then(|i| times.get(i)) {
-            // The frame the map was initialised from is its origin.
-            poses.push(Pose {
-                t: *t0,
-                position: [0.0; 3],
-                rotation: [0.0, 0.0, 0.0, 1.0],
-            });
-            tracked += 1;
-        }
+        tracked += usize::from(r.initialised_from.is_some());
         let pose = r.world_from_camera().map(|w| Pose {
             t: f.t,
             position: [w.t.x, w.t.y, w.t.z],
             rotation: w.quaternion_xyzw(),
         });
-        if let Some(p) = pose {
-            tracked += 1;
-            poses.push(p);
-        }
+        tracked += usize::from(pose.is_some());
         if a.json {
             let r6 = |v: f64| (v * 1e6).round() / 1e6;
             let line = json!({
@@ -199,6 +191,20 @@ pub fn run(a: Args) -> Result<()> {
         )?;
     }
     if let Some(p) = &a.trajectory {
+        // The final trajectory: each frame's pose relative to its keyframe,
+        // composed with that keyframe's adjusted pose (as ORB-SLAM saves it).
+        let poses: Vec<Pose> = slam
+            .trajectory()
+            .iter()
+            .filter_map(|(i, cw)| {
+                let w = cw.inverse();
+                Some(Pose {
+                    t: *times.get(*i)?,
+                    position: [w.t.x, w.t.y, w.t.z],
+                    rotation: w.quaternion_xyzw(),
+                })
+            })
+            .collect();
         write_atomic(p, &write_tum(&poses))?;
     }
     eprintln!(

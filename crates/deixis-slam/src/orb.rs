@@ -308,123 +308,193 @@ fn pattern() -> &'static [[(f64, f64); 2]; 256] {
     })
 }
 
+/// Angle steps of the precomputed turned patterns: 1°, so that a test
+/// point 13 px from the centre moves by at most 0.12 px against the exact
+/// rotation (Rublee et al. used 12° steps; wide baselines want finer).
+const ANGLE_BINS: usize = 360;
+
+/// The test pattern turned by each of [`ANGLE_BINS`] angles, as rounded
+/// (dx, dy) pixel offsets.
+fn rotated_patterns() -> &'static [[[i8; 4]; 256]] {
+    static P: std::sync::OnceLock<Vec<[[i8; 4]; 256]>> = std::sync::OnceLock::new();
+    P.get_or_init(|| {
+        (0..ANGLE_BINS)
+            .map(|b| {
+                let a = b as f64 * std::f64::consts::TAU / ANGLE_BINS as f64;
+                let (s, c) = a.sin_cos();
+                let mut out = [[0i8; 4]; 256];
+                for (o, pair) in out.iter_mut().zip(pattern().iter()) {
+                    for (k, &(px, py)) in pair.iter().enumerate() {
+                        o[2 * k] = (c * px - s * py).round() as i8;
+                        o[2 * k + 1] = (s * px + c * py).round() as i8;
+                    }
+                }
+                out
+            })
+            .collect()
+    })
+}
+
 fn describe(img: &Gray, x: usize, y: usize, a: f64) -> Descriptor {
-    let (s, c) = a.sin_cos();
+    let bin = ((a.rem_euclid(std::f64::consts::TAU) / std::f64::consts::TAU * ANGLE_BINS as f64).round() as usize)
+        % ANGLE_BINS;
+    let w = img.width as isize;
+    let centre = (y * img.width + x) as isize;
     let mut d = [0u32; 8];
-    for (i, pair) in pattern().iter().enumerate() {
-        let v = |(px, py): (f64, f64)| {
-            let rx = (c * px - s * py).round() as isize;
-            let ry = (s * px + c * py).round() as isize;
-            img.at((x as isize + rx) as usize, (y as isize + ry) as usize)
-        };
-        if v(pair[0]) < v(pair[1]) {
+    for (i, o) in rotated_patterns()[bin].iter().enumerate() {
+        let v0 = img.data[(centre + isize::from(o[1]) * w + isize::from(o[0])) as usize];
+        let v1 = img.data[(centre + isize::from(o[3]) * w + isize::from(o[2])) as usize];
+        if v0 < v1 {
             d[i / 32] |= 1 << (i % 32);
         }
     }
     d
 }
 
-/// Extracts ORB features and descriptors from a grey image.
+/// The features of one pyramid level (`want` of them, at most).
+fn level_features(lv: &Gray, level: usize, want: usize, p: &OrbParams) -> (Vec<Feature>, Vec<Descriptor>) {
+    // Corner scores over the usable area, cell by cell.
+    let (x0, x1, y0, y1) = (EDGE, lv.width - EDGE, EDGE, lv.height - EDGE);
+    let mut cand: Vec<(f64, usize, usize)> = Vec::new();
+    let off = circle_offsets(lv.width);
+    let mut cy = y0;
+    while cy < y1 {
+        let mut cx = x0;
+        while cx < x1 {
+            let (ex, ey) = ((cx + p.cell).min(x1), (cy + p.cell).min(y1));
+            for t in [p.threshold, p.min_threshold] {
+                let before = cand.len();
+                for y in cy..ey {
+                    for x in cx..ex {
+                        if let Some(score) = fast9(&lv.data, y * lv.width + x, &off, t) {
+                            cand.push((score, x, y));
+                        }
+                    }
+                }
+                if cand.len() > before {
+                    break;
+                }
+            }
+            cx += p.cell;
+        }
+        cy += p.cell;
+    }
+    // 3 × 3 non-maximum suppression on the score (scores are sums of at
+    // most 16 exceedances of 255: they fit 16 bits).
+    let mut score_map = vec![0u16; lv.width * lv.height];
+    for &(s, x, y) in &cand {
+        score_map[y * lv.width + x] = s as u16;
+    }
+    cand.retain(|&(s, x, y)| {
+        let s = s as u16;
+        for dy in -1isize..=1 {
+            for dx in -1isize..=1 {
+                if dx == 0 && dy == 0 {
+                    continue;
+                }
+                let q = score_map[(y as isize + dy) as usize * lv.width + (x as isize + dx) as usize];
+                if q > s || (q == s && (dy < 0 || (dy == 0 && dx < 0))) {
+                    return false;
+                }
+            }
+        }
+        true
+    });
+    // Spread: the best of each cell first, then the rest by score.
+    cand.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.2.cmp(&b.2)).then(a.1.cmp(&b.1)));
+    let cols = (x1 - x0).div_ceil(p.cell);
+    let mut taken = vec![0usize; cols * (y1 - y0).div_ceil(p.cell)];
+    let per_cell = (want / taken.len().max(1)).max(1);
+    let mut chosen: Vec<(f64, usize, usize)> = Vec::with_capacity(want);
+    let mut rest = Vec::new();
+    for c in cand {
+        let cell = ((c.2 - y0) / p.cell) * cols + (c.1 - x0) / p.cell;
+        if taken[cell] < per_cell && chosen.len() < want {
+            taken[cell] += 1;
+            chosen.push(c);
+        } else {
+            rest.push(c);
+        }
+    }
+    chosen.extend(rest.into_iter().take(want.saturating_sub(chosen.len())));
+    let blurred = lv.blur();
+    let s = p.scale.powi(level as i32);
+    let mut feats = Vec::with_capacity(chosen.len());
+    let mut descs = Vec::with_capacity(chosen.len());
+    for (score, x, y) in chosen {
+        let a = angle(lv, x, y);
+        feats.push(Feature {
+            x: x as f64 * s,
+            y: y as f64 * s,
+            level,
+            angle: a,
+            response: score,
+        });
+        descs.push(describe(&blurred, x, y, a));
+    }
+    (feats, descs)
+}
+
+/// Extracts ORB features and descriptors from a grey image. The pyramid
+/// levels are processed on two threads (the result does not depend on it).
 pub fn extract(img: &Gray, p: &OrbParams) -> (Vec<Feature>, Vec<Descriptor>) {
-    let mut feats = Vec::new();
-    let mut descs = Vec::new();
     if img.width < 2 * EDGE + 1 || img.height < 2 * EDGE + 1 || p.levels == 0 || p.scale.is_nan() || p.scale <= 1.0 {
-        return (feats, descs);
+        return (Vec::new(), Vec::new());
     }
     // Features per level: a geometric series in 1/scale² (ORB-SLAM).
     let f = 1.0 / (p.scale * p.scale);
     let first = p.features as f64 * (1.0 - f) / (1.0 - f.powi(p.levels as i32));
-    let mut level_img = img.clone();
+    let mut pyramid: Vec<Gray> = Vec::with_capacity(p.levels);
     for level in 0..p.levels {
-        if level > 0 {
-            let s = p.scale.powi(level as i32);
-            let (w, h) = (
-                (img.width as f64 / s).round() as usize,
-                (img.height as f64 / s).round() as usize,
-            );
-            if w < 2 * EDGE + 1 || h < 2 * EDGE + 1 {
-                break;
-            }
-            // From the previous level: each step is a small scale change.
-            level_img = level_img.resize(w, h);
+        if level == 0 {
+            pyramid.push(img.clone());
+            continue;
         }
-        let want = (first * f.powi(level as i32)).round().max(1.0) as usize;
-        let lv = &level_img;
-        // Corner scores over the usable area, cell by cell.
-        let (x0, x1, y0, y1) = (EDGE, lv.width - EDGE, EDGE, lv.height - EDGE);
-        let mut cand: Vec<(f64, usize, usize)> = Vec::new();
-        let off = circle_offsets(lv.width);
-        let mut cy = y0;
-        while cy < y1 {
-            let mut cx = x0;
-            while cx < x1 {
-                let (ex, ey) = ((cx + p.cell).min(x1), (cy + p.cell).min(y1));
-                for t in [p.threshold, p.min_threshold] {
-                    let before = cand.len();
-                    for y in cy..ey {
-                        for x in cx..ex {
-                            if let Some(score) = fast9(&lv.data, y * lv.width + x, &off, t) {
-                                cand.push((score, x, y));
-                            }
-                        }
-                    }
-                    if cand.len() > before {
-                        break;
-                    }
-                }
-                cx += p.cell;
-            }
-            cy += p.cell;
-        }
-        // 3 × 3 non-maximum suppression on the score.
-        let mut score_map = vec![0f64; lv.width * lv.height];
-        for &(s, x, y) in &cand {
-            score_map[y * lv.width + x] = s;
-        }
-        cand.retain(|&(s, x, y)| {
-            for dy in -1isize..=1 {
-                for dx in -1isize..=1 {
-                    if dx == 0 && dy == 0 {
-                        continue;
-                    }
-                    let q = score_map[(y as isize + dy) as usize * lv.width + (x as isize + dx) as usize];
-                    if q > s || (q == s && (dy < 0 || (dy == 0 && dx < 0))) {
-                        return false;
-                    }
-                }
-            }
-            true
-        });
-        // Spread: the best of each cell first, then the rest by score.
-        cand.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.2.cmp(&b.2)).then(a.1.cmp(&b.1)));
-        let cols = (x1 - x0).div_ceil(p.cell);
-        let mut taken = vec![0usize; cols * (y1 - y0).div_ceil(p.cell)];
-        let per_cell = (want / taken.len().max(1)).max(1);
-        let mut chosen: Vec<(f64, usize, usize)> = Vec::with_capacity(want);
-        let mut rest = Vec::new();
-        for c in cand {
-            let cell = ((c.2 - y0) / p.cell) * cols + (c.1 - x0) / p.cell;
-            if taken[cell] < per_cell && chosen.len() < want {
-                taken[cell] += 1;
-                chosen.push(c);
-            } else {
-                rest.push(c);
-            }
-        }
-        chosen.extend(rest.into_iter().take(want.saturating_sub(chosen.len())));
-        let blurred = lv.blur();
         let s = p.scale.powi(level as i32);
-        for (score, x, y) in chosen {
-            let a = angle(lv, x, y);
-            feats.push(Feature {
-                x: x as f64 * s,
-                y: y as f64 * s,
-                level,
-                angle: a,
-                response: score,
-            });
-            descs.push(describe(&blurred, x, y, a));
+        let (w, h) = (
+            (img.width as f64 / s).round() as usize,
+            (img.height as f64 / s).round() as usize,
+        );
+        if w < 2 * EDGE + 1 || h < 2 * EDGE + 1 {
+            break;
         }
+        // From the previous level: each step is a small scale change.
+        let next = pyramid[level - 1].resize(w, h);
+        pyramid.push(next);
+    }
+    let want = |level: usize| (first * f.powi(level as i32)).round().max(1.0) as usize;
+    // Two groups of levels of about equal area: level 0 with levels 3 and
+    // 4 (1 + 0.33 + 0.23 of level 0's area), and the others.
+    let (mine, theirs): (Vec<usize>, Vec<usize>) = (0..pyramid.len()).partition(|&l| l == 0 || l == 3 || l == 4);
+    let mut results: Vec<Option<(Vec<Feature>, Vec<Descriptor>)>> = vec![None; pyramid.len()];
+    std::thread::scope(|sc| {
+        let pyr = &pyramid;
+        let other = sc.spawn(move || {
+            theirs
+                .iter()
+                .map(|&l| (l, level_features(&pyr[l], l, want(l), p)))
+                .collect::<Vec<_>>()
+        });
+        for &l in &mine {
+            results[l] = Some(level_features(&pyramid[l], l, want(l), p));
+        }
+        match other.join() {
+            Ok(v) => {
+                for (l, r) in v {
+                    results[l] = Some(r);
+                }
+            }
+            Err(_) => {
+                // Levels whose thread failed are recomputed below.
+            }
+        }
+    });
+    let mut feats = Vec::new();
+    let mut descs = Vec::new();
+    for (l, r) in results.into_iter().enumerate() {
+        let (fl, dl) = r.unwrap_or_else(|| level_features(&pyramid[l], l, want(l), p));
+        feats.extend(fl);
+        descs.extend(dl);
     }
     (feats, descs)
 }

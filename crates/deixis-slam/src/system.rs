@@ -176,6 +176,9 @@ pub struct Slam {
     resets: usize,
     index: usize,
     job: Option<Job>,
+    /// Every posed frame of the current map: (frame index, its reference
+    /// keyframe, `frame_from_keyframe`), for [`Slam::trajectory`].
+    relative: Vec<(usize, usize, Se3)>,
 }
 
 impl std::fmt::Debug for Slam {
@@ -215,6 +218,7 @@ impl Slam {
             resets: 0,
             index: 0,
             job: None,
+            relative: Vec::new(),
         })
     }
 
@@ -275,7 +279,20 @@ impl Slam {
             resets: self.resets,
             index: self.index,
             job: None,
+            relative: self.relative.clone(),
         }
+    }
+
+    /// The trajectory of the current map as it stands now (ORB-SLAM's
+    /// `SaveTrajectoryTUM`): every posed frame as its pose relative to its
+    /// reference keyframe at tracking time, composed with that keyframe's
+    /// adjusted pose. Frame index and `camera_from_world`. Call
+    /// [`Slam::finish_mapping`] first for the last keyframe's adjustment.
+    pub fn trajectory(&self) -> Vec<(usize, Se3)> {
+        self.relative
+            .iter()
+            .filter_map(|&(i, kf, rel)| Some((i, rel.compose(&self.map.keyframes.get(kf)?.pose))))
+            .collect()
     }
 
     /// Waits for local mapping and merges its changes.
@@ -303,8 +320,14 @@ impl Slam {
                 cam_h: self.camera.height,
             });
         }
-        self.index += 1;
         let f = Arc::new(self.features(img));
+        Ok(self.track_features(f))
+    }
+
+    /// Processes one frame's features (from [`Slam::features`]).
+    pub fn track_features(&mut self, f: Arc<Features>) -> FrameResult {
+        let index = self.index;
+        self.index += 1;
         // Mapping of the previous keyframe ran while the features were
         // extracted; merge it now, at a fixed point of the sequence.
         self.finish_mapping();
@@ -320,7 +343,7 @@ impl Slam {
         };
         if self.map.keyframes.is_empty() {
             self.try_initialise(index, f, &mut out);
-            return Ok(out);
+            return out;
         }
         let tracked = self.track_map(&f);
         match tracked {
@@ -343,6 +366,10 @@ impl Slam {
                     self.insert_keyframe(index, pose, f, &matches);
                     out.keyframe = true;
                 }
+                if let Some(kf) = self.map.keyframes.get(self.ref_kf) {
+                    self.relative
+                        .push((index, self.ref_kf, pose.compose(&kf.pose.inverse())));
+                }
             }
             None => {
                 self.lost += 1;
@@ -354,7 +381,7 @@ impl Slam {
                 }
             }
         }
-        Ok(out)
+        out
     }
 
     fn reset(&mut self) {
@@ -366,6 +393,7 @@ impl Slam {
         self.velocity = None;
         self.lost = 0;
         self.resets += 1;
+        self.relative.clear();
     }
 
     fn try_initialise(&mut self, index: usize, f: Arc<Features>, out: &mut FrameResult) {
@@ -475,6 +503,7 @@ impl Slam {
         self.ref_kf = 1;
         self.last_kf_frame = index;
         self.reference = None;
+        self.relative = vec![(ref_index, 0, Se3::IDENTITY), (index, 1, Se3::IDENTITY)];
     }
 
     fn norm(&self, kp: &Keypoint) -> [f64; 2] {
@@ -628,6 +657,9 @@ impl Slam {
             }
             l
         };
+        // A wide pass first (the pose may come from a coarse match against
+        // a keyframe far away), then a narrow one.
+        let (pose, _) = self.refine_with_local_map(f, pose, 10.0, &local);
         let (pose, matches) = self.refine_with_local_map(f, pose, 4.0, &local);
         // Statistics for culling: predicted visible, and found.
         let mut found = vec![false; self.map.points.len()];

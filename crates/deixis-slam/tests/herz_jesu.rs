@@ -30,6 +30,8 @@ fn truth(i: usize) -> Se3 {
 struct Run {
     slam: Slam,
     results: Vec<FrameResult>,
+    /// The final trajectory (`camera_from_world` of views 0..8).
+    poses: Vec<Se3>,
 }
 
 fn run() -> &'static Run {
@@ -51,7 +53,10 @@ fn run() -> &'static Run {
             results.push(r);
         }
         slam.finish_mapping();
-        Run { slam, results }
+        let traj = slam.trajectory();
+        assert_eq!(traj.iter().map(|t| t.0).collect::<Vec<_>>(), (0..8).collect::<Vec<_>>());
+        let poses = traj.iter().map(|t| t.1).collect();
+        Run { slam, results, poses }
     })
 }
 
@@ -66,11 +71,9 @@ fn every_view_is_tracked_and_consecutive_motions_match_the_truth() {
         r.results[1..].iter().all(|f| f.state.has_pose()),
         "a view was not tracked"
     );
-    for a in 1..7 {
+    for a in 0..7 {
         let b = a + 1;
-        let pa = r.results[a].pose.unwrap();
-        let pb = r.results[b].pose.unwrap();
-        let est = pb.compose(&pa.inverse());
+        let est = r.poses[b].compose(&r.poses[a].inverse());
         let tru = truth(b).compose(&truth(a).inverse());
         let dr = angle(&(tru.r.transpose() * est.r));
         let dt = est
@@ -80,39 +83,34 @@ fn every_view_is_tracked_and_consecutive_motions_match_the_truth() {
             .clamp(-1.0, 1.0)
             .acos()
             .to_degrees();
-        eprintln!("views {a}-{b}: rotation error {dr:.3}°, translation direction error {dt:.3}°");
+        // The live (tracking-time) estimate, before local bundle adjustment.
+        let live = match (a, r.results[b].pose) {
+            (0, Some(pb)) => Some(pb),
+            (_, Some(pb)) => r.results[a].pose.map(|pa| pb.compose(&pa.inverse())),
+            _ => None,
+        };
+        let live_dr = live.map_or(f64::NAN, |l| angle(&(tru.r.transpose() * l.r)));
+        eprintln!("views {a}-{b}: rotation error {dr:.3}°, translation direction error {dt:.3}° (at tracking time: rotation {live_dr:.3}°)");
         assert!(dr < 1.0 && dt < 2.0, "views {a}-{b}: {dr}° / {dt}°");
     }
-    // The first pair, from the initialisation: view 0 is the origin.
-    let p1 = r.results[1].pose.unwrap();
-    let tru = truth(1).compose(&truth(0).inverse());
-    let dr = angle(&(tru.r.transpose() * p1.r));
-    let dt =
-        p1.t.normalize()
-            .dot(&tru.t.normalize())
-            .clamp(-1.0, 1.0)
-            .acos()
-            .to_degrees();
-    eprintln!("views 0-1: rotation error {dr:.3}°, translation direction error {dt:.3}°");
-    assert!(dr < 1.0 && dt < 2.0);
 }
 
 #[test]
 fn trajectory_and_facade_depths_agree_with_the_truth() {
     let r = run();
-    let mut est = vec![Pose {
-        t: 0.0,
-        position: [0.0; 3],
-        rotation: [0.0, 0.0, 0.0, 1.0],
-    }];
-    for f in &r.results[1..] {
-        let w = f.world_from_camera().unwrap();
-        est.push(Pose {
-            t: f.index as f64,
-            position: [w.t.x, w.t.y, w.t.z],
-            rotation: w.quaternion_xyzw(),
-        });
-    }
+    let est: Vec<Pose> = r
+        .poses
+        .iter()
+        .enumerate()
+        .map(|(i, p)| {
+            let w = p.inverse();
+            Pose {
+                t: i as f64,
+                position: [w.t.x, w.t.y, w.t.z],
+                rotation: w.quaternion_xyzw(),
+            }
+        })
+        .collect();
     let gt: Vec<Pose> = (0..8)
         .map(|i| {
             let w = truth(i).inverse();
@@ -136,7 +134,7 @@ fn trajectory_and_facade_depths_agree_with_the_truth() {
     // the SLAM's, ranked.
     let map = r.slam.map();
     let k = r.slam.intrinsics();
-    let last = r.results[7].pose.unwrap();
+    let last = r.poses[7];
     let (mut de, mut dt) = (Vec::new(), Vec::new());
     for p in map.points.iter().filter(|p| !p.bad && p.obs.len() >= 2) {
         let (ka, ia) = p.obs[0];
