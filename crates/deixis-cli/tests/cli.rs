@@ -44,6 +44,8 @@ fn help_has_examples() {
         "draw",
         "pose",
         "detect",
+        "slam",
+        "render",
     ] {
         let o = deixis(&[cmd, "--help"]);
         assert!(o.status.success(), "{cmd} --help");
@@ -676,4 +678,147 @@ fn detect_with_an_onnx_model() {
     ]);
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("nonexistent.onnx"), "{}", stderr(&o));
+}
+
+#[test]
+fn slam_on_a_rendered_flight_then_ate() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("flight");
+    let o = deixis(&[
+        "render",
+        "--out",
+        out.to_str().unwrap(),
+        "--slide-frames",
+        "30",
+        "--hover-frames",
+        "15",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let (imgs, cam, truth) = (out.join("images"), out.join("camera.yaml"), out.join("groundtruth.tum"));
+    let (log, tum, draw) = (
+        dir.path().join("slam.jsonl"),
+        dir.path().join("slam.tum"),
+        dir.path().join("seen"),
+    );
+    let o = deixis(&[
+        "slam",
+        "--input",
+        imgs.to_str().unwrap(),
+        "--camera",
+        cam.to_str().unwrap(),
+        "--fps",
+        "30",
+        "--log",
+        log.to_str().unwrap(),
+        "--trajectory",
+        tum.to_str().unwrap(),
+        "--draw",
+        draw.to_str().unwrap(),
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let lines: Vec<serde_json::Value> = stdout(&o).lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    assert_eq!(lines.len(), 45);
+    assert!(lines.iter().any(|l| l["state"] == "initialised"));
+    assert_eq!(lines.last().unwrap()["state"], "tracking");
+    assert!(lines.last().unwrap()["world_from_camera"].as_array().unwrap().len() == 7);
+    // The log reads back, its frames carry the map points.
+    let text = std::fs::read_to_string(&log).unwrap();
+    let parsed = deixis_core::log::read_log(&text).unwrap();
+    assert_eq!(parsed.frames.len(), 45);
+    assert!(parsed.frames.last().unwrap().map_points.len() > 300);
+    assert!(std::fs::read_dir(&draw).unwrap().count() == 45);
+    // TUM lines: timestamp and 7 numbers; frames are 1/30 s apart.
+    let t = std::fs::read_to_string(&tum).unwrap();
+    assert!(t.lines().count() >= 30 && t.lines().all(|l| l.split_whitespace().count() == 8));
+    let o = deixis(&[
+        "ate",
+        "--estimate",
+        tum.to_str().unwrap(),
+        "--truth",
+        truth.to_str().unwrap(),
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_str(stdout(&o).trim()).unwrap();
+    let (rmse, len) = (v["rmse_m"].as_f64().unwrap(), v["truth_path_m"].as_f64().unwrap());
+    assert!(rmse < 0.02 * len, "{v}");
+}
+
+#[test]
+fn slam_bad_input() {
+    let dir = tempfile::tempdir().unwrap();
+    // A camera file without intrinsics.
+    let cam = write(dir.path(), "nocam.yaml", "image_width: 856\nimage_height: 480\n");
+    let imgs = data("slam/herz-jesu-p8/images");
+    let o = deixis(&[
+        "slam",
+        "--input",
+        imgs.to_str().unwrap(),
+        "--camera",
+        cam.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("nocam.yaml"), "{}", stderr(&o));
+    // Frames of another size than the camera's.
+    let bebop = write(
+        dir.path(),
+        "bebop.yaml",
+        "image_width: 856\nimage_height: 480\ncamera_matrix:\n  rows: 3\n  cols: 3\n  data: [537.3, 0, 427.3, 0, 527.0, 240.2, 0, 0, 1]\ndistortion_model: plumb_bob\ndistortion_coefficients:\n  rows: 1\n  cols: 5\n  data: [0, 0, 0, 0, 0]\n",
+    );
+    let o = deixis(&[
+        "slam",
+        "--input",
+        imgs.to_str().unwrap(),
+        "--camera",
+        bebop.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        stderr(&o).contains("1536x1024") && stderr(&o).contains("856x480"),
+        "{}",
+        stderr(&o)
+    );
+    // A video that ends mid-stream: the frames before the cut are written,
+    // then a clear error.
+    let video = std::fs::read(data("openpose/sign-video/video.mp4")).unwrap();
+    let cut = write_bytes(dir.path(), "cut.mp4", &video[..video.len() * 2 / 3]);
+    let vcam = write(
+        dir.path(),
+        "video.yaml",
+        &format!(
+            "image_width: {}\nimage_height: {}\ncamera_matrix:\n  rows: 3\n  cols: 3\n  data: [600, 0, 320, 0, 600, 180, 0, 0, 1]\n",
+            video_size().0,
+            video_size().1
+        ),
+    );
+    let tum = dir.path().join("cut.tum");
+    let o = deixis(&[
+        "slam",
+        "--input",
+        cut.to_str().unwrap(),
+        "--camera",
+        vcam.to_str().unwrap(),
+        "--trajectory",
+        tum.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("processed and written") || stderr(&o).contains("cut.mp4"),
+        "{}",
+        stderr(&o)
+    );
+}
+
+fn write_bytes(dir: &Path, name: &str, bytes: &[u8]) -> PathBuf {
+    let p = dir.join(name);
+    std::fs::write(&p, bytes).unwrap();
+    p
+}
+
+/// The shared test video's frame size.
+fn video_size() -> (u32, u32) {
+    let mut frames = deixis_vision::media::Frames::open(&data("openpose/sign-video/video.mp4"), None).unwrap();
+    let f = frames.next().unwrap().unwrap();
+    (f.image.width(), f.image.height())
 }

@@ -438,7 +438,13 @@ fn level_features(lv: &Gray, level: usize, want: usize, p: &OrbParams) -> (Vec<F
 /// Extracts ORB features and descriptors from a grey image. The pyramid
 /// levels are processed on two threads (the result does not depend on it).
 pub fn extract(img: &Gray, p: &OrbParams) -> (Vec<Feature>, Vec<Descriptor>) {
-    if img.width < 2 * EDGE + 1 || img.height < 2 * EDGE + 1 || p.levels == 0 || p.scale.is_nan() || p.scale <= 1.0 {
+    if img.width < 2 * EDGE + 1
+        || img.height < 2 * EDGE + 1
+        || img.data.len() != img.width * img.height
+        || p.levels == 0
+        || p.scale.is_nan()
+        || p.scale <= 1.0
+    {
         return (Vec::new(), Vec::new());
     }
     // Features per level: a geometric series in 1/scale² (ORB-SLAM).

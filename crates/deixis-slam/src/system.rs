@@ -311,7 +311,10 @@ impl Slam {
     /// Processes one frame.
     pub fn track(&mut self, img: &Gray) -> Result<FrameResult, SlamError> {
         let index = self.index;
-        if img.width != self.camera.width as usize || img.height != self.camera.height as usize {
+        if img.width != self.camera.width as usize
+            || img.height != self.camera.height as usize
+            || img.data.len() != img.width * img.height
+        {
             return Err(SlamError::FrameSize {
                 index,
                 width: img.width,
