@@ -13,14 +13,13 @@ fn frame(i: usize) -> Gray {
 
 fn bench(c: &mut Criterion) {
     let (a, b) = (frame(0), frame(1));
-    let p = OrbParams {
-        features: 1000,
-        ..OrbParams::default()
-    };
+    // ORB-SLAM's settings (1500 features, 8 levels, scale 1.2, FAST 20),
+    // as tools/opencv_orb_bench.py gives OpenCV.
+    let p = OrbParams::default();
     c.bench_function("orb/extract-856x480", |bch| bch.iter(|| extract(black_box(&a), &p)));
     let (_, da) = extract(&a, &p);
     let (_, db) = extract(&b, &p);
-    c.bench_function("orb/match-1000x1000", |bch| {
+    c.bench_function("orb/match-1500x1500", |bch| {
         bch.iter(|| match_descriptors(black_box(&da), black_box(&db), 0.8, 64))
     });
 }

@@ -1,9 +1,16 @@
 //! # deixis-slam
 //!
-//! The monocular SLAM stage of deixis. For now it holds what every SLAM
+//! The monocular SLAM stage of deixis, in the manner of ORB-SLAM (Mur-Artal
+//! et al. 2015): ORB features ([`orb`]), two-view initialisation choosing
+//! between the essential matrix and a homography ([`initialise`]), tracking
+//! by constant velocity, projection search and P3P RANSAC with motion-only
+//! bundle adjustment ([`pnp`], [`system`]), and local mapping in a second
+//! thread: triangulation, culling and local bundle adjustment ([`mapping`],
+//! [`ba`]). Each frame gives its pose, tracking state and the map points it
+//! sees as `[u, v, depth]` for the observation log. Also what every SLAM
 //! evaluation needs: TUM trajectories (`timestamp tx ty tz qx qy qz qw`, the
-//! pose `world_from_camera`), association of two trajectories by time, the
-//! Sim(3) alignment of Umeyama (1991) and the absolute trajectory error.
+//! pose `world_from_camera`), association by time, the Sim(3) alignment of
+//! Umeyama (1991) and the absolute trajectory error.
 //!
 //! ```
 //! use deixis_slam::trajectory::{parse_tum, align_and_ate};
