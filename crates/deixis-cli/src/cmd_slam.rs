@@ -78,7 +78,7 @@ fn depth_colour(d: f64, med: f64) -> [u8; 3] {
     ]
 }
 
-fn draw(img: &mut image::RgbImage, c: &CameraFile, r: &FrameResult) {
+pub(crate) fn draw(img: &mut image::RgbImage, c: &CameraFile, r: &FrameResult) {
     let mut d: Vec<f64> = r.map_points.iter().map(|p| p[2]).collect();
     d.sort_by(f64::total_cmp);
     let med = d.get(d.len() / 2).copied().unwrap_or(1.0);

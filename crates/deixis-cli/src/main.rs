@@ -9,6 +9,7 @@ mod cmd_detect;
 mod cmd_draw;
 mod cmd_eval;
 mod cmd_import;
+mod cmd_perceive;
 mod cmd_pose;
 mod cmd_render;
 mod cmd_select;
@@ -44,6 +45,8 @@ enum Command {
     Detect(cmd_detect::Args),
     /// Find people's BODY_25 skeletons in images or video (BlazePose).
     Pose(cmd_pose::Args),
+    /// The image pipeline: people, windows and map points into an observation log.
+    Perceive(cmd_perceive::Args),
     /// Track the camera and map the scene (monocular ORB SLAM).
     Slam(cmd_slam::Args),
     /// Render a synthetic flight past a textured facade (frames + ground truth).
@@ -62,6 +65,7 @@ fn main() -> ExitCode {
         Command::Import(a) => cmd_import::run(a),
         Command::Ate(a) => cmd_ate::run(a),
         Command::Slam(a) => cmd_slam::run(a),
+        Command::Perceive(a) => cmd_perceive::run(a),
         Command::Render(a) => cmd_render::run(a),
         Command::Pose(a) => cmd_pose::run(a),
         Command::Detect(a) => cmd_detect::run(a),

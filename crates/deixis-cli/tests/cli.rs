@@ -46,6 +46,7 @@ fn help_has_examples() {
         "detect",
         "slam",
         "render",
+        "perceive",
     ] {
         let o = deixis(&[cmd, "--help"]);
         assert!(o.status.success(), "{cmd} --help");
@@ -746,6 +747,31 @@ fn slam_on_a_rendered_flight_then_ate() {
 }
 
 #[test]
+fn slam_on_the_herz_jesu_photos() {
+    let dir = tempfile::tempdir().unwrap();
+    let tum = dir.path().join("hj.tum");
+    let o = deixis(&[
+        "slam",
+        "--input",
+        data("slam/herz-jesu-p8/images").to_str().unwrap(),
+        "--camera",
+        data("slam/herz-jesu-p8/camera.yaml").to_str().unwrap(),
+        "--trajectory",
+        tum.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = stdout(&o);
+    assert_eq!(text.lines().filter(|l| l.contains(": tracking")).count(), 6, "{text}");
+    // One line per photo, timestamps 0..7 (the photos' indices).
+    let t: Vec<f64> = std::fs::read_to_string(&tum)
+        .unwrap()
+        .lines()
+        .map(|l| l.split_whitespace().next().unwrap().parse().unwrap())
+        .collect();
+    assert_eq!(t, (0..8).map(f64::from).collect::<Vec<_>>());
+}
+
+#[test]
 fn slam_bad_input() {
     let dir = tempfile::tempdir().unwrap();
     // A camera file without intrinsics.
@@ -821,4 +847,72 @@ fn video_size() -> (u32, u32) {
     let mut frames = deixis_vision::media::Frames::open(&data("openpose/sign-video/video.mp4"), None).unwrap();
     let f = frames.next().unwrap().unwrap();
     (f.image.width(), f.image.height())
+}
+
+/// The image pipeline: people, windows and map points into one observation
+/// log, streamed into `select`.
+#[test]
+fn perceive_photos_and_video_into_one_log() {
+    use std::io::Write;
+    let dir = tempfile::tempdir().unwrap();
+    let log = dir.path().join("hj.jsonl");
+    let o = deixis(&[
+        "perceive",
+        "--input",
+        data("slam/herz-jesu-p8/images").to_str().unwrap(),
+        "--camera",
+        data("slam/herz-jesu-p8/camera.yaml").to_str().unwrap(),
+        "--log",
+        log.to_str().unwrap(),
+        "--trial",
+        "hj",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let parsed = deixis_core::log::read_log(&std::fs::read_to_string(&log).unwrap()).unwrap();
+    assert_eq!(parsed.frames.len(), 8);
+    assert_eq!(parsed.header.camera.width, 1536);
+    assert!(
+        parsed.frames.iter().all(|f| !f.windows.is_empty()),
+        "windows in every photo"
+    );
+    assert!(
+        parsed.frames[1..].iter().all(|f| f.map_points.len() >= 50),
+        "map points once initialised"
+    );
+    // The video, streamed: a person in every frame, and `select --log -`
+    // reads the stream.
+    let cam = write(
+        dir.path(),
+        "cam.yaml",
+        "image_width: 1280\nimage_height: 720\ncamera_matrix:\n  rows: 3\n  cols: 3\n  data: [1000.0, 0.0, 640.0, 0.0, 1000.0, 360.0, 0.0, 0.0, 1.0]\n",
+    );
+    let video = data("openpose/sign-video/video.mp4");
+    let o = deixis(&[
+        "perceive",
+        "--input",
+        video.to_str().unwrap(),
+        "--camera",
+        cam.to_str().unwrap(),
+        "--log",
+        "-",
+        "--trial",
+        "sign",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let stream = o.stdout.clone();
+    let parsed = deixis_core::log::read_log(&String::from_utf8(stream.clone()).unwrap()).unwrap();
+    assert_eq!(parsed.frames.len(), 9);
+    assert!(parsed.frames.iter().all(|f| f.people.len() == 1));
+    let mut child = Command::new(env!("CARGO_BIN_EXE_deixis"))
+        .args(["select", "--log", "-", "--height-m", "1.75"])
+        .stdin(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    child.stdin.take().unwrap().write_all(&stream).unwrap();
+    let out = child.wait_with_output().unwrap();
+    assert!(out.status.success(), "{}", stderr(&out));
+    let d: serde_json::Value = serde_json::from_str(stdout(&out).trim()).unwrap();
+    assert_eq!((d["trial"].as_str(), d["frames"].as_u64()), (Some("sign"), Some(9)));
 }

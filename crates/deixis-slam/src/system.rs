@@ -638,14 +638,19 @@ impl Slam {
                 .get(self.ref_kf)
                 .map(|k| k.points.iter().flatten().copied().collect())
                 .unwrap_or_default();
+            // These poses only seed the local-map passes below, which must
+            // then find `min_inliers` (ORB-SLAM likewise takes a
+            // reference-keyframe pose from few matches and asks more of the
+            // local map).
+            let seed = self.params.min_inliers / 2;
             let m = search_by_descriptor(f, &self.map, &kf_points, 64, 0.8);
-            first = self.solve(f, &m, 500).filter(|r| r.1.len() >= self.params.min_inliers);
+            first = self.solve(f, &m, 500).filter(|r| r.1.len() >= seed);
             if first.is_none() {
                 let all: Vec<usize> = (0..self.map.points.len())
                     .filter(|&p| !self.map.points[p].bad)
                     .collect();
                 let m = search_by_descriptor(f, &self.map, &all, 64, 0.8);
-                first = self.solve(f, &m, 1000).filter(|r| r.1.len() >= self.params.min_inliers);
+                first = self.solve(f, &m, 1000).filter(|r| r.1.len() >= seed);
             }
         }
         let (pose, _) = first?;

@@ -43,7 +43,8 @@ fn run() -> &'static Run {
         let mut results = Vec::new();
         for i in 0..8 {
             let img = image::open(data(&format!("slam/herz-jesu-p8/images/{i:04}.jpg"))).unwrap();
-            let r = slam.track(&Gray::from_image(&img)).unwrap();
+            // As `deixis slam` reads it: decoded to RGB, then grey.
+            let r = slam.track(&Gray::from_rgb(&img.to_rgb8())).unwrap();
             eprintln!(
                 "view {i}: {} kf {} points {}",
                 r.state.name(),
