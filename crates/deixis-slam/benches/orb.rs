@@ -17,6 +17,14 @@ fn bench(c: &mut Criterion) {
     // as tools/opencv_orb_bench.py gives OpenCV.
     let p = OrbParams::default();
     c.bench_function("orb/extract-856x480", |bch| bch.iter(|| extract(black_box(&a), &p)));
+    let seq = OrbParams { parallel: false, ..p };
+    c.bench_function("orb/extract-856x480-one-thread", |bch| {
+        bch.iter(|| extract(black_box(&a), &seq))
+    });
+    c.bench_function("orb/resize-856x480-by-1.2", |bch| {
+        bch.iter(|| black_box(&a).resize(713, 400))
+    });
+    c.bench_function("orb/blur-856x480", |bch| bch.iter(|| black_box(&a).blur()));
     let (_, da) = extract(&a, &p);
     let (_, db) = extract(&b, &p);
     c.bench_function("orb/match-1500x1500", |bch| {

@@ -8,7 +8,7 @@ fn main() {
         .join("../../../shared/data/slam/herz-jesu-p8/images/0000.jpg");
     let g = Gray::from_image(&image::open(&p).unwrap()).resize(856, 480);
     let params = OrbParams {
-        features: 1000,
+        features: 1500,
         ..OrbParams::default()
     };
     let t = Instant::now();

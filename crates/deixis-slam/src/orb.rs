@@ -39,11 +39,6 @@ impl Gray {
         }
     }
 
-    #[inline]
-    fn at(&self, x: usize, y: usize) -> u8 {
-        self.data[y * self.width + x]
-    }
-
     /// Bilinear resize to `w` × `h`, in 8-bit fixed point (weights in 1/256).
     pub fn resize(&self, w: usize, h: usize) -> Gray {
         let mut out = vec![0u8; w * h];
@@ -67,19 +62,38 @@ impl Gray {
                 )
             })
             .collect();
+        // Each source row interpolated across once (16 bits: ≤ 255 · 256),
+        // the two rows an output row needs kept, then blended down.
+        let across = |row: usize, buf: &mut Vec<u16>| {
+            let r = &self.data[row * self.width..(row + 1) * self.width];
+            buf.clear();
+            buf.extend(
+                cols.iter()
+                    .map(|&(x0, x1, tx)| (u32::from(r[x0]) * (256 - tx) + u32::from(r[x1]) * tx) as u16),
+            );
+        };
+        let (mut top, mut bottom) = (Vec::with_capacity(w), Vec::with_capacity(w));
+        let (mut top_row, mut bottom_row) = (usize::MAX, usize::MAX);
         for y in 0..h {
             let fy = ((y as f64 + 0.5) * sy - 0.5).clamp(0.0, (self.height - 1) as f64);
             let y0 = fy.floor() as usize;
             let y1 = (y0 + 1).min(self.height - 1);
             let ty = ((fy - y0 as f64) * 256.0).round() as u32;
-            let (r0, r1) = (
-                &self.data[y0 * self.width..(y0 + 1) * self.width],
-                &self.data[y1 * self.width..(y1 + 1) * self.width],
-            );
-            for (o, &(x0, x1, tx)) in out[y * w..(y + 1) * w].iter_mut().zip(&cols) {
-                let top = u32::from(r0[x0]) * (256 - tx) + u32::from(r0[x1]) * tx;
-                let bottom = u32::from(r1[x0]) * (256 - tx) + u32::from(r1[x1]) * tx;
-                *o = ((top * (256 - ty) + bottom * ty + (1 << 15)) >> 16) as u8;
+            if top_row != y0 {
+                if bottom_row == y0 {
+                    std::mem::swap(&mut top, &mut bottom);
+                    bottom_row = usize::MAX;
+                } else {
+                    across(y0, &mut top);
+                }
+                top_row = y0;
+            }
+            if bottom_row != y1 {
+                across(y1, &mut bottom);
+                bottom_row = y1;
+            }
+            for ((o, &t), &b) in out[y * w..(y + 1) * w].iter_mut().zip(&top).zip(&bottom) {
+                *o = ((u32::from(t) * (256 - ty) + u32::from(b) * ty + (1 << 15)) >> 16) as u8;
             }
         }
         Gray {
@@ -92,47 +106,90 @@ impl Gray {
     /// Separable Gaussian blur (7 taps, σ = 2, as ORB-SLAM blurs before the
     /// descriptor), integer weights summing to 256, edges replicated.
     pub fn blur(&self) -> Gray {
-        const K: [u32; 7] = [18, 34, 49, 54, 49, 34, 18];
+        const K: [u16; 7] = [18, 34, 49, 54, 49, 34, 18];
         let (w, h) = (self.width, self.height);
-        if w == 0 || h == 0 {
-            return self.clone();
+        if w < 7 || h == 0 || self.data.len() != w * h {
+            return self.blur_scalar();
         }
-        let clampx = |x: isize| x.clamp(0, w as isize - 1) as usize;
-        let mut tmp = vec![0u32; w * h];
+        // Horizontal, rounded back to 8 bits (Σ K·v ≤ 256 · 255 fits 16
+        // bits): the interior as seven shifted slice passes (vectorised), the
+        // three columns at each edge with the edge replicated.
+        let mut tmp = vec![0u8; w * h];
+        let mut acc = vec![0u16; w];
         for y in 0..h {
             let row = &self.data[y * w..(y + 1) * w];
-            let t = &mut tmp[y * w..(y + 1) * w];
-            for x in 0..w {
-                let mut acc = 0u32;
-                if x >= 3 && x + 3 < w {
-                    for (k, c) in K.iter().enumerate() {
-                        acc += c * u32::from(row[x + k - 3]);
-                    }
-                } else {
-                    for (k, c) in K.iter().enumerate() {
-                        acc += c * u32::from(row[clampx(x as isize + k as isize - 3)]);
-                    }
+            acc.iter_mut().for_each(|a| *a = 128);
+            let inner = &mut acc[3..w - 3];
+            for (k, &c) in K.iter().enumerate() {
+                for (o, &v) in inner.iter_mut().zip(&row[k..k + w - 6]) {
+                    *o += c * u16::from(v);
                 }
-                t[x] = acc;
+            }
+            for x in (0..3).chain(w - 3..w) {
+                let mut a = 128u16;
+                for (k, &c) in K.iter().enumerate() {
+                    let xi = (x as isize + k as isize - 3).clamp(0, w as isize - 1) as usize;
+                    a += c * u16::from(row[xi]);
+                }
+                acc[x] = a;
+            }
+            for (t, &a) in tmp[y * w..(y + 1) * w].iter_mut().zip(&acc) {
+                *t = (a >> 8) as u8;
             }
         }
+        // Vertical, rows replicated at the edges, the same way.
         let mut out = vec![0u8; w * h];
         for y in 0..h {
-            let ys: [usize; 7] =
-                std::array::from_fn(|k| (y as isize + k as isize - 3).clamp(0, h as isize - 1) as usize);
-            let o = &mut out[y * w..(y + 1) * w];
-            for (x, ox) in o.iter_mut().enumerate() {
-                let mut acc = 0u32;
-                for (k, c) in K.iter().enumerate() {
-                    acc += c * tmp[ys[k] * w + x];
+            acc.iter_mut().for_each(|a| *a = 128);
+            for (k, &c) in K.iter().enumerate() {
+                let yk = (y as isize + k as isize - 3).clamp(0, h as isize - 1) as usize;
+                for (a, &v) in acc.iter_mut().zip(&tmp[yk * w..(yk + 1) * w]) {
+                    *a += c * u16::from(v);
                 }
-                *ox = ((acc + (1 << 15)) >> 16).min(255) as u8;
+            }
+            for (o, &a) in out[y * w..(y + 1) * w].iter_mut().zip(&acc) {
+                *o = (a >> 8) as u8;
             }
         }
         Gray {
             width: w,
             height: h,
             data: out,
+        }
+    }
+
+    /// The same blur, pixel by pixel (narrow images, and the reference of
+    /// the fast one).
+    fn blur_scalar(&self) -> Gray {
+        const K: [u32; 7] = [18, 34, 49, 54, 49, 34, 18];
+        let (w, h) = (self.width, self.height);
+        if w == 0 || h == 0 || self.data.len() != w * h {
+            return self.clone();
+        }
+        let pass = |src: &[u8], horizontal: bool| -> Vec<u8> {
+            let mut out = vec![0u8; w * h];
+            for y in 0..h as isize {
+                for x in 0..w as isize {
+                    let mut acc = 128u32;
+                    for (k, c) in K.iter().enumerate() {
+                        let d = k as isize - 3;
+                        let (xi, yi) = if horizontal { (x + d, y) } else { (x, y + d) };
+                        let (xi, yi) = (
+                            xi.clamp(0, w as isize - 1) as usize,
+                            yi.clamp(0, h as isize - 1) as usize,
+                        );
+                        acc += c * u32::from(src[yi * w + xi]);
+                    }
+                    out[y as usize * w + x as usize] = (acc >> 8) as u8;
+                }
+            }
+            out
+        };
+        let tmp = pass(&self.data, true);
+        Gray {
+            width: w,
+            height: h,
+            data: pass(&tmp, false),
         }
     }
 }
@@ -152,6 +209,8 @@ pub struct OrbParams {
     pub min_threshold: u8,
     /// Grid cell side, px.
     pub cell: usize,
+    /// Extract the pyramid levels on two threads (the output is the same).
+    pub parallel: bool,
 }
 
 impl Default for OrbParams {
@@ -163,6 +222,7 @@ impl Default for OrbParams {
             threshold: 20,
             min_threshold: 7,
             cell: 30,
+            parallel: true,
         }
     }
 }
@@ -185,8 +245,6 @@ pub struct Feature {
 /// A 256-bit binary descriptor.
 pub type Descriptor = [u32; 8];
 
-/// Half the descriptor patch (31 × 31).
-const HALF_PATCH: isize = 15;
 /// Border kept free so that a rotated patch stays inside the image.
 const EDGE: usize = 19;
 
@@ -217,10 +275,12 @@ fn circle_offsets(w: usize) -> [isize; 16] {
 /// FAST-9 segment test at pixel index `i` (at least 3 px from every edge):
 /// nine contiguous circle pixels all brighter than p + t or all darker than
 /// p − t. Returns the score (sum of the exceedances) of a corner.
-#[inline]
-fn fast9(data: &[u8], i: usize, off: &[isize; 16], t: u8) -> Option<f64> {
+/// (The tests' reference: the production path is [`prefilter_row`] then
+/// [`fast9_arc`].)
+#[cfg(test)]
+fn fast9(data: &[u8], i: usize, off: &[isize; 16], t8: u8) -> Option<f64> {
     let p = i32::from(data[i]);
-    let t = i32::from(t);
+    let t = i32::from(t8);
     let v = |k: usize| i32::from(data[(i as isize + off[k]) as usize]);
     // Quick rejection: any arc of nine holds one of two opposite circle
     // pixels, and two of the four compass pixels.
@@ -240,24 +300,38 @@ fn fast9(data: &[u8], i: usize, off: &[isize; 16], t: u8) -> Option<f64> {
     if bright < 2 && dark < 2 {
         return None;
     }
+    fast9_arc(data, i, off, t8)
+}
+
+/// The arc test and score of FAST-9 without the quick rejection (for pixels
+/// [`prefilter_row`] has passed).
+#[inline]
+fn fast9_arc(data: &[u8], i: usize, off: &[isize; 16], t: u8) -> Option<f64> {
+    let p = i32::from(data[i]);
+    let t = i32::from(t);
+    let v = |k: usize| i32::from(data[(i as isize + off[k]) as usize]);
+    let (hi, lo) = (p + t, p - t);
+    // Bright and dark circle pixels as 16-bit masks; an arc of nine is a
+    // run of nine set bits in the mask doubled to 32 bits.
     let mut ring = [0i32; 16];
+    let (mut bright_m, mut dark_m) = (0u32, 0u32);
     for (k, r) in ring.iter_mut().enumerate() {
         *r = v(k);
+        bright_m |= u32::from(*r > hi) << k;
+        dark_m |= u32::from(*r < lo) << k;
     }
-    for sign in [1, -1] {
-        let mut run = 0;
-        for k in 0..25 {
-            let q = ring[k % 16];
-            let pass = if sign == 1 { q > p + t } else { q < p - t };
-            if pass {
-                run += 1;
-                if run >= 9 {
-                    let score: i32 = ring.iter().map(|&q| ((q - p) * sign - t).max(0)).sum();
-                    return Some(f64::from(score));
-                }
-            } else {
-                run = 0;
-            }
+    let arc9 = |m: u32| -> bool {
+        let d = m | (m << 16);
+        let a = d & (d >> 1);
+        let a = a & (a >> 2);
+        let a = a & (a >> 4);
+        // a has bit i set where bits i..i+8 of d are (8 wide), then one more.
+        (a & (d >> 8)) != 0
+    };
+    for (sign, m) in [(1, bright_m), (-1, dark_m)] {
+        if arc9(m) {
+            let score: i32 = ring.iter().map(|&q| ((q - p) * sign - t).max(0)).sum();
+            return Some(f64::from(score));
         }
     }
     None
@@ -265,14 +339,45 @@ fn fast9(data: &[u8], i: usize, off: &[isize; 16], t: u8) -> Option<f64> {
 
 /// Orientation by the intensity centroid of the circular patch.
 fn angle(img: &Gray, x: usize, y: usize) -> f64 {
-    let (mut m01, mut m10) = (0i64, 0i64);
-    for dy in -HALF_PATCH..=HALF_PATCH {
-        let span = ((HALF_PATCH * HALF_PATCH - dy * dy) as f64).sqrt() as isize;
-        for dx in -span..=span {
-            let v = i64::from(img.at((x as isize + dx) as usize, (y as isize + dy) as usize));
-            m10 += dx as i64 * v;
-            m01 += dy as i64 * v;
+    // Half-widths of the circular patch's rows (ORB-SLAM's `umax`).
+    const SPAN: [usize; 16] = {
+        let mut s = [0usize; 16];
+        let mut dy = 0;
+        while dy < 16 {
+            // floor(sqrt(15² − dy²)), by integer search.
+            let r2 = 15 * 15 - dy * dy;
+            let mut v = 0usize;
+            while (v + 1) * (v + 1) <= r2 {
+                v += 1;
+            }
+            s[dy] = v;
+            dy += 1;
         }
+        s
+    };
+    let w = img.width;
+    let c = y * w + x;
+    let d = &img.data;
+    // The centre row, then rows ±dy in pairs: m10 = Σ dx·v, m01 = Σ dy·v.
+    let mut m10: i64 = 0;
+    let mut m01: i64 = 0;
+    for dx in 1..=SPAN[0] {
+        m10 += dx as i64 * (i64::from(d[c + dx]) - i64::from(d[c - dx]));
+    }
+    for (dy, &span) in SPAN.iter().enumerate().skip(1) {
+        let (lo, hi) = (c - dy * w, c + dy * w);
+        let mut sum_diff: i64 = 0;
+        for dx in 0..=span {
+            let (a, b) = (i64::from(d[hi + dx]), i64::from(d[lo + dx]));
+            let (a2, b2) = (i64::from(d[hi - dx]), i64::from(d[lo - dx]));
+            if dx == 0 {
+                sum_diff += a - b;
+            } else {
+                sum_diff += a + a2 - b - b2;
+                m10 += dx as i64 * (a + b - a2 - b2);
+            }
+        }
+        m01 += dy as i64 * sum_diff;
     }
     (m01 as f64).atan2(m10 as f64)
 }
@@ -351,22 +456,73 @@ fn describe(img: &Gray, x: usize, y: usize, a: f64) -> Descriptor {
     d
 }
 
+/// The first tests of FAST over a row, vectorisable. An arc of nine of the
+/// sixteen circle pixels holds two neighbouring ones of the four compass
+/// pixels (circle pixels 0, 4, 8, 12) and two neighbouring ones of the four
+/// diagonal ones (2, 6, 10, 14), all brighter than p + t or all darker than
+/// p − t; a pixel without such pairs is no corner. Bit 0 of `out` is the
+/// test at `t_min`, bit 1 at `t`.
+fn prefilter_row(img: &Gray, y: usize, x0: usize, x1: usize, t: u8, t_min: u8, out: &mut [u8]) {
+    let w = img.width;
+    let n = x1 - x0;
+    let at = |k: usize| -> &[u8] {
+        let (dx, dy) = CIRCLE[k];
+        let start = ((y as isize + dy) * w as isize + x0 as isize + dx) as usize;
+        &img.data[start..start + n]
+    };
+    let c = &img.data[y * w + x0..y * w + x1];
+    let (q0, q2, q4, q6) = (at(0), at(2), at(4), at(6));
+    let (q8, q10, q12, q14) = (at(8), at(10), at(12), at(14));
+    let out = &mut out[..n];
+    let (c, q0, q2, q4, q6) = (&c[..n], &q0[..n], &q2[..n], &q4[..n], &q6[..n]);
+    let (q8, q10, q12, q14) = (&q8[..n], &q10[..n], &q12[..n], &q14[..n]);
+    for i in 0..n {
+        let p = c[i];
+        let (a0, a2, a4, a6, a8, a10, a12, a14) = (q0[i], q2[i], q4[i], q6[i], q8[i], q10[i], q12[i], q14[i]);
+        let test = |t: u8| -> u8 {
+            let (hi, lo) = (p.saturating_add(t), p.saturating_sub(t));
+            let b = |v: u8| u8::from(v > hi);
+            let d = |v: u8| u8::from(v < lo);
+            let (b0, b4, b8, b12) = (b(a0), b(a4), b(a8), b(a12));
+            let (b2, b6, b10, b14) = (b(a2), b(a6), b(a10), b(a14));
+            let (d0, d4, d8, d12) = (d(a0), d(a4), d(a8), d(a12));
+            let (d2, d6, d10, d14) = (d(a2), d(a6), d(a10), d(a14));
+            let bright =
+                ((b0 & b4) | (b4 & b8) | (b8 & b12) | (b12 & b0)) & ((b2 & b6) | (b6 & b10) | (b10 & b14) | (b14 & b2));
+            let dark =
+                ((d0 & d4) | (d4 & d8) | (d8 & d12) | (d12 & d0)) & ((d2 & d6) | (d6 & d10) | (d10 & d14) | (d14 & d2));
+            bright | dark
+        };
+        out[i] = test(t_min) | (test(t) << 1);
+    }
+}
+
 /// The features of one pyramid level (`want` of them, at most).
 fn level_features(lv: &Gray, level: usize, want: usize, p: &OrbParams) -> (Vec<Feature>, Vec<Descriptor>) {
     // Corner scores over the usable area, cell by cell.
     let (x0, x1, y0, y1) = (EDGE, lv.width - EDGE, EDGE, lv.height - EDGE);
     let mut cand: Vec<(f64, usize, usize)> = Vec::new();
     let off = circle_offsets(lv.width);
+    let mw = x1 - x0;
+    let mut mask = vec![0u8; mw * (y1 - y0)];
+    for (y, m) in (y0..y1).zip(mask.chunks_exact_mut(mw)) {
+        prefilter_row(lv, y, x0, x1, p.threshold, p.min_threshold, m);
+    }
     let mut cy = y0;
     while cy < y1 {
         let mut cx = x0;
         while cx < x1 {
             let (ex, ey) = ((cx + p.cell).min(x1), (cy + p.cell).min(y1));
-            for t in [p.threshold, p.min_threshold] {
+            for (bit, t) in [(2u8, p.threshold), (1u8, p.min_threshold)] {
                 let before = cand.len();
                 for y in cy..ey {
-                    for x in cx..ex {
-                        if let Some(score) = fast9(&lv.data, y * lv.width + x, &off, t) {
+                    let m = &mask[(y - y0) * mw + (cx - x0)..(y - y0) * mw + (ex - x0)];
+                    for (k, &mk) in m.iter().enumerate() {
+                        if mk & bit == 0 {
+                            continue;
+                        }
+                        let x = cx + k;
+                        if let Some(score) = fast9_arc(&lv.data, y * lv.width + x, &off, t) {
                             cand.push((score, x, y));
                         }
                     }
@@ -401,7 +557,10 @@ fn level_features(lv: &Gray, level: usize, want: usize, p: &OrbParams) -> (Vec<F
         true
     });
     // Spread: the best of each cell first, then the rest by score.
-    cand.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.2.cmp(&b.2)).then(a.1.cmp(&b.1)));
+    // (Score down, then row, then column: every key distinct, so the
+    // unstable sort on one packed integer gives the one order.)
+    let key = |c: &(f64, usize, usize)| ((u64::from(u16::MAX) - c.0 as u64) << 40) | ((c.2 as u64) << 20) | c.1 as u64;
+    cand.sort_unstable_by_key(key);
     let cols = (x1 - x0).div_ceil(p.cell);
     let mut taken = vec![0usize; cols * (y1 - y0).div_ceil(p.cell)];
     let per_cell = (want / taken.len().max(1)).max(1);
@@ -450,57 +609,80 @@ pub fn extract(img: &Gray, p: &OrbParams) -> (Vec<Feature>, Vec<Descriptor>) {
     // Features per level: a geometric series in 1/scale² (ORB-SLAM).
     let f = 1.0 / (p.scale * p.scale);
     let first = p.features as f64 * (1.0 - f) / (1.0 - f.powi(p.levels as i32));
-    let mut pyramid: Vec<Gray> = Vec::with_capacity(p.levels);
-    for level in 0..p.levels {
-        if level == 0 {
-            pyramid.push(img.clone());
-            continue;
-        }
-        let s = p.scale.powi(level as i32);
-        let (w, h) = (
-            (img.width as f64 / s).round() as usize,
-            (img.height as f64 / s).round() as usize,
-        );
-        if w < 2 * EDGE + 1 || h < 2 * EDGE + 1 {
-            break;
-        }
-        // From the previous level: each step is a small scale change.
-        let next = pyramid[level - 1].resize(w, h);
-        pyramid.push(next);
-    }
+    // Level sizes; a level is resized from the one before (each step a
+    // small scale change).
+    let sizes: Vec<(usize, usize)> = (0..p.levels)
+        .map(|l| {
+            let s = p.scale.powi(l as i32);
+            (
+                (img.width as f64 / s).round() as usize,
+                (img.height as f64 / s).round() as usize,
+            )
+        })
+        .take_while(|&(w, h)| w > 2 * EDGE && h > 2 * EDGE)
+        .collect();
     let want = |level: usize| (first * f.powi(level as i32)).round().max(1.0) as usize;
-    // Two groups of levels of about equal area: level 0 with levels 3 and
-    // 4 (1 + 0.33 + 0.23 of level 0's area), and the others.
-    let (mine, theirs): (Vec<usize>, Vec<usize>) = (0..pyramid.len()).partition(|&l| l == 0 || l == 3 || l == 4);
-    let mut results: Vec<Option<(Vec<Feature>, Vec<Descriptor>)>> = vec![None; pyramid.len()];
+    // Two threads of about equal work: this one takes levels 0 and 1 (1.69
+    // of level 0's area), the other builds the pyramid (handing level 1
+    // over as soon as it is made) and takes levels 2 and below (1.40, plus
+    // the resizing).
+    let sizes = &sizes;
+    let level1 = |img: &Gray| sizes.get(1).map(|&(w, h)| img.resize(w, h));
+    let mut results: Vec<Option<(Vec<Feature>, Vec<Descriptor>)>> = vec![None; sizes.len()];
+    if !p.parallel {
+        results[0] = Some(level_features(img, 0, want(0), p));
+    }
     std::thread::scope(|sc| {
-        let pyr = &pyramid;
-        let other = sc.spawn(move || {
-            theirs
-                .iter()
-                .map(|&l| (l, level_features(&pyr[l], l, want(l), p)))
-                .collect::<Vec<_>>()
-        });
-        for &l in &mine {
-            results[l] = Some(level_features(&pyramid[l], l, want(l), p));
+        if !p.parallel {
+            return;
         }
-        match other.join() {
-            Ok(v) => {
-                for (l, r) in v {
-                    results[l] = Some(r);
-                }
+        let (tx, rx) = std::sync::mpsc::channel::<std::sync::Arc<Gray>>();
+        let other = sc.spawn(move || {
+            let mut out = Vec::new();
+            let Some(l1) = level1(img) else { return out };
+            let mut prev = std::sync::Arc::new(l1);
+            // The receiver may be gone only if this thread's twin failed.
+            let _ = tx.send(std::sync::Arc::clone(&prev));
+            for (l, &(w, h)) in sizes.iter().enumerate().skip(2) {
+                prev = std::sync::Arc::new(prev.resize(w, h));
+                out.push((l, level_features(&prev, l, want(l), p)));
             }
-            Err(_) => {
-                // Levels whose thread failed are recomputed below.
+            out
+        });
+        results[0] = Some(level_features(img, 0, want(0), p));
+        if sizes.len() > 1 {
+            // Level 1 from the other thread, or made here if it failed.
+            let l1 = rx.recv().ok().or_else(|| level1(img).map(std::sync::Arc::new));
+            if let Some(l1) = l1 {
+                results[1] = Some(level_features(&l1, 1, want(1), p));
+            }
+        }
+        if let Ok(v) = other.join() {
+            for (l, r) in v {
+                results[l] = Some(r);
             }
         }
     });
+    if results.iter().skip(1).any(Option::is_none) {
+        // Sequential extraction, or the other thread failed (it cannot on
+        // valid input): the missing levels here, rather than lose them.
+        if let Some(mut prev) = level1(img) {
+            if results[1].is_none() {
+                results[1] = Some(level_features(&prev, 1, want(1), p));
+            }
+            for (l, &(w, h)) in sizes.iter().enumerate().skip(2) {
+                prev = prev.resize(w, h);
+                if results[l].is_none() {
+                    results[l] = Some(level_features(&prev, l, want(l), p));
+                }
+            }
+        }
+    }
     let mut feats = Vec::new();
     let mut descs = Vec::new();
-    for (l, r) in results.into_iter().enumerate() {
-        let (fl, dl) = r.unwrap_or_else(|| level_features(&pyramid[l], l, want(l), p));
-        feats.extend(fl);
-        descs.extend(dl);
+    for r in results.into_iter().flatten() {
+        feats.extend(r.0);
+        descs.extend(r.1);
     }
     (feats, descs)
 }
@@ -542,4 +724,130 @@ pub fn match_descriptors(a: &[Descriptor], b: &[Descriptor], ratio: f64, max_dis
         }
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn noise(w: usize, h: usize, seed: u64) -> Gray {
+        let mut s = seed | 1;
+        let data = (0..w * h)
+            .map(|_| {
+                s ^= s << 13;
+                s ^= s >> 7;
+                s ^= s << 17;
+                (s >> 56) as u8
+            })
+            .collect();
+        Gray {
+            width: w,
+            height: h,
+            data,
+        }
+    }
+
+    #[test]
+    fn fast_paths_equal_the_plain_definitions() {
+        let img = noise(97, 61, 3);
+        // The separable, vectorised blur against the 7 × 7 sum.
+        assert_eq!(img.blur(), img.blur_scalar());
+        // The paired-row angle against the plain sum over the disc.
+        let plain = |x: usize, y: usize| {
+            let (mut m01, mut m10) = (0i64, 0i64);
+            for dy in -15isize..=15 {
+                let span = ((225 - dy * dy) as f64).sqrt() as isize;
+                for dx in -span..=span {
+                    let v = i64::from(img.data[(y as isize + dy) as usize * img.width + (x as isize + dx) as usize]);
+                    m10 += dx as i64 * v;
+                    m01 += dy as i64 * v;
+                }
+            }
+            (m01 as f64).atan2(m10 as f64)
+        };
+        for (x, y) in [(20, 20), (40, 30), (76, 40), (50, 45)] {
+            assert_eq!(angle(&img, x, y), plain(x, y));
+        }
+        // The row-cached resize against the plain bilinear formula.
+        for (w, h) in [(81, 51), (97, 61), (40, 70)] {
+            let r = img.resize(w, h);
+            let (sx, sy) = (img.width as f64 / w as f64, img.height as f64 / h as f64);
+            for y in 0..h {
+                for x in 0..w {
+                    let fx = ((x as f64 + 0.5) * sx - 0.5).clamp(0.0, (img.width - 1) as f64);
+                    let fy = ((y as f64 + 0.5) * sy - 0.5).clamp(0.0, (img.height - 1) as f64);
+                    let (x0, y0) = (fx.floor() as usize, fy.floor() as usize);
+                    let (x1, y1) = ((x0 + 1).min(img.width - 1), (y0 + 1).min(img.height - 1));
+                    let tx = ((fx - x0 as f64) * 256.0).round() as u32;
+                    let ty = ((fy - y0 as f64) * 256.0).round() as u32;
+                    let px = |x: usize, y: usize| u32::from(img.data[y * img.width + x]);
+                    let top = px(x0, y0) * (256 - tx) + px(x1, y0) * tx;
+                    let bottom = px(x0, y1) * (256 - tx) + px(x1, y1) * tx;
+                    let want = ((top * (256 - ty) + bottom * ty + (1 << 15)) >> 16) as u8;
+                    assert_eq!(r.data[y * w + x], want, "{w}x{h} at ({x}, {y})");
+                }
+            }
+        }
+        // FAST by bit masks against the plain run count, on every pixel.
+        let plain_fast = |i: usize, t: i32| -> Option<f64> {
+            let off = circle_offsets(img.width);
+            let p = i32::from(img.data[i]);
+            let ring: Vec<i32> = off
+                .iter()
+                .map(|o| i32::from(img.data[(i as isize + o) as usize]))
+                .collect();
+            for sign in [1, -1] {
+                let mut run = 0;
+                for k in 0..25 {
+                    if (ring[k % 16] - p) * sign > t {
+                        run += 1;
+                        if run >= 9 {
+                            return Some(f64::from(
+                                ring.iter().map(|&q| ((q - p) * sign - t).max(0)).sum::<i32>(),
+                            ));
+                        }
+                    } else {
+                        run = 0;
+                    }
+                }
+            }
+            None
+        };
+        let offs = circle_offsets(img.width);
+        let mut corners = 0;
+        for y in 3..img.height - 3 {
+            for x in 3..img.width - 3 {
+                let i = y * img.width + x;
+                for t in [7u8, 20] {
+                    let f = fast9(&img.data, i, &offs, t);
+                    assert_eq!(f, plain_fast(i, i32::from(t)), "({x}, {y}) at {t}");
+                    corners += usize::from(f.is_some());
+                }
+            }
+        }
+        assert!(corners > 100);
+        // One thread or two: the same features.
+        let big = noise(300, 200, 9);
+        let par = extract(&big, &OrbParams::default());
+        let seq = extract(
+            &big,
+            &OrbParams {
+                parallel: false,
+                ..OrbParams::default()
+            },
+        );
+        assert!(!par.0.is_empty() && par == seq);
+        // The row prefilter keeps every pixel the full test accepts.
+        let mut m = vec![0u8; img.width - 6];
+        for y in 3..img.height - 3 {
+            prefilter_row(&img, y, 3, img.width - 3, 20, 7, &mut m);
+            for x in 3..img.width - 3 {
+                for (bit, t) in [(2u8, 20u8), (1, 7)] {
+                    if fast9(&img.data, y * img.width + x, &offs, t).is_some() {
+                        assert!(m[x - 3] & bit != 0, "({x}, {y}) at {t}");
+                    }
+                }
+            }
+        }
+    }
 }
