@@ -111,44 +111,41 @@ impl Gray {
         if w < 7 || h == 0 || self.data.len() != w * h {
             return self.blur_scalar();
         }
-        // Horizontal, rounded back to 8 bits (Σ K·v ≤ 256 · 255 fits 16
-        // bits): the interior as seven shifted slice passes (vectorised), the
-        // three columns at each edge with the edge replicated.
-        let mut tmp = vec![0u8; w * h];
-        let mut acc = vec![0u16; w];
+        // Horizontal, exact in 16 bits (Σ K·v ≤ 256 · 255): the interior as
+        // seven shifted slice passes (vectorised), the three columns at each
+        // edge with the edge replicated.
+        let mut tmp = vec![0u16; w * h];
         for y in 0..h {
             let row = &self.data[y * w..(y + 1) * w];
-            acc.iter_mut().for_each(|a| *a = 128);
-            let inner = &mut acc[3..w - 3];
+            let t = &mut tmp[y * w..(y + 1) * w];
+            let inner = &mut t[3..w - 3];
             for (k, &c) in K.iter().enumerate() {
                 for (o, &v) in inner.iter_mut().zip(&row[k..k + w - 6]) {
                     *o += c * u16::from(v);
                 }
             }
             for x in (0..3).chain(w - 3..w) {
-                let mut a = 128u16;
+                let mut a = 0u16;
                 for (k, &c) in K.iter().enumerate() {
                     let xi = (x as isize + k as isize - 3).clamp(0, w as isize - 1) as usize;
                     a += c * u16::from(row[xi]);
                 }
-                acc[x] = a;
-            }
-            for (t, &a) in tmp[y * w..(y + 1) * w].iter_mut().zip(&acc) {
-                *t = (a >> 8) as u8;
+                t[x] = a;
             }
         }
-        // Vertical, rows replicated at the edges, the same way.
+        // Vertical in 32 bits, rows replicated at the edges, rounded once.
         let mut out = vec![0u8; w * h];
+        let mut acc = vec![0u32; w];
         for y in 0..h {
-            acc.iter_mut().for_each(|a| *a = 128);
+            acc.iter_mut().for_each(|a| *a = 1 << 15);
             for (k, &c) in K.iter().enumerate() {
                 let yk = (y as isize + k as isize - 3).clamp(0, h as isize - 1) as usize;
                 for (a, &v) in acc.iter_mut().zip(&tmp[yk * w..(yk + 1) * w]) {
-                    *a += c * u16::from(v);
+                    *a += u32::from(c) * u32::from(v);
                 }
             }
             for (o, &a) in out[y * w..(y + 1) * w].iter_mut().zip(&acc) {
-                *o = (a >> 8) as u8;
+                *o = (a >> 16).min(255) as u8;
             }
         }
         Gray {
@@ -166,30 +163,27 @@ impl Gray {
         if w == 0 || h == 0 || self.data.len() != w * h {
             return self.clone();
         }
-        let pass = |src: &[u8], horizontal: bool| -> Vec<u8> {
-            let mut out = vec![0u8; w * h];
-            for y in 0..h as isize {
-                for x in 0..w as isize {
-                    let mut acc = 128u32;
-                    for (k, c) in K.iter().enumerate() {
-                        let d = k as isize - 3;
-                        let (xi, yi) = if horizontal { (x + d, y) } else { (x, y + d) };
-                        let (xi, yi) = (
-                            xi.clamp(0, w as isize - 1) as usize,
-                            yi.clamp(0, h as isize - 1) as usize,
-                        );
-                        acc += c * u32::from(src[yi * w + xi]);
-                    }
-                    out[y as usize * w + x as usize] = (acc >> 8) as u8;
-                }
-            }
-            out
+        let at = |x: isize, y: isize| -> u32 {
+            u32::from(self.data[y.clamp(0, h as isize - 1) as usize * w + x.clamp(0, w as isize - 1) as usize])
         };
-        let tmp = pass(&self.data, true);
+        let mut out = vec![0u8; w * h];
+        for y in 0..h as isize {
+            for x in 0..w as isize {
+                let mut acc = 1u32 << 15;
+                for (j, cy) in K.iter().enumerate() {
+                    let mut row = 0u32;
+                    for (i, cx) in K.iter().enumerate() {
+                        row += cx * at(x + i as isize - 3, y + j as isize - 3);
+                    }
+                    acc += cy * row;
+                }
+                out[y as usize * w + x as usize] = (acc >> 16).min(255) as u8;
+            }
+        }
         Gray {
             width: w,
             height: h,
-            data: pass(&tmp, false),
+            data: out,
         }
     }
 }
@@ -307,18 +301,20 @@ fn fast9(data: &[u8], i: usize, off: &[isize; 16], t8: u8) -> Option<f64> {
 /// [`prefilter_row`] has passed).
 #[inline]
 fn fast9_arc(data: &[u8], i: usize, off: &[isize; 16], t: u8) -> Option<f64> {
-    let p = i32::from(data[i]);
-    let t = i32::from(t);
-    let v = |k: usize| i32::from(data[(i as isize + off[k]) as usize]);
-    let (hi, lo) = (p + t, p - t);
-    // Bright and dark circle pixels as 16-bit masks; an arc of nine is a
-    // run of nine set bits in the mask doubled to 32 bits.
-    let mut ring = [0i32; 16];
+    // Bright and dark circle pixels as 16-bit masks (8-bit saturating
+    // bounds: p + t over 255 leaves nothing brighter, p − t under 0 nothing
+    // darker, as in wider arithmetic); an arc of nine is a run of nine set
+    // bits in the mask doubled to 32 bits.
+    let p8 = data[i];
+    let (hi, lo) = (p8.saturating_add(t), p8.saturating_sub(t));
     let (mut bright_m, mut dark_m) = (0u32, 0u32);
-    for (k, r) in ring.iter_mut().enumerate() {
-        *r = v(k);
-        bright_m |= u32::from(*r > hi) << k;
-        dark_m |= u32::from(*r < lo) << k;
+    for (k, o) in off.iter().enumerate() {
+        let q = data[(i as isize + o) as usize];
+        bright_m |= u32::from(q > hi) << k;
+        dark_m |= u32::from(q < lo) << k;
+    }
+    if bright_m.count_ones() < 9 && dark_m.count_ones() < 9 {
+        return None;
     }
     let arc9 = |m: u32| -> bool {
         let d = m | (m << 16);
@@ -328,9 +324,13 @@ fn fast9_arc(data: &[u8], i: usize, off: &[isize; 16], t: u8) -> Option<f64> {
         // a has bit i set where bits i..i+8 of d are (8 wide), then one more.
         (a & (d >> 8)) != 0
     };
+    let (p, t) = (i32::from(p8), i32::from(t));
     for (sign, m) in [(1, bright_m), (-1, dark_m)] {
         if arc9(m) {
-            let score: i32 = ring.iter().map(|&q| ((q - p) * sign - t).max(0)).sum();
+            let score: i32 = off
+                .iter()
+                .map(|o| ((i32::from(data[(i as isize + o) as usize]) - p) * sign - t).max(0))
+                .sum();
             return Some(f64::from(score));
         }
     }
@@ -446,12 +446,15 @@ fn describe(img: &Gray, x: usize, y: usize, a: f64) -> Descriptor {
     let w = img.width as isize;
     let centre = (y * img.width + x) as isize;
     let mut d = [0u32; 8];
-    for (i, o) in rotated_patterns()[bin].iter().enumerate() {
-        let v0 = img.data[(centre + isize::from(o[1]) * w + isize::from(o[0])) as usize];
-        let v1 = img.data[(centre + isize::from(o[3]) * w + isize::from(o[2])) as usize];
-        if v0 < v1 {
-            d[i / 32] |= 1 << (i % 32);
+    let pat = &rotated_patterns()[bin];
+    for (word, tests) in d.iter_mut().zip(pat.chunks_exact(32)) {
+        let mut bits = 0u32;
+        for (j, o) in tests.iter().enumerate() {
+            let v0 = img.data[(centre + isize::from(o[1]) * w + isize::from(o[0])) as usize];
+            let v1 = img.data[(centre + isize::from(o[3]) * w + isize::from(o[2])) as usize];
+            bits |= u32::from(v0 < v1) << j;
         }
+        *word = bits;
     }
     d
 }
