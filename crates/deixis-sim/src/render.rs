@@ -10,7 +10,7 @@
 //! surface point sees the same texture and corners stay put between frames.
 
 use crate::geom::{add, dot, mul, sub, V3};
-use deixis_core::camera::Camera;
+use deixis_core::camera::{Camera, Distortion};
 
 /// What a pixel shows.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -276,6 +276,13 @@ impl TexturedScene {
     /// Renders the scene seen from `pose` by `camera` (pinhole, no
     /// distortion).
     pub fn render(&self, camera: &Camera, pose: &CameraPose) -> Rendered {
+        self.render_distorted(camera, &Distortion::default(), pose)
+    }
+
+    /// Renders through a lens with plumb_bob `distortion`: each pixel shows
+    /// the ray of its undistorted position. `depth` is the camera-frame z of
+    /// what the pixel shows.
+    pub fn render_distorted(&self, camera: &Camera, distortion: &Distortion, pose: &CameraPose) -> Rendered {
         let (w, h) = (camera.width as usize, camera.height as usize);
         let mut out = Rendered {
             width: w,
@@ -287,7 +294,8 @@ impl TexturedScene {
         let r = pose.rotation;
         for y in 0..h {
             for x in 0..w {
-                let rc = camera.ray(x as f64, y as f64);
+                let (ux, uy) = distortion.undistort_pixel(camera, x as f64, y as f64);
+                let rc = camera.ray(ux, uy);
                 // World direction = rotationᵀ · ray.
                 let dw = [
                     r[0][0] * rc[0] + r[1][0] * rc[1] + r[2][0],

@@ -151,3 +151,62 @@ fn person_to_facade_depth_ratio_within_three_percent() {
     }
     assert!(checked >= 4);
 }
+
+/// Through a lens with strong barrel distortion (k1 = −0.28, k2 = 0.09,
+/// small tangential terms): the keypoints are undistorted with the camera's
+/// coefficients and the flight is tracked as well as through a pinhole.
+#[test]
+fn a_distorting_lens_is_undistorted() {
+    let cam = Camera::BEBOP2;
+    let d = Distortion {
+        coeffs: [-0.28, 0.09, 0.001, -0.0015, 0.0],
+    };
+    let scene = TexturedScene::default();
+    let truth = slide_and_hover(40, 20, 1.0, 0.05, 1.8);
+    let frames: Vec<Gray> = truth
+        .iter()
+        .map(|p| {
+            let f = scene.render_distorted(&cam, &d, p);
+            Gray {
+                width: f.width,
+                height: f.height,
+                data: f.gray,
+            }
+        })
+        .collect();
+    let run = |dist: Distortion| {
+        let mut slam = Slam::new(cam, dist, SlamParams::default()).unwrap();
+        let mut est = Vec::new();
+        for (i, g) in frames.iter().enumerate() {
+            if let Some(w) = slam.track(g).unwrap().world_from_camera() {
+                est.push(Pose {
+                    t: i as f64 / FPS,
+                    position: [w.t.x, w.t.y, w.t.z],
+                    rotation: w.quaternion_xyzw(),
+                });
+            }
+        }
+        est
+    };
+    let gt: Vec<Pose> = truth
+        .iter()
+        .enumerate()
+        .map(|(i, p)| tum_truth(p, i as f64 / FPS))
+        .collect();
+    let len = path_length(&gt);
+    let est = run(d);
+    assert!(est.len() >= 45, "{} frames posed", est.len());
+    let ate = align_and_ate(&est, &gt, 1e-3).unwrap();
+    // The same frames with the distortion ignored, for contrast.
+    let naive = run(Distortion::default());
+    let naive_ate = align_and_ate(&naive, &gt, 1e-3).map_or(f64::INFINITY, |a| a.rmse_m);
+    eprintln!(
+        "distorted lens: ATE {:.4} m ({:.2} % of {len:.3} m) over {} poses; distortion ignored: {naive_ate:.4} m over {} poses",
+        ate.rmse_m,
+        100.0 * ate.rmse_m / len,
+        est.len(),
+        naive.len()
+    );
+    assert!(ate.rmse_m < 0.02 * len);
+    assert!(ate.rmse_m < naive_ate);
+}
