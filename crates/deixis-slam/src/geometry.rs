@@ -1,7 +1,7 @@
 //! Rigid poses, projection and triangulation: the small geometry every part
 //! of the SLAM shares.
 
-use nalgebra::{Matrix3, Matrix4, Rotation3, UnitQuaternion, Vector3};
+use nalgebra::{DMatrix, Matrix3, Matrix4, Rotation3, UnitQuaternion, Vector3};
 
 /// A rigid transform `camera_from_world`: a world point X is at `r·X + t` in
 /// the camera's frame (x right, y down, z forward).
@@ -122,6 +122,33 @@ impl Intrinsics {
     pub fn normalise(&self, u: f64, v: f64) -> [f64; 2] {
         [(u - self.cx) / self.fx, (v - self.cy) / self.fy]
     }
+}
+
+/// Hartley's isotropic normalisation of the points `x[idx]`: the similarity
+/// that moves their centroid to the origin and their mean distance from it
+/// to √2 (the conditioning of every DLT fit here).
+pub(crate) fn normalising_transform(x: &[[f64; 2]], idx: &[usize]) -> Matrix3<f64> {
+    let n = idx.len().max(1) as f64;
+    let mx = idx.iter().map(|&i| x[i][0]).sum::<f64>() / n;
+    let my = idx.iter().map(|&i| x[i][1]).sum::<f64>() / n;
+    let d = idx.iter().map(|&i| (x[i][0] - mx).hypot(x[i][1] - my)).sum::<f64>() / n;
+    let s = if d > 1e-12 { std::f64::consts::SQRT_2 / d } else { 1.0 };
+    Matrix3::new(s, 0.0, -s * mx, 0.0, s, -s * my, 0.0, 0.0, 1.0)
+}
+
+/// The 3 × 3 matrix (row-major) in the least-squares null space of the
+/// 9-column design matrix `a`: its right singular vector of the smallest
+/// singular value.
+pub(crate) fn null_matrix3(a: DMatrix<f64>) -> Option<Matrix3<f64>> {
+    let svd = a.svd(false, true);
+    let vt = svd.v_t?;
+    let (i, _) = svd
+        .singular_values
+        .iter()
+        .enumerate()
+        .min_by(|a, b| a.1.total_cmp(b.1))?;
+    let e = vt.row(i);
+    Some(Matrix3::new(e[0], e[1], e[2], e[3], e[4], e[5], e[6], e[7], e[8]))
 }
 
 /// Linear (DLT) triangulation of one point seen in two cameras at

@@ -3,6 +3,7 @@
 //! compares with the epipolar model's, and the motion held by a calibrated
 //! homography (Faugeras & Lustman 1988: eight hypotheses from its SVD).
 
+use crate::geometry::{normalising_transform, null_matrix3};
 use crate::pnp::Rng;
 use nalgebra::{DMatrix, Matrix3, Vector3};
 
@@ -11,15 +12,7 @@ pub fn homography_dlt(x1: &[[f64; 2]], x2: &[[f64; 2]], idx: &[usize]) -> Option
     if idx.len() < 4 {
         return None;
     }
-    let norm = |x: &[[f64; 2]]| -> Matrix3<f64> {
-        let n = idx.len() as f64;
-        let mx = idx.iter().map(|&i| x[i][0]).sum::<f64>() / n;
-        let my = idx.iter().map(|&i| x[i][1]).sum::<f64>() / n;
-        let d = idx.iter().map(|&i| (x[i][0] - mx).hypot(x[i][1] - my)).sum::<f64>() / n;
-        let s = if d > 1e-12 { std::f64::consts::SQRT_2 / d } else { 1.0 };
-        Matrix3::new(s, 0.0, -s * mx, 0.0, s, -s * my, 0.0, 0.0, 1.0)
-    };
-    let (t1, t2) = (norm(x1), norm(x2));
+    let (t1, t2) = (normalising_transform(x1, idx), normalising_transform(x2, idx));
     let mut a = DMatrix::<f64>::zeros((2 * idx.len()).max(9), 9);
     for (r, &i) in idx.iter().enumerate() {
         let p = t1 * Vector3::new(x1[i][0], x1[i][1], 1.0);
@@ -32,15 +25,7 @@ pub fn homography_dlt(x1: &[[f64; 2]], x2: &[[f64; 2]], idx: &[usize]) -> Option
             a[(2 * r + 1, k)] = row2[k];
         }
     }
-    let svd = a.svd(false, true);
-    let vt = svd.v_t?;
-    let (imin, _) = svd
-        .singular_values
-        .iter()
-        .enumerate()
-        .min_by(|a, b| a.1.total_cmp(b.1))?;
-    let h = vt.row(imin);
-    let hn = Matrix3::new(h[0], h[1], h[2], h[3], h[4], h[5], h[6], h[7], h[8]);
+    let hn = null_matrix3(a)?;
     let full = t2.try_inverse()? * hn * t1;
     let s = full[(2, 2)];
     let full = if s.abs() > 1e-12 { full / s } else { full };

@@ -13,6 +13,10 @@ pub const TH_HIGH: u32 = 100;
 /// Strict Hamming threshold (ORB-SLAM's `TH_LOW`).
 pub const TH_LOW: u32 = 50;
 
+/// The pyramid's scale step, as [`crate::orb::OrbParams`]'s default: a
+/// keypoint of level l is measured to σ = 1.2^l px.
+pub const LEVEL_SCALE: f64 = 1.2;
+
 /// One keypoint, undistorted.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Keypoint {
@@ -22,6 +26,20 @@ pub struct Keypoint {
     pub v: f64,
     /// Pyramid level.
     pub level: u8,
+}
+
+impl Keypoint {
+    /// σ of its position, px (the level's scale).
+    #[inline]
+    pub fn sigma(&self) -> f64 {
+        LEVEL_SCALE.powi(i32::from(self.level))
+    }
+
+    /// 1 / σ², the weight of its reprojection error.
+    #[inline]
+    pub fn inv_sigma2(&self) -> f64 {
+        1.0 / (self.sigma() * self.sigma())
+    }
 }
 
 /// A grid over the image for radius searches: cell `c` holds
@@ -240,10 +258,10 @@ pub fn search_by_projection(
             continue;
         }
         let (mut best, mut best_i, mut second) = (u32::MAX, usize::MAX, u32::MAX);
-        let r_max = radius * 1.2f64.powi(4);
+        let r_max = radius * LEVEL_SCALE.powi(4);
         f.grid.around(u, v, r_max, |i| {
             let kp = &f.kps[i];
-            let r = radius * 1.2f64.powi(i32::from(kp.level));
+            let r = radius * kp.sigma();
             if (kp.u - u).abs() > r || (kp.v - v).abs() > r {
                 return;
             }

@@ -175,8 +175,7 @@ pub fn local_mapping(map: &Map, kf: usize, k: &Intrinsics, p: &MappingParams) ->
                 }
                 let x2 = k.normalise(kq.u, kq.v);
                 let dist = (l.x * x2[0] + l.y * x2[1] + l.z).abs() / ln * k.fx;
-                let sigma2 = 1.2f64.powi(2 * i32::from(kq.level));
-                if dist * dist > 3.841 * sigma2 {
+                if dist * dist * kq.inv_sigma2() > 3.841 {
                     continue;
                 }
                 let h = hamming(&fc.desc[i], &fo.desc[j]);
@@ -208,7 +207,7 @@ pub fn local_mapping(map: &Map, kf: usize, k: &Intrinsics, p: &MappingParams) ->
             }
             let err = |y: &Vector3<f64>, kp: &crate::map::Keypoint| -> f64 {
                 k.project(y).map_or(f64::INFINITY, |q| {
-                    ((q[0] - kp.u).powi(2) + (q[1] - kp.v).powi(2)) / 1.2f64.powi(2 * i32::from(kp.level))
+                    ((q[0] - kp.u).powi(2) + (q[1] - kp.v).powi(2)) * kp.inv_sigma2()
                 })
             };
             if err(&y1, a) > CHI2_2D || err(&y2, b) > CHI2_2D {
@@ -253,7 +252,18 @@ pub fn local_mapping(map: &Map, kf: usize, k: &Intrinsics, p: &MappingParams) ->
     for &q in &pt_ids {
         pb.points.push(map.points[q].pos);
     }
+    // One edge per observation; `edge_of` names its (point, keyframe), the
+    // point usize::MAX for a new one.
     let mut edge_of: Vec<(usize, usize)> = Vec::new();
+    let edge = |o: usize, kp: usize, slot: usize, cam_slot: &[usize]| {
+        let kpt = &map.keyframes[o].features.kps[kp];
+        Edge {
+            camera: cam_slot[o],
+            point: slot,
+            pixel: [kpt.u, kpt.v],
+            inv_sigma2: kpt.inv_sigma2(),
+        }
+    };
     for (slot, &q) in pt_ids.iter().enumerate() {
         for &(o, kp) in &map.points[q].obs {
             if cam_slot[o] == usize::MAX {
@@ -261,13 +271,7 @@ pub fn local_mapping(map: &Map, kf: usize, k: &Intrinsics, p: &MappingParams) ->
                 pb.cameras.push(map.keyframes[o].pose);
                 pb.fixed.push(true);
             }
-            let kpt = &map.keyframes[o].features.kps[kp];
-            pb.edges.push(Edge {
-                camera: cam_slot[o],
-                point: slot,
-                pixel: [kpt.u, kpt.v],
-                inv_sigma2: 1.0 / 1.2f64.powi(2 * i32::from(kpt.level)),
-            });
+            pb.edges.push(edge(o, kp, slot, &cam_slot));
             edge_of.push((q, o));
         }
     }
@@ -277,13 +281,7 @@ pub fn local_mapping(map: &Map, kf: usize, k: &Intrinsics, p: &MappingParams) ->
         let slot = pb.points.len();
         pb.points.push(np.pos);
         for &(o, kp) in &np.obs {
-            let kpt = &map.keyframes[o].features.kps[kp];
-            pb.edges.push(Edge {
-                camera: cam_slot[o],
-                point: slot,
-                pixel: [kpt.u, kpt.v],
-                inv_sigma2: 1.0 / 1.2f64.powi(2 * i32::from(kpt.level)),
-            });
+            pb.edges.push(edge(o, kp, slot, &cam_slot));
             edge_of.push((usize::MAX, o));
         }
     }

@@ -191,10 +191,6 @@ impl std::fmt::Debug for Slam {
     }
 }
 
-fn inv_sigma2(level: u8) -> f64 {
-    1.0 / 1.2f64.powi(2 * i32::from(level))
-}
-
 impl Slam {
     /// A SLAM for images of `camera` with `distortion` (plumb_bob).
     pub fn new(camera: Camera, distortion: Distortion, params: SlamParams) -> Result<Slam, SlamError> {
@@ -553,7 +549,7 @@ impl Slam {
             .map(|&(kp, p)| Observation {
                 point: self.map.points[p].pos,
                 pixel: [f.kps[kp].u, f.kps[kp].v],
-                inv_sigma2: inv_sigma2(f.kps[kp].level),
+                inv_sigma2: f.kps[kp].inv_sigma2(),
             })
             .collect()
     }

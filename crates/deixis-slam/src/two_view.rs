@@ -3,6 +3,7 @@
 //! and the relative pose it holds (the one of four decompositions that puts
 //! the points in front of both cameras).
 
+use crate::geometry::{normalising_transform, null_matrix3};
 use nalgebra::{DMatrix, Matrix3, Vector3};
 
 /// The relative pose of camera 2: a point X₁ in camera 1's frame is at
@@ -57,17 +58,7 @@ pub fn essential_8pt(x1: &[[f64; 2]], x2: &[[f64; 2]], idx: &[usize]) -> Option<
         return None;
     }
     // Isotropic normalisation of each view for conditioning.
-    let norm = |x: &[[f64; 2]]| -> Matrix3<f64> {
-        let n = idx.len() as f64;
-        let (mx, my) = (
-            idx.iter().map(|&i| x[i][0]).sum::<f64>() / n,
-            idx.iter().map(|&i| x[i][1]).sum::<f64>() / n,
-        );
-        let d = idx.iter().map(|&i| (x[i][0] - mx).hypot(x[i][1] - my)).sum::<f64>() / n;
-        let s = if d > 1e-12 { std::f64::consts::SQRT_2 / d } else { 1.0 };
-        Matrix3::new(s, 0.0, -s * mx, 0.0, s, -s * my, 0.0, 0.0, 1.0)
-    };
-    let (t1, t2) = (norm(x1), norm(x2));
+    let (t1, t2) = (normalising_transform(x1, idx), normalising_transform(x2, idx));
     let mut a = DMatrix::<f64>::zeros(idx.len().max(9), 9);
     for (r, &i) in idx.iter().enumerate() {
         let p = t1 * Vector3::new(x1[i][0], x1[i][1], 1.0);
@@ -79,15 +70,7 @@ pub fn essential_8pt(x1: &[[f64; 2]], x2: &[[f64; 2]], idx: &[usize]) -> Option<
             a[(r, k)] = *v;
         }
     }
-    let svd = a.svd(false, true);
-    let vt = svd.v_t?;
-    let (imin, _) = svd
-        .singular_values
-        .iter()
-        .enumerate()
-        .min_by(|a, b| a.1.total_cmp(b.1))?;
-    let e = vt.row(imin);
-    let en = Matrix3::new(e[0], e[1], e[2], e[3], e[4], e[5], e[6], e[7], e[8]);
+    let en = null_matrix3(a)?;
     // Rank 2 in the normalised frame (the equal singular values of an
     // essential matrix hold only in calibrated coordinates), then denormalise
     // and project onto the essential matrices.
