@@ -54,19 +54,9 @@ pub struct Args {
     fps: Option<f64>,
 }
 
-fn classes(s: &str, what: &str) -> Result<Vec<usize>> {
-    s.split(',')
-        .map(|c| {
-            c.trim()
-                .parse()
-                .with_context(|| format!("{what}: `{c}` is not a class index"))
-        })
-        .collect()
-}
-
 pub fn run(a: Args) -> Result<()> {
     let options = DetectOptions {
-        classes: classes(&a.window_class, "--window-class")?,
+        classes: crate::io::classes(&a.window_class, "--window-class")?,
         min_score: a.min_score.unwrap_or(match (&a.eval, &a.detector_model) {
             (Some(_), _) => 0.001,
             (None, None) => 0.5,
@@ -82,7 +72,12 @@ pub fn run(a: Args) -> Result<()> {
         std::fs::create_dir_all(d).with_context(|| format!("cannot create {}", d.display()))?;
     }
     if let Some(dir) = &a.eval {
-        return eval(&mut det, dir, &classes(&a.truth_class, "--truth-class")?, a.json);
+        return eval(
+            &mut det,
+            dir,
+            &crate::io::classes(&a.truth_class, "--truth-class")?,
+            a.json,
+        );
     }
     let input = a.input.as_deref().unwrap_or(Path::new("."));
     let video = deixis_vision::media::is_video(input);

@@ -2,7 +2,6 @@
 
 use crate::io::{read, write_atomic};
 use anyhow::{bail, Context, Result};
-use deixis_core::camera::Camera;
 use deixis_core::log::{write_log, Frame, Header, Log};
 use deixis_core::openpose::parse_people;
 use serde_json::json;
@@ -95,15 +94,7 @@ fn files_ending(dir: &std::path::Path, suffix: &str) -> Result<Vec<PathBuf>> {
 }
 
 fn yolo(a: YoloArgs) -> Result<()> {
-    let classes: Vec<u32> = a
-        .window_class
-        .split(',')
-        .map(|c| {
-            c.trim()
-                .parse()
-                .with_context(|| format!("--window-class: `{c}` is not a class index"))
-        })
-        .collect::<Result<_>>()?;
+    let classes: Vec<u32> = crate::io::classes(&a.window_class, "--window-class")?;
     let mut log = deixis_core::log::read_log(&read(&a.log)?).with_context(|| format!("{}", a.log.display()))?;
     let files = files_ending(&a.dir, ".txt")?;
     if files.len() != log.frames.len() {
@@ -154,7 +145,7 @@ fn openpose(a: OpenposeArgs) -> Result<()> {
     if !(a.fps.is_finite() && a.fps > 0.0) {
         bail!("--fps must be a positive frame rate");
     }
-    let cam = Camera::from_yaml_str(&read(&a.camera)?).with_context(|| format!("{}", a.camera.display()))?;
+    let cam = crate::io::camera_file(&a.camera)?;
     let files = files_ending(&a.dir, "_keypoints.json")?;
     if files.is_empty() {
         bail!("{} holds no OpenPose `*_keypoints.json` file", a.dir.display());

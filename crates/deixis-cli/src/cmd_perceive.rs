@@ -6,7 +6,7 @@
 
 use crate::io::{out, write_atomic};
 use anyhow::{bail, Context, Result};
-use deixis_core::camera::{Camera, CameraFile};
+use deixis_core::camera::CameraFile;
 use deixis_core::log::{frame_to_json, header_to_json, Frame as LogFrame, Header, MapPoint, WindowBox};
 use deixis_core::skeleton::Skeleton;
 use deixis_slam::orb::Gray;
@@ -96,11 +96,7 @@ fn undistort_box(c: &CameraFile, b: [f64; 4]) -> [f64; 4] {
 }
 
 pub fn run(a: Args) -> Result<()> {
-    let cf = Camera::from_yaml_str(&crate::io::read(&a.camera)?).with_context(|| format!("{}", a.camera.display()))?;
-    cf.camera
-        .validate()
-        .map_err(anyhow::Error::msg)
-        .with_context(|| format!("{}", a.camera.display()))?;
+    let cf = crate::io::camera_file(&a.camera)?;
     let video = is_video(&a.input);
     let dir = a.models.clone().unwrap_or_else(default_model_dir);
     let options = PoseOptions {
@@ -112,15 +108,7 @@ pub fn run(a: Args) -> Result<()> {
         Runtime::Ort => PoseEstimator::load_ort(&dir, options)?,
     };
     let det_options = DetectOptions {
-        classes: a
-            .window_class
-            .split(',')
-            .map(|c| {
-                c.trim()
-                    .parse()
-                    .with_context(|| format!("--window-class: `{c}` is not a class index"))
-            })
-            .collect::<Result<_>>()?,
+        classes: crate::io::classes(&a.window_class, "--window-class")?,
         min_score: a
             .min_score
             .unwrap_or(if a.detector_model.is_some() { 0.25 } else { 0.5 }),
@@ -200,7 +188,8 @@ pub fn run(a: Args) -> Result<()> {
             posed += usize::from(slam_r.state.has_pose());
             let skeletons: Vec<Skeleton> = people.iter().map(Person::body25).collect();
             if let Some(d) = &a.draw {
-                let mut img = f.image.clone();
+                // The frame's last use: draw on it rather than on a copy.
+                let mut img = f.image;
                 crate::cmd_slam::draw(&mut img, &cf, &slam_r);
                 for b in &boxes {
                     let width = (f64::from(w.max(h)) / 400.0).max(2.0);

@@ -2,7 +2,6 @@
 
 use crate::io::{out, write_atomic};
 use anyhow::{bail, Context, Result};
-use deixis_core::camera::Camera;
 use deixis_core::log::{write_log, Frame as LogFrame, Header, Log};
 use deixis_core::skeleton::Skeleton;
 use deixis_vision::blazepose::{default_model_dir, Person, PoseEstimator, PoseOptions};
@@ -97,7 +96,7 @@ pub fn run(a: Args) -> Result<()> {
         Runtime::Ort => PoseEstimator::load_ort(&dir, options)?,
     };
     let cam = match &a.camera {
-        Some(p) => Some(Camera::from_yaml_str(&crate::io::read(p)?).with_context(|| format!("{}", p.display()))?),
+        Some(p) => Some(crate::io::camera_file(p)?),
         None => None,
     };
     for d in [&a.openpose_dir, &a.draw].into_iter().flatten() {

@@ -2,7 +2,7 @@
 
 use crate::io::{out, write_atomic};
 use anyhow::{bail, Context, Result};
-use deixis_core::camera::{Camera, CameraFile};
+use deixis_core::camera::CameraFile;
 use deixis_core::log::{write_log, Frame as LogFrame, Header, Log, MapPoint};
 use deixis_slam::orb::{Gray, OrbParams};
 use deixis_slam::system::{FrameResult, Slam, SlamParams};
@@ -58,15 +58,6 @@ pub struct Args {
     features: usize,
 }
 
-fn camera(path: &std::path::Path) -> Result<CameraFile> {
-    let c = Camera::from_yaml_str(&crate::io::read(path)?).with_context(|| format!("{}", path.display()))?;
-    c.camera
-        .validate()
-        .map_err(anyhow::Error::msg)
-        .with_context(|| format!("{}", path.display()))?;
-    Ok(c)
-}
-
 /// Colour of a depth relative to the frame's median: near red, far blue.
 fn depth_colour(d: f64, med: f64) -> [u8; 3] {
     let s = ((d / med).ln() / 0.7).clamp(-1.0, 1.0);
@@ -92,7 +83,7 @@ pub(crate) fn draw(img: &mut image::RgbImage, c: &CameraFile, r: &FrameResult) {
 }
 
 pub fn run(a: Args) -> Result<()> {
-    let cf = camera(&a.camera)?;
+    let cf = crate::io::camera_file(&a.camera)?;
     let params = SlamParams {
         orb: OrbParams {
             features: a.features.max(100),

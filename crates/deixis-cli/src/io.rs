@@ -10,6 +10,26 @@ pub fn read(path: &Path) -> Result<String> {
     std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))
 }
 
+/// Reads a camera file (ROS camera_info or ORB-SLAM settings YAML; the
+/// parser checks the intrinsics), naming the file in errors.
+pub fn camera_file(path: &Path) -> Result<deixis_core::camera::CameraFile> {
+    deixis_core::camera::Camera::from_yaml_str(&read(path)?).with_context(|| format!("{}", path.display()))
+}
+
+/// Comma-separated class indices (`0,4`) of an option named `what`.
+pub fn classes<T: std::str::FromStr>(s: &str, what: &str) -> Result<Vec<T>>
+where
+    T::Err: std::error::Error + Send + Sync + 'static,
+{
+    s.split(',')
+        .map(|c| {
+            c.trim()
+                .parse()
+                .with_context(|| format!("{what}: `{c}` is not a class index"))
+        })
+        .collect()
+}
+
 /// Writes `text` to `path` atomically.
 pub fn write_atomic(path: &Path, text: &str) -> Result<()> {
     let dir = path
