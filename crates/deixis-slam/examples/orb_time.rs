@@ -27,12 +27,48 @@ fn main() {
     let g = Gray::from_image(&image::open(&p).unwrap()).resize(856, 480);
     let two = OrbParams::default();
     let one = OrbParams { parallel: false, ..two };
-    let n = extract(&g, &two).0.len();
+    let (feats, descs) = extract(&g, &two);
+    let n = feats.len();
+    // A fingerprint of the output (FNV-1a over every feature and descriptor),
+    // so that a faster path can be checked to give the same features.
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    let mut eat = |v: u64| {
+        for b in v.to_le_bytes() {
+            h = (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3);
+        }
+    };
+    for f in &feats {
+        for v in [
+            f.x.to_bits(),
+            f.y.to_bits(),
+            f.level as u64,
+            f.angle.to_bits(),
+            f.response.to_bits(),
+        ] {
+            eat(v);
+        }
+    }
+    for d in &descs {
+        for &w in d {
+            eat(u64::from(w));
+        }
+    }
+    // `orb_time one N` / `orb_time two N`: N extractions and nothing else
+    // (for `perf stat`, whose cycle counts are steadier than wall time here).
+    let args: Vec<String> = std::env::args().collect();
+    if let (Some(mode), Some(runs)) = (args.get(1), args.get(2).and_then(|r| r.parse::<usize>().ok())) {
+        let p = if mode == "one" { one } else { two };
+        for _ in 0..runs {
+            std::hint::black_box(extract(&g, &p));
+        }
+        println!("{n} features (fingerprint {h:016x}), {runs} runs on {mode} thread(s)");
+        return;
+    }
     let a = median_ms(&mut || {
         std::hint::black_box(extract(&g, &two));
     });
     let b = median_ms(&mut || {
         std::hint::black_box(extract(&g, &one));
     });
-    println!("deixis-slam ORB, {n} features: median {a:.2} ms on two threads, {b:.2} ms on one");
+    println!("deixis-slam ORB, {n} features (fingerprint {h:016x}): median {a:.2} ms on two threads, {b:.2} ms on one");
 }

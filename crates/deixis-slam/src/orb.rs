@@ -62,38 +62,26 @@ impl Gray {
                 )
             })
             .collect();
-        // Each source row interpolated across once (16 bits: ≤ 255 · 256),
-        // the two rows an output row needs kept, then blended down.
-        let across = |row: usize, buf: &mut Vec<u16>| {
-            let r = &self.data[row * self.width..(row + 1) * self.width];
-            buf.clear();
-            buf.extend(
-                cols.iter()
-                    .map(|&(x0, x1, tx)| (u32::from(r[x0]) * (256 - tx) + u32::from(r[x1]) * tx) as u16),
-            );
-        };
-        let (mut top, mut bottom) = (Vec::with_capacity(w), Vec::with_capacity(w));
-        let (mut top_row, mut bottom_row) = (usize::MAX, usize::MAX);
+        // Each output row: its two source rows blended down (16 bits:
+        // ≤ 255 · 256, vectorised), then that row interpolated across. The
+        // sum is the same integer as across first and then down: one
+        // rounding.
+        let mut down = vec![0u16; self.width];
         for y in 0..h {
             let fy = ((y as f64 + 0.5) * sy - 0.5).clamp(0.0, (self.height - 1) as f64);
             let y0 = fy.floor() as usize;
             let y1 = (y0 + 1).min(self.height - 1);
-            let ty = ((fy - y0 as f64) * 256.0).round() as u32;
-            if top_row != y0 {
-                if bottom_row == y0 {
-                    std::mem::swap(&mut top, &mut bottom);
-                    bottom_row = usize::MAX;
-                } else {
-                    across(y0, &mut top);
-                }
-                top_row = y0;
+            let ty = ((fy - y0 as f64) * 256.0).round() as u16;
+            let (r0, r1) = (
+                &self.data[y0 * self.width..(y0 + 1) * self.width],
+                &self.data[y1 * self.width..(y1 + 1) * self.width],
+            );
+            for ((d, &a), &b) in down.iter_mut().zip(r0).zip(r1) {
+                *d = u16::from(a) * (256 - ty) + u16::from(b) * ty;
             }
-            if bottom_row != y1 {
-                across(y1, &mut bottom);
-                bottom_row = y1;
-            }
-            for ((o, &t), &b) in out[y * w..(y + 1) * w].iter_mut().zip(&top).zip(&bottom) {
-                *o = ((u32::from(t) * (256 - ty) + u32::from(b) * ty + (1 << 15)) >> 16) as u8;
+            for (o, &(x0, x1, tx)) in out[y * w..(y + 1) * w].iter_mut().zip(&cols) {
+                let v = u32::from(down[x0]) * (256 - tx) + u32::from(down[x1]) * tx;
+                *o = ((v + (1 << 15)) >> 16) as u8;
             }
         }
         Gray {
@@ -111,18 +99,22 @@ impl Gray {
         if w < 7 || h == 0 || self.data.len() != w * h {
             return self.blur_scalar();
         }
-        // Horizontal, exact in 16 bits (Σ K·v ≤ 256 · 255): the interior as
-        // seven shifted slice passes (vectorised), the three columns at each
-        // edge with the edge replicated.
-        let mut tmp = vec![0u16; w * h];
+        // Horizontal, exact in 16 bits (Σ K·v ≤ 256 · 255), the symmetric
+        // taps paired: the interior as one pass over seven shifted slices
+        // (vectorised), the three columns at each edge with the edge
+        // replicated. Kept as its high and low bytes, so that the vertical
+        // pass stays in 16 bits too.
+        let (mut hi, mut lo) = (vec![0u16; w * h], vec![0u16; w * h]);
+        let mut t = vec![0u16; w];
         for y in 0..h {
             let row = &self.data[y * w..(y + 1) * w];
-            let t = &mut tmp[y * w..(y + 1) * w];
-            let inner = &mut t[3..w - 3];
-            for (k, &c) in K.iter().enumerate() {
-                for (o, &v) in inner.iter_mut().zip(&row[k..k + w - 6]) {
-                    *o += c * u16::from(v);
-                }
+            let n = w - 6;
+            let (r0, r1, r2, r3) = (&row[..n], &row[1..n + 1], &row[2..n + 2], &row[3..n + 3]);
+            let (r4, r5, r6) = (&row[4..n + 4], &row[5..n + 5], &row[6..n + 6]);
+            let inner = &mut t[3..n + 3];
+            for i in 0..n {
+                let v = |r: &[u8]| u16::from(r[i]);
+                inner[i] = K[0] * (v(r0) + v(r6)) + K[1] * (v(r1) + v(r5)) + K[2] * (v(r2) + v(r4)) + K[3] * v(r3);
             }
             for x in (0..3).chain(w - 3..w) {
                 let mut a = 0u16;
@@ -132,20 +124,29 @@ impl Gray {
                 }
                 t[x] = a;
             }
-        }
-        // Vertical in 32 bits, rows replicated at the edges, rounded once.
-        let mut out = vec![0u8; w * h];
-        let mut acc = vec![0u32; w];
-        for y in 0..h {
-            acc.iter_mut().for_each(|a| *a = 1 << 15);
-            for (k, &c) in K.iter().enumerate() {
-                let yk = (y as isize + k as isize - 3).clamp(0, h as isize - 1) as usize;
-                for (a, &v) in acc.iter_mut().zip(&tmp[yk * w..(yk + 1) * w]) {
-                    *a += u32::from(c) * u32::from(v);
-                }
+            for ((h8, l8), &v) in hi[y * w..(y + 1) * w]
+                .iter_mut()
+                .zip(&mut lo[y * w..(y + 1) * w])
+                .zip(&t)
+            {
+                *h8 = v >> 8;
+                *l8 = v & 0xff;
             }
-            for (o, &a) in out[y * w..(y + 1) * w].iter_mut().zip(&acc) {
-                *o = (a >> 16).min(255) as u8;
+        }
+        // Vertical, rows replicated at the edges, on the two halves: with
+        // A = Σ K·hi and B = Σ K·lo (each ≤ 255 · 256), the rounded
+        // (256 A + B + 2¹⁵) / 2¹⁶ is (A + 128 + ⌊B / 256⌋) / 256, which
+        // stays under 2¹⁶ because A + B / 256 = Σ K·v / 256 ≤ 255 · 256.
+        let mut out = vec![0u8; w * h];
+        for y in 0..h {
+            let (a, b) = (seven_rows(&hi, w, h, y), seven_rows(&lo, w, h, y));
+            let o = &mut out[y * w..(y + 1) * w];
+            let [a0, a1, a2, a3, a4, a5, a6] = a.map(|r| &r[..w]);
+            let [b0, b1, b2, b3, b4, b5, b6] = b.map(|r| &r[..w]);
+            for i in 0..w {
+                let sa = K[0] * (a0[i] + a6[i]) + K[1] * (a1[i] + a5[i]) + K[2] * (a2[i] + a4[i]) + K[3] * a3[i];
+                let sb = K[0] * (b0[i] + b6[i]) + K[1] * (b1[i] + b5[i]) + K[2] * (b2[i] + b4[i]) + K[3] * b3[i];
+                o[i] = ((sa + 128 + (sb >> 8)) >> 8) as u8;
             }
         }
         Gray {
@@ -186,6 +187,14 @@ impl Gray {
             data: out,
         }
     }
+}
+
+/// Rows y − 3 … y + 3 of a `w`-wide plane of `h` rows, edges replicated.
+fn seven_rows(pl: &[u16], w: usize, h: usize, y: usize) -> [&[u16]; 7] {
+    std::array::from_fn(|k| {
+        let yk = (y + k).saturating_sub(3).min(h - 1);
+        &pl[yk * w..(yk + 1) * w]
+    })
 }
 
 /// Extraction settings (ORB-SLAM's defaults).
@@ -294,47 +303,153 @@ fn fast9(data: &[u8], i: usize, off: &[isize; 16], t8: u8) -> Option<f64> {
     if bright < 2 && dark < 2 {
         return None;
     }
-    fast9_arc(data, i, off, t8)
+    let code = fast9_code(data, i, off, t8);
+    (code != 0).then(|| f64::from(fast9_score(data, i, off, t8, code)))
 }
 
-/// The arc test and score of FAST-9 without the quick rejection (for pixels
-/// [`prefilter_row`] has passed).
+/// The FAST-9 arc test of pixel `i` at threshold `t`: bit 0 set if nine
+/// contiguous circle pixels are brighter than p + t, bit 1 if darker than
+/// p − t (never both: two arcs of nine need eighteen pixels). Bounds in
+/// 8-bit saturating arithmetic: p + t over 255 leaves nothing brighter,
+/// p − t under 0 nothing darker, as in wider arithmetic. The scalar form of
+/// [`fast_row`].
 #[inline]
-fn fast9_arc(data: &[u8], i: usize, off: &[isize; 16], t: u8) -> Option<f64> {
-    // Bright and dark circle pixels as 16-bit masks (8-bit saturating
-    // bounds: p + t over 255 leaves nothing brighter, p − t under 0 nothing
-    // darker, as in wider arithmetic); an arc of nine is a run of nine set
-    // bits in the mask doubled to 32 bits.
+fn fast9_code(data: &[u8], i: usize, off: &[isize; 16], t: u8) -> u8 {
     let p8 = data[i];
     let (hi, lo) = (p8.saturating_add(t), p8.saturating_sub(t));
     let (mut bright_m, mut dark_m) = (0u32, 0u32);
     for (k, o) in off.iter().enumerate() {
-        let q = data[(i as isize + o) as usize];
+        let q = data.get(i.wrapping_add_signed(*o)).copied().unwrap_or(p8);
         bright_m |= u32::from(q > hi) << k;
         dark_m |= u32::from(q < lo) << k;
     }
-    if bright_m.count_ones() < 9 && dark_m.count_ones() < 9 {
-        return None;
-    }
-    let arc9 = |m: u32| -> bool {
+    // An arc of nine is a run of nine set bits in the mask doubled to 32
+    // bits.
+    let arc9 = |m: u32| -> u8 {
         let d = m | (m << 16);
         let a = d & (d >> 1);
         let a = a & (a >> 2);
         let a = a & (a >> 4);
         // a has bit i set where bits i..i+8 of d are (8 wide), then one more.
-        (a & (d >> 8)) != 0
+        u8::from((a & (d >> 8)) != 0)
     };
-    let (p, t) = (i32::from(p8), i32::from(t));
-    for (sign, m) in [(1, bright_m), (-1, dark_m)] {
-        if arc9(m) {
-            let score: i32 = off
-                .iter()
-                .map(|o| ((i32::from(data[(i as isize + o) as usize]) - p) * sign - t).max(0))
-                .sum();
-            return Some(f64::from(score));
-        }
+    arc9(bright_m) | (arc9(dark_m) << 1)
+}
+
+/// The score of a FAST corner whose [`fast9_code`] is `code`: the sum of
+/// the exceedances, Σ max(0, q − p − t) for a bright corner (= q ⊖ (p + t),
+/// saturating), Σ max(0, p − t − q) for a dark one.
+#[inline]
+fn fast9_score(data: &[u8], i: usize, off: &[isize; 16], t: u8, code: u8) -> u32 {
+    let p8 = data[i];
+    let (hi, lo) = (p8.saturating_add(t), p8.saturating_sub(t));
+    let ring = off
+        .iter()
+        .map(|o| data.get(i.wrapping_add_signed(*o)).copied().unwrap_or(p8));
+    if code & 1 != 0 {
+        ring.map(|q| u32::from(q.saturating_sub(hi))).sum()
+    } else {
+        ring.map(|q| u32::from(lo.saturating_sub(q))).sum()
     }
-    None
+}
+
+/// Sixteen 8-bit lanes: plain arrays, which the compiler turns into vector
+/// instructions.
+type Lanes = [u8; 16];
+
+#[inline(always)]
+fn lanes(f: impl Fn(usize) -> u8) -> Lanes {
+    let mut r = [0u8; 16];
+    for (l, v) in r.iter_mut().enumerate() {
+        *v = f(l);
+    }
+    r
+}
+
+/// [`fast9_code`] of the pixels `x0..x1` of row `y` (at least 3 px from
+/// every edge) into `out[..x1 - x0]`, sixteen pixels at a time and without
+/// branches: every circle pixel is compared once (bit 0 brighter, bit 1
+/// darker), then runs of 2, 4, 8 and 9 are formed by and-ing codes along
+/// the circle.
+fn fast_row(img: &Gray, y: usize, x0: usize, x1: usize, t: u8, out: &mut [u8]) {
+    let w = img.width;
+    let n = x1 - x0;
+    let out = &mut out[..n];
+    if n < 16 {
+        let off = circle_offsets(w);
+        for (k, o) in out.iter_mut().enumerate() {
+            *o = fast9_code(&img.data, y * w + x0 + k, &off, t);
+        }
+        return;
+    }
+    let ring: [&[u8]; 16] = std::array::from_fn(|k| {
+        let (dx, dy) = CIRCLE[k];
+        let start = ((y as isize + dy) * w as isize + x0 as isize + dx) as usize;
+        &img.data[start..start + n]
+    });
+    let centre = &img.data[y * w + x0..y * w + x1];
+    let load = |s: &[u8], j: usize| -> Lanes {
+        let mut v = [0u8; 16];
+        v.copy_from_slice(&s[j..j + 16]);
+        v
+    };
+    let mut j = 0;
+    loop {
+        // The last block overlaps the one before rather than run past the
+        // row.
+        let at = j.min(n - 16);
+        let p = load(centre, at);
+        let hi = lanes(|l| p[l].saturating_add(t));
+        let lo = lanes(|l| p[l].saturating_sub(t));
+        // Brighter: q ⊖ hi > 0; darker: lo ⊖ q > 0 (saturating
+        // differences, clamped to 1).
+        let classify = |r: &[u8]| {
+            let q = load(r, at);
+            lanes(|l| q[l].saturating_sub(hi[l]).min(1) | (lo[l].saturating_sub(q[l]).min(1) << 1))
+        };
+        // First the four compass pixels: an arc of nine holds two
+        // neighbouring ones; a block where no pixel has them has no corner.
+        let (c0, c4, c8, c12) = (
+            classify(ring[0]),
+            classify(ring[4]),
+            classify(ring[8]),
+            classify(ring[12]),
+        );
+        let pairs = lanes(|l| (c0[l] & c4[l]) | (c4[l] & c8[l]) | (c8[l] & c12[l]) | (c12[l] & c0[l]));
+        if u128::from_ne_bytes(pairs) == 0 {
+            out[at..at + 16].fill(0);
+            if at + 16 >= n {
+                break;
+            }
+            j += 16;
+            continue;
+        }
+        let mut code = [[0u8; 16]; 16];
+        for (c, r) in code.iter_mut().zip(&ring) {
+            *c = classify(r);
+        }
+        let mut run2 = [[0u8; 16]; 16];
+        let mut run4 = [[0u8; 16]; 16];
+        let mut run8 = [[0u8; 16]; 16];
+        for k in 0..16 {
+            run2[k] = lanes(|l| code[k][l] & code[(k + 1) % 16][l]);
+        }
+        for k in 0..16 {
+            run4[k] = lanes(|l| run2[k][l] & run2[(k + 2) % 16][l]);
+        }
+        for k in 0..16 {
+            run8[k] = lanes(|l| run4[k][l] & run4[(k + 4) % 16][l]);
+        }
+        let mut any = [0u8; 16];
+        for k in 0..16 {
+            any = lanes(|l| any[l] | (run8[k][l] & code[(k + 8) % 16][l]));
+        }
+        out[at..at + 16].copy_from_slice(&any);
+        if at + 16 >= n {
+            break;
+        }
+        j += 16;
+    }
 }
 
 /// Orientation by the intensity centroid of the circular patch.
@@ -459,45 +574,31 @@ fn describe(img: &Gray, x: usize, y: usize, a: f64) -> Descriptor {
     d
 }
 
-/// The first tests of FAST over a row, vectorisable. An arc of nine of the
-/// sixteen circle pixels holds two neighbouring ones of the four compass
-/// pixels (circle pixels 0, 4, 8, 12) and two neighbouring ones of the four
-/// diagonal ones (2, 6, 10, 14), all brighter than p + t or all darker than
-/// p − t; a pixel without such pairs is no corner. Bit 0 of `out` is the
-/// test at `t_min`, bit 1 at `t`.
-fn prefilter_row(img: &Gray, y: usize, x0: usize, x1: usize, t: u8, t_min: u8, out: &mut [u8]) {
-    let w = img.width;
-    let n = x1 - x0;
-    let at = |k: usize| -> &[u8] {
-        let (dx, dy) = CIRCLE[k];
-        let start = ((y as isize + dy) * w as isize + x0 as isize + dx) as usize;
-        &img.data[start..start + n]
+/// Calls `f(k)` for each `k`, in increasing order, where `m[k] != 0`
+/// (eight mask bytes at a time: most are empty), for masks of
+/// [`fast9_code`]s.
+#[inline]
+fn for_each_set(m: &[u8], mut f: impl FnMut(usize)) {
+    let lanes = u64::from_ne_bytes([3; 8]);
+    let mut chunks = m.chunks_exact(8);
+    let mut base = 0;
+    let mut visit = |mut word: u64, base: usize| {
+        // The lowest set bit names the byte; then that byte is cleared.
+        while word != 0 {
+            let byte = word.trailing_zeros() / 8;
+            f(base + byte as usize);
+            word &= !(0xff << (8 * byte));
+        }
     };
-    let c = &img.data[y * w + x0..y * w + x1];
-    let (q0, q2, q4, q6) = (at(0), at(2), at(4), at(6));
-    let (q8, q10, q12, q14) = (at(8), at(10), at(12), at(14));
-    let out = &mut out[..n];
-    let (c, q0, q2, q4, q6) = (&c[..n], &q0[..n], &q2[..n], &q4[..n], &q6[..n]);
-    let (q8, q10, q12, q14) = (&q8[..n], &q10[..n], &q12[..n], &q14[..n]);
-    for i in 0..n {
-        let p = c[i];
-        let (a0, a2, a4, a6, a8, a10, a12, a14) = (q0[i], q2[i], q4[i], q6[i], q8[i], q10[i], q12[i], q14[i]);
-        let test = |t: u8| -> u8 {
-            let (hi, lo) = (p.saturating_add(t), p.saturating_sub(t));
-            let b = |v: u8| u8::from(v > hi);
-            let d = |v: u8| u8::from(v < lo);
-            let (b0, b4, b8, b12) = (b(a0), b(a4), b(a8), b(a12));
-            let (b2, b6, b10, b14) = (b(a2), b(a6), b(a10), b(a14));
-            let (d0, d4, d8, d12) = (d(a0), d(a4), d(a8), d(a12));
-            let (d2, d6, d10, d14) = (d(a2), d(a6), d(a10), d(a14));
-            let bright =
-                ((b0 & b4) | (b4 & b8) | (b8 & b12) | (b12 & b0)) & ((b2 & b6) | (b6 & b10) | (b10 & b14) | (b14 & b2));
-            let dark =
-                ((d0 & d4) | (d4 & d8) | (d8 & d12) | (d12 & d0)) & ((d2 & d6) | (d6 & d10) | (d10 & d14) | (d14 & d2));
-            bright | dark
-        };
-        out[i] = test(t_min) | (test(t) << 1);
+    for c in &mut chunks {
+        let mut b = [0u8; 8];
+        b.copy_from_slice(c);
+        visit(u64::from_le_bytes(b) & lanes, base);
+        base += 8;
     }
+    let mut b = [0u8; 8];
+    b[..chunks.remainder().len()].copy_from_slice(chunks.remainder());
+    visit(u64::from_le_bytes(b) & lanes, base);
 }
 
 /// The features of one pyramid level (`want` of them, at most).
@@ -507,31 +608,38 @@ fn level_features(lv: &Gray, level: usize, want: usize, p: &OrbParams) -> (Vec<F
     let mut cand: Vec<(f64, usize, usize)> = Vec::new();
     let off = circle_offsets(lv.width);
     let mw = x1 - x0;
+    // Corners at the threshold over the whole area; in a cell without one,
+    // again at the lower threshold.
     let mut mask = vec![0u8; mw * (y1 - y0)];
     for (y, m) in (y0..y1).zip(mask.chunks_exact_mut(mw)) {
-        prefilter_row(lv, y, x0, x1, p.threshold, p.min_threshold, m);
+        fast_row(lv, y, x0, x1, p.threshold, m);
     }
+    let mut low = vec![0u8; p.cell];
     let mut cy = y0;
     while cy < y1 {
         let mut cx = x0;
         while cx < x1 {
             let (ex, ey) = ((cx + p.cell).min(x1), (cy + p.cell).min(y1));
-            for (bit, t) in [(2u8, p.threshold), (1u8, p.min_threshold)] {
-                let before = cand.len();
+            let before = cand.len();
+            for y in cy..ey {
+                let m = &mask[(y - y0) * mw + (cx - x0)..(y - y0) * mw + (ex - x0)];
+                for_each_set(m, |k| {
+                    let i = y * lv.width + cx + k;
+                    cand.push((f64::from(fast9_score(&lv.data, i, &off, p.threshold, m[k])), cx + k, y));
+                });
+            }
+            if cand.len() == before {
                 for y in cy..ey {
-                    let m = &mask[(y - y0) * mw + (cx - x0)..(y - y0) * mw + (ex - x0)];
-                    for (k, &mk) in m.iter().enumerate() {
-                        if mk & bit == 0 {
-                            continue;
-                        }
-                        let x = cx + k;
-                        if let Some(score) = fast9_arc(&lv.data, y * lv.width + x, &off, t) {
-                            cand.push((score, x, y));
-                        }
-                    }
-                }
-                if cand.len() > before {
-                    break;
+                    fast_row(lv, y, cx, ex, p.min_threshold, &mut low);
+                    let m = &low[..ex - cx];
+                    for_each_set(m, |k| {
+                        let i = y * lv.width + cx + k;
+                        cand.push((
+                            f64::from(fast9_score(&lv.data, i, &off, p.min_threshold, m[k])),
+                            cx + k,
+                            y,
+                        ));
+                    });
                 }
             }
             cx += p.cell;
@@ -840,14 +948,19 @@ mod tests {
             },
         );
         assert!(!par.0.is_empty() && par == seq);
-        // The row prefilter keeps every pixel the full test accepts.
+        // The sixteen-lane row test equals the scalar one on every pixel
+        // (and on rows narrower than sixteen).
         let mut m = vec![0u8; img.width - 6];
         for y in 3..img.height - 3 {
-            prefilter_row(&img, y, 3, img.width - 3, 20, 7, &mut m);
-            for x in 3..img.width - 3 {
-                for (bit, t) in [(2u8, 20u8), (1, 7)] {
-                    if fast9(&img.data, y * img.width + x, &offs, t).is_some() {
-                        assert!(m[x - 3] & bit != 0, "({x}, {y}) at {t}");
+            for t in [20u8, 7] {
+                for (xa, xb) in [(3, img.width - 3), (5, 17), (40, 50)] {
+                    fast_row(&img, y, xa, xb, t, &mut m);
+                    for x in xa..xb {
+                        assert_eq!(
+                            m[x - xa],
+                            fast9_code(&img.data, y * img.width + x, &offs, t),
+                            "({x}, {y}) at {t}"
+                        );
                     }
                 }
             }
