@@ -50,23 +50,20 @@ impl Gray {
             };
         }
         let (sx, sy) = (self.width as f64 / w as f64, self.height as f64 / h as f64);
-        // Source columns and weights, once per output column.
-        let cols: Vec<(usize, usize, u32)> = (0..w)
+        // Source column and weight, once per output column (the column
+        // after the last is the last again).
+        let cols: Vec<(u32, u32)> = (0..w)
             .map(|x| {
                 let fx = ((x as f64 + 0.5) * sx - 0.5).clamp(0.0, (self.width - 1) as f64);
-                let x0 = fx.floor() as usize;
-                (
-                    x0,
-                    (x0 + 1).min(self.width - 1),
-                    ((fx - x0 as f64) * 256.0).round() as u32,
-                )
+                let x0 = fx.floor();
+                (x0 as u32, ((fx - x0) * 256.0).round() as u32)
             })
             .collect();
         // Each output row: its two source rows blended down (16 bits:
         // ≤ 255 · 256, vectorised), then that row interpolated across. The
         // sum is the same integer as across first and then down: one
         // rounding.
-        let mut down = vec![0u16; self.width];
+        let mut down = vec![0u16; self.width + 1];
         for y in 0..h {
             let fy = ((y as f64 + 0.5) * sy - 0.5).clamp(0.0, (self.height - 1) as f64);
             let y0 = fy.floor() as usize;
@@ -79,9 +76,13 @@ impl Gray {
             for ((d, &a), &b) in down.iter_mut().zip(r0).zip(r1) {
                 *d = u16::from(a) * (256 - ty) + u16::from(b) * ty;
             }
-            for (o, &(x0, x1, tx)) in out[y * w..(y + 1) * w].iter_mut().zip(&cols) {
-                let v = u32::from(down[x0]) * (256 - tx) + u32::from(down[x1]) * tx;
-                *o = ((v + (1 << 15)) >> 16) as u8;
+            down[self.width] = down[self.width - 1];
+            for (o, &(x0, tx)) in out[y * w..(y + 1) * w].iter_mut().zip(&cols) {
+                let (a, b) = match down.get(x0 as usize..x0 as usize + 2) {
+                    Some(&[a, b]) => (u32::from(a), u32::from(b)),
+                    _ => (0, 0),
+                };
+                *o = ((a * (256 - tx) + b * tx + (1 << 15)) >> 16) as u8;
             }
         }
         Gray {
@@ -103,35 +104,33 @@ impl Gray {
         // taps paired: the interior as one pass over seven shifted slices
         // (vectorised), the three columns at each edge with the edge
         // replicated. Kept as its high and low bytes, so that the vertical
-        // pass stays in 16 bits too.
-        let (mut hi, mut lo) = (vec![0u16; w * h], vec![0u16; w * h]);
-        let mut t = vec![0u16; w];
-        for y in 0..h {
+        // pass stays in 16 bits too, in a ring of the last eight rows.
+        let across = |y: usize, hi: &mut [u16], lo: &mut [u16]| {
             let row = &self.data[y * w..(y + 1) * w];
             let n = w - 6;
             let (r0, r1, r2, r3) = (&row[..n], &row[1..n + 1], &row[2..n + 2], &row[3..n + 3]);
             let (r4, r5, r6) = (&row[4..n + 4], &row[5..n + 5], &row[6..n + 6]);
-            let inner = &mut t[3..n + 3];
+            let (hi, lo) = (&mut hi[..w], &mut lo[..w]);
             for i in 0..n {
                 let v = |r: &[u8]| u16::from(r[i]);
-                inner[i] = K[0] * (v(r0) + v(r6)) + K[1] * (v(r1) + v(r5)) + K[2] * (v(r2) + v(r4)) + K[3] * v(r3);
+                let t = K[0] * (v(r0) + v(r6)) + K[1] * (v(r1) + v(r5)) + K[2] * (v(r2) + v(r4)) + K[3] * v(r3);
+                hi[i + 3] = t >> 8;
+                lo[i + 3] = t & 0xff;
             }
             for x in (0..3).chain(w - 3..w) {
-                let mut a = 0u16;
+                let mut t = 0u16;
                 for (k, &c) in K.iter().enumerate() {
                     let xi = (x as isize + k as isize - 3).clamp(0, w as isize - 1) as usize;
-                    a += c * u16::from(row[xi]);
+                    t += c * u16::from(row[xi]);
                 }
-                t[x] = a;
+                hi[x] = t >> 8;
+                lo[x] = t & 0xff;
             }
-            for ((h8, l8), &v) in hi[y * w..(y + 1) * w]
-                .iter_mut()
-                .zip(&mut lo[y * w..(y + 1) * w])
-                .zip(&t)
-            {
-                *h8 = v >> 8;
-                *l8 = v & 0xff;
-            }
+        };
+        let (mut hi, mut lo) = (vec![0u16; 8 * w], vec![0u16; 8 * w]);
+        let slot = |y: usize| (y % 8) * w..(y % 8 + 1) * w;
+        for y in 0..3.min(h) {
+            across(y, &mut hi[slot(y)], &mut lo[slot(y)]);
         }
         // Vertical, rows replicated at the edges, on the two halves: with
         // A = Σ K·hi and B = Σ K·lo (each ≤ 255 · 256), the rounded
@@ -139,10 +138,14 @@ impl Gray {
         // stays under 2¹⁶ because A + B / 256 = Σ K·v / 256 ≤ 255 · 256.
         let mut out = vec![0u8; w * h];
         for y in 0..h {
-            let (a, b) = (seven_rows(&hi, w, h, y), seven_rows(&lo, w, h, y));
+            if y + 3 < h {
+                across(y + 3, &mut hi[slot(y + 3)], &mut lo[slot(y + 3)]);
+            }
+            // Where rows y − 3 … y + 3 (clamped) start in the ring.
+            let r: [usize; 7] = std::array::from_fn(|k| ((y + k).saturating_sub(3).min(h - 1) % 8) * w);
             let o = &mut out[y * w..(y + 1) * w];
-            let [a0, a1, a2, a3, a4, a5, a6] = a.map(|r| &r[..w]);
-            let [b0, b1, b2, b3, b4, b5, b6] = b.map(|r| &r[..w]);
+            let [a0, a1, a2, a3, a4, a5, a6] = r.map(|s| &hi[s..s + w]);
+            let [b0, b1, b2, b3, b4, b5, b6] = r.map(|s| &lo[s..s + w]);
             for i in 0..w {
                 let sa = K[0] * (a0[i] + a6[i]) + K[1] * (a1[i] + a5[i]) + K[2] * (a2[i] + a4[i]) + K[3] * a3[i];
                 let sb = K[0] * (b0[i] + b6[i]) + K[1] * (b1[i] + b5[i]) + K[2] * (b2[i] + b4[i]) + K[3] * b3[i];
@@ -187,14 +190,6 @@ impl Gray {
             data: out,
         }
     }
-}
-
-/// Rows y − 3 … y + 3 of a `w`-wide plane of `h` rows, edges replicated.
-fn seven_rows(pl: &[u16], w: usize, h: usize, y: usize) -> [&[u16]; 7] {
-    std::array::from_fn(|k| {
-        let yk = (y + k).saturating_sub(3).min(h - 1);
-        &pl[yk * w..(yk + 1) * w]
-    })
 }
 
 /// Extraction settings (ORB-SLAM's defaults).
@@ -603,57 +598,62 @@ fn for_each_set(m: &[u8], mut f: impl FnMut(usize)) {
 
 /// The features of one pyramid level (`want` of them, at most).
 fn level_features(lv: &Gray, level: usize, want: usize, p: &OrbParams) -> (Vec<Feature>, Vec<Descriptor>) {
-    // Corner scores over the usable area, cell by cell.
+    // Candidates as one integer each, in the order they are ranked: score
+    // down, then row, then column (every key distinct, so an unstable sort
+    // gives the one order). Scores are sums of at most 16 exceedances of 255:
+    // they fit 16 bits.
+    const POS: u32 = 24;
+    const POS_MASK: u64 = (1 << POS) - 1;
+    let key = |score: u32, x: usize, y: usize| -> u64 {
+        ((u64::from(u16::MAX) - u64::from(score.min(u32::from(u16::MAX)))) << (2 * POS))
+            | ((y as u64 & POS_MASK) << POS)
+            | (x as u64 & POS_MASK)
+    };
+    let unkey = |k: u64| -> (u16, usize, usize) {
+        (
+            u16::MAX - (k >> (2 * POS)) as u16,
+            (k & POS_MASK) as usize,
+            ((k >> POS) & POS_MASK) as usize,
+        )
+    };
+    // Corners at the threshold over the usable area, row by row; then, in
+    // each grid cell without one, at the lower threshold.
     let (x0, x1, y0, y1) = (EDGE, lv.width - EDGE, EDGE, lv.height - EDGE);
-    let mut cand: Vec<(f64, usize, usize)> = Vec::new();
     let off = circle_offsets(lv.width);
-    let mw = x1 - x0;
-    // Corners at the threshold over the whole area; in a cell without one,
-    // again at the lower threshold.
-    let mut mask = vec![0u8; mw * (y1 - y0)];
-    for (y, m) in (y0..y1).zip(mask.chunks_exact_mut(mw)) {
-        fast_row(lv, y, x0, x1, p.threshold, m);
+    let (mw, cell) = (x1 - x0, p.cell.max(1));
+    let cols = mw.div_ceil(cell);
+    let mut found = vec![0u32; cols * (y1 - y0).div_ceil(cell)];
+    let mut cand: Vec<u64> = Vec::new();
+    let mut row = vec![0u8; mw];
+    for y in y0..y1 {
+        fast_row(lv, y, x0, x1, p.threshold, &mut row);
+        let in_row = &mut found[((y - y0) / cell) * cols..];
+        for_each_set(&row, |k| {
+            let score = fast9_score(&lv.data, y * lv.width + x0 + k, &off, p.threshold, row[k]);
+            cand.push(key(score, x0 + k, y));
+            in_row[k / cell] += 1;
+        });
     }
-    let mut low = vec![0u8; p.cell];
-    let mut cy = y0;
-    while cy < y1 {
-        let mut cx = x0;
-        while cx < x1 {
-            let (ex, ey) = ((cx + p.cell).min(x1), (cy + p.cell).min(y1));
-            let before = cand.len();
-            for y in cy..ey {
-                let m = &mask[(y - y0) * mw + (cx - x0)..(y - y0) * mw + (ex - x0)];
-                for_each_set(m, |k| {
-                    let i = y * lv.width + cx + k;
-                    cand.push((f64::from(fast9_score(&lv.data, i, &off, p.threshold, m[k])), cx + k, y));
-                });
-            }
-            if cand.len() == before {
-                for y in cy..ey {
-                    fast_row(lv, y, cx, ex, p.min_threshold, &mut low);
-                    let m = &low[..ex - cx];
-                    for_each_set(m, |k| {
-                        let i = y * lv.width + cx + k;
-                        cand.push((
-                            f64::from(fast9_score(&lv.data, i, &off, p.min_threshold, m[k])),
-                            cx + k,
-                            y,
-                        ));
-                    });
-                }
-            }
-            cx += p.cell;
+    for (c, _) in found.iter().enumerate().filter(|(_, &n)| n == 0) {
+        let (cx, cy) = (x0 + (c % cols) * cell, y0 + (c / cols) * cell);
+        let (ex, ey) = ((cx + cell).min(x1), (cy + cell).min(y1));
+        for y in cy..ey {
+            let m = &mut row[..ex - cx];
+            fast_row(lv, y, cx, ex, p.min_threshold, m);
+            for_each_set(m, |k| {
+                let score = fast9_score(&lv.data, y * lv.width + cx + k, &off, p.min_threshold, m[k]);
+                cand.push(key(score, cx + k, y));
+            });
         }
-        cy += p.cell;
     }
-    // 3 × 3 non-maximum suppression on the score (scores are sums of at
-    // most 16 exceedances of 255: they fit 16 bits).
+    // 3 × 3 non-maximum suppression on the score.
     let mut score_map = vec![0u16; lv.width * lv.height];
-    for &(s, x, y) in &cand {
-        score_map[y * lv.width + x] = s as u16;
+    for &k in &cand {
+        let (s, x, y) = unkey(k);
+        score_map[y * lv.width + x] = s;
     }
-    cand.retain(|&(s, x, y)| {
-        let s = s as u16;
+    cand.retain(|&k| {
+        let (s, x, y) = unkey(k);
         for dy in -1isize..=1 {
             for dx in -1isize..=1 {
                 if dx == 0 && dy == 0 {
@@ -668,17 +668,13 @@ fn level_features(lv: &Gray, level: usize, want: usize, p: &OrbParams) -> (Vec<F
         true
     });
     // Spread: the best of each cell first, then the rest by score.
-    // (Score down, then row, then column: every key distinct, so the
-    // unstable sort on one packed integer gives the one order.)
-    let key = |c: &(f64, usize, usize)| ((u64::from(u16::MAX) - c.0 as u64) << 40) | ((c.2 as u64) << 20) | c.1 as u64;
-    cand.sort_unstable_by_key(key);
-    let cols = (x1 - x0).div_ceil(p.cell);
-    let mut taken = vec![0usize; cols * (y1 - y0).div_ceil(p.cell)];
+    cand.sort_unstable();
+    let mut taken = vec![0usize; found.len()];
     let per_cell = (want / taken.len().max(1)).max(1);
-    let mut chosen: Vec<(f64, usize, usize)> = Vec::with_capacity(want);
+    let mut chosen: Vec<(u16, usize, usize)> = Vec::with_capacity(want);
     let mut rest = Vec::new();
-    for c in cand {
-        let cell = ((c.2 - y0) / p.cell) * cols + (c.1 - x0) / p.cell;
+    for c in cand.into_iter().map(unkey) {
+        let cell = ((c.2 - y0) / cell) * cols + (c.1 - x0) / cell;
         if taken[cell] < per_cell && chosen.len() < want {
             taken[cell] += 1;
             chosen.push(c);
@@ -698,7 +694,7 @@ fn level_features(lv: &Gray, level: usize, want: usize, p: &OrbParams) -> (Vec<F
             y: y as f64 * s,
             level,
             angle: a,
-            response: score,
+            response: f64::from(score),
         });
         descs.push(describe(&blurred, x, y, a));
     }
@@ -863,6 +859,12 @@ mod tests {
         let img = noise(97, 61, 3);
         // The separable, vectorised blur against the 7 × 7 sum.
         assert_eq!(img.blur(), img.blur_scalar());
+        // ... and on images of a few rows or columns (the ring of rows, the
+        // edges).
+        for (w, h) in [(7, 1), (7, 2), (8, 3), (9, 4), (20, 6), (21, 7), (30, 9), (6, 5), (1, 8)] {
+            let small = noise(w, h, (w * 31 + h) as u64);
+            assert_eq!(small.blur(), small.blur_scalar(), "{w}x{h}");
+        }
         // The paired-row angle against the plain sum over the disc.
         let plain = |x: usize, y: usize| {
             let (mut m01, mut m10) = (0i64, 0i64);
