@@ -447,49 +447,75 @@ fn fast_row(img: &Gray, y: usize, x0: usize, x1: usize, t: u8, out: &mut [u8]) {
     }
 }
 
-/// Orientation by the intensity centroid of the circular patch.
+/// Half-widths of the circular patch's rows (ORB-SLAM's `umax`):
+/// ⌊√(15² − dy²)⌋.
+const SPAN: [usize; 16] = {
+    let mut s = [0usize; 16];
+    let mut dy = 0;
+    while dy < 16 {
+        // By integer search.
+        let r2 = 15 * 15 - dy * dy;
+        let mut v = 0usize;
+        while (v + 1) * (v + 1) <= r2 {
+            v += 1;
+        }
+        s[dy] = v;
+        dy += 1;
+    }
+    s
+};
+
+/// Per patch row dy, over the 32 columns dx = −16 … 15: dx inside the
+/// patch, 0 outside (`.0`), and 1 inside, 0 outside (`.1`).
+const PATCH_WEIGHTS: ([[i16; 32]; 16], [[i16; 32]; 16]) = {
+    let (mut wx, mut inside) = ([[0i16; 32]; 16], [[0i16; 32]; 16]);
+    let mut dy = 0;
+    while dy < 16 {
+        let mut l = 0;
+        while l < 32 {
+            let dx = l as isize - 16;
+            if dx.unsigned_abs() <= SPAN[dy] {
+                wx[dy][l] = dx as i16;
+                inside[dy][l] = 1;
+            }
+            l += 1;
+        }
+        dy += 1;
+    }
+    (wx, inside)
+};
+
+/// Orientation by the intensity centroid of the circular patch (radius 15
+/// around a pixel at least 16 px from the left edge and 15 px from the
+/// others): m10 = Σ dx·v, m01 = Σ dy·v, with rows ±dy taken in pairs, 32
+/// columns at a time against the patch's weights.
 fn angle(img: &Gray, x: usize, y: usize) -> f64 {
-    // Half-widths of the circular patch's rows (ORB-SLAM's `umax`).
-    const SPAN: [usize; 16] = {
-        let mut s = [0usize; 16];
-        let mut dy = 0;
-        while dy < 16 {
-            // floor(sqrt(15² − dy²)), by integer search.
-            let r2 = 15 * 15 - dy * dy;
-            let mut v = 0usize;
-            while (v + 1) * (v + 1) <= r2 {
-                v += 1;
-            }
-            s[dy] = v;
-            dy += 1;
-        }
-        s
-    };
     let w = img.width;
-    let c = y * w + x;
     let d = &img.data;
-    // The centre row, then rows ±dy in pairs: m10 = Σ dx·v, m01 = Σ dy·v.
-    let mut m10: i64 = 0;
-    let mut m01: i64 = 0;
-    for dx in 1..=SPAN[0] {
-        m10 += dx as i64 * (i64::from(d[c + dx]) - i64::from(d[c - dx]));
-    }
-    for (dy, &span) in SPAN.iter().enumerate().skip(1) {
-        let (lo, hi) = (c - dy * w, c + dy * w);
-        let mut sum_diff: i64 = 0;
-        for dx in 0..=span {
-            let (a, b) = (i64::from(d[hi + dx]), i64::from(d[lo + dx]));
-            let (a2, b2) = (i64::from(d[hi - dx]), i64::from(d[lo - dx]));
-            if dx == 0 {
-                sum_diff += a - b;
-            } else {
-                sum_diff += a + a2 - b - b2;
-                m10 += dx as i64 * (a + b - a2 - b2);
+    let row = |r: usize| -> [i16; 32] {
+        let mut v = [0i16; 32];
+        if let Some(s) = d.get(r * w + x - 16..r * w + x + 16) {
+            for (o, &p) in v.iter_mut().zip(s) {
+                *o = i16::from(p);
             }
         }
-        m01 += dy as i64 * sum_diff;
+        v
+    };
+    let (wx, inside) = &PATCH_WEIGHTS;
+    let centre = row(y);
+    let mut m10: i32 = centre.iter().zip(&wx[0]).map(|(&v, &c)| i32::from(v * c)).sum();
+    let mut m01: i32 = 0;
+    for dy in 1..16 {
+        let (a, b) = (row(y + dy), row(y - dy));
+        let (mut s10, mut s01) = (0i32, 0i32);
+        for l in 0..32 {
+            s10 += i32::from(wx[dy][l]) * i32::from(a[l] + b[l]);
+            s01 += i32::from(inside[dy][l] * (a[l] - b[l]));
+        }
+        m10 += s10;
+        m01 += dy as i32 * s01;
     }
-    (m01 as f64).atan2(m10 as f64)
+    f64::from(m01).atan2(f64::from(m10))
 }
 
 /// The 256 test pairs, drawn once from a seeded Gaussian.
@@ -861,7 +887,17 @@ mod tests {
         assert_eq!(img.blur(), img.blur_scalar());
         // ... and on images of a few rows or columns (the ring of rows, the
         // edges).
-        for (w, h) in [(7, 1), (7, 2), (8, 3), (9, 4), (20, 6), (21, 7), (30, 9), (6, 5), (1, 8)] {
+        for (w, h) in [
+            (7, 1),
+            (7, 2),
+            (8, 3),
+            (9, 4),
+            (20, 6),
+            (21, 7),
+            (30, 9),
+            (6, 5),
+            (1, 8),
+        ] {
             let small = noise(w, h, (w * 31 + h) as u64);
             assert_eq!(small.blur(), small.blur_scalar(), "{w}x{h}");
         }
