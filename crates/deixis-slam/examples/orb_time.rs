@@ -1,16 +1,24 @@
 //! Times ORB extraction on an 856 × 480 frame (the Herz-Jesu photo 0 resized,
-//! as `tools/opencv_orb_bench.py` gives OpenCV): the median of 200 runs on
-//! two threads and on one. A developer aid beside the criterion bench, for
-//! runs interleaved with the OpenCV script.
+//! as `tools/opencv_orb_bench.py` gives OpenCV). A developer aid beside the
+//! criterion bench:
+//!
+//! - `orb_time [RUNS]`: the median of RUNS (200) runs on two threads and on
+//!   one, and a fingerprint of the output (FNV-1a over every feature and
+//!   descriptor, so that a faster path can be checked to give the same
+//!   features);
+//! - `orb_time one|two RUNS`: RUNS extractions and nothing else (for a
+//!   profiler);
+//!
+//! `tools/orb_side_by_side.py` runs it in turns with OpenCV's ORB.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 use deixis_slam::orb::{extract, Gray, OrbParams};
 use std::time::Instant;
 
-fn median_ms(f: &mut dyn FnMut()) -> f64 {
+fn median_ms(runs: usize, f: &mut dyn FnMut()) -> f64 {
     for _ in 0..10 {
         f();
     }
-    let mut t: Vec<f64> = (0..200)
+    let mut t: Vec<f64> = (0..runs.max(1))
         .map(|_| {
             let s = Instant::now();
             f();
@@ -27,10 +35,16 @@ fn main() {
     let g = Gray::from_image(&image::open(&p).unwrap()).resize(856, 480);
     let two = OrbParams::default();
     let one = OrbParams { parallel: false, ..two };
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    if let [mode, runs] = &args[..] {
+        let p = if mode == "one" { one } else { two };
+        for _ in 0..runs.parse::<usize>().unwrap() {
+            std::hint::black_box(extract(&g, &p));
+        }
+        return;
+    }
+    let runs = args.first().map_or(200, |r| r.parse().unwrap());
     let (feats, descs) = extract(&g, &two);
-    let n = feats.len();
-    // A fingerprint of the output (FNV-1a over every feature and descriptor),
-    // so that a faster path can be checked to give the same features.
     let mut h: u64 = 0xcbf2_9ce4_8422_2325;
     let mut eat = |v: u64| {
         for b in v.to_le_bytes() {
@@ -53,22 +67,14 @@ fn main() {
             eat(u64::from(w));
         }
     }
-    // `orb_time one N` / `orb_time two N`: N extractions and nothing else
-    // (for `perf stat`, whose cycle counts are steadier than wall time here).
-    let args: Vec<String> = std::env::args().collect();
-    if let (Some(mode), Some(runs)) = (args.get(1), args.get(2).and_then(|r| r.parse::<usize>().ok())) {
-        let p = if mode == "one" { one } else { two };
-        for _ in 0..runs {
-            std::hint::black_box(extract(&g, &p));
-        }
-        println!("{n} features (fingerprint {h:016x}), {runs} runs on {mode} thread(s)");
-        return;
-    }
-    let a = median_ms(&mut || {
+    let a = median_ms(runs, &mut || {
         std::hint::black_box(extract(&g, &two));
     });
-    let b = median_ms(&mut || {
+    let b = median_ms(runs, &mut || {
         std::hint::black_box(extract(&g, &one));
     });
-    println!("deixis-slam ORB, {n} features (fingerprint {h:016x}): median {a:.2} ms on two threads, {b:.2} ms on one");
+    println!(
+        "deixis-slam ORB, {} features (fingerprint {h:016x}): median {a:.2} ms on two threads, {b:.2} ms on one",
+        feats.len()
+    );
 }
