@@ -41,17 +41,20 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--rounds", type=int, default=10)
     ap.add_argument("--runs", type=int, default=50)
+    ap.add_argument("--image", help="a frame to use as is (both sides) instead of the Herz-Jesu photo resized")
     ap.add_argument("--binary", default=str(ROOT / "target/release/examples/orb_time"))
     a = ap.parse_args()
-    img = cv2.imread(str(IMAGE), cv2.IMREAD_GRAYSCALE)
+    img = cv2.imread(a.image or str(IMAGE), cv2.IMREAD_GRAYSCALE)
     if img is None:
-        raise SystemExit(f"cannot read {IMAGE}")
-    img = cv2.resize(img, (856, 480), interpolation=cv2.INTER_LINEAR)
+        raise SystemExit(f"cannot read {a.image or IMAGE}")
+    if a.image is None:
+        img = cv2.resize(img, (856, 480), interpolation=cv2.INTER_LINEAR)
+    ours = [a.binary] + (["--image", a.image] if a.image else [])
     orb = cv2.ORB_create(nfeatures=1500, scaleFactor=1.2, nlevels=8, fastThreshold=20)
     default_threads = cv2.getNumThreads()
     rows = []
     for r in range(a.rounds):
-        out = subprocess.run([a.binary, str(a.runs)], check=True, capture_output=True, text=True).stdout
+        out = subprocess.run(ours + [str(a.runs)], check=True, capture_output=True, text=True).stdout
         m = re.search(r"median ([0-9.]+) ms on two threads, ([0-9.]+) ms on one", out)
         if m is None:
             raise SystemExit(f"unexpected output of {a.binary}: {out!r}")
@@ -68,6 +71,7 @@ def main():
         )
     med = lambda i: statistics.median(row[i] for row in rows)
     ratio = lambda i, j: statistics.median(row[i] / row[j] for row in rows)
+    print(f"{a.image or 'Herz-Jesu 0000 resized'}, {img.shape[1]}x{img.shape[0]}")
     print(f"opencv {cv2.__version__}; {a.rounds} rounds of {a.runs} runs; medians over rounds:")
     print(f"  deixis-slam two threads {med(0):.2f} ms, one thread {med(1):.2f} ms")
     print(f"  opencv {default_threads} threads {med(2):.2f} ms, one thread {med(3):.2f} ms")

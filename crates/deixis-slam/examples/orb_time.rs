@@ -2,10 +2,10 @@
 //! as `tools/opencv_orb_bench.py` gives OpenCV). A developer aid beside the
 //! criterion bench:
 //!
-//! - `orb_time [RUNS]`: the median of RUNS (200) runs on two threads and on
+//! - `orb_time [--image FILE] [RUNS]`: the median of RUNS (200) runs on two threads and on
 //!   one, and a fingerprint of the output (FNV-1a over every feature and
 //!   descriptor, so that a faster path can be checked to give the same
-//!   features);
+//!   features); FILE (any size) instead of the Herz-Jesu photo, as is;
 //! - `orb_time one|two RUNS`: RUNS extractions and nothing else (for a
 //!   profiler);
 //!
@@ -30,12 +30,18 @@ fn median_ms(runs: usize, f: &mut dyn FnMut()) -> f64 {
 }
 
 fn main() {
-    let p = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../../../shared/data/slam/herz-jesu-p8/images/0000.jpg");
-    let g = Gray::from_image(&image::open(&p).unwrap()).resize(856, 480);
+    let mut args: Vec<String> = std::env::args().skip(1).collect();
+    let g = if args.first().is_some_and(|a| a == "--image") {
+        let file = args.get(1).expect("--image FILE").clone();
+        args.drain(..2);
+        Gray::from_image(&image::open(&file).unwrap())
+    } else {
+        let p = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+            .join("../../../shared/data/slam/herz-jesu-p8/images/0000.jpg");
+        Gray::from_image(&image::open(&p).unwrap()).resize(856, 480)
+    };
     let two = OrbParams::default();
     let one = OrbParams { parallel: false, ..two };
-    let args: Vec<String> = std::env::args().skip(1).collect();
     if let [mode, runs] = &args[..] {
         let p = if mode == "one" { one } else { two };
         for _ in 0..runs.parse::<usize>().unwrap() {
