@@ -8,7 +8,7 @@
 //! for the 31-pixel patch) with a fixed seed, not OpenCV's learned table.
 //!
 //! Speed without `unsafe` or a SIMD crate: the segment test runs on sixteen
-//! pixels at a time as byte-lane arrays ([`fast_row`]), the blur and the
+//! pixels at a time as byte-lane arrays, the blur and the
 //! resize as shifted row slices in 16-bit lanes, the angle 32 columns at a
 //! time; the compiler vectorises them. Each is tested against its plain
 //! definition and gives the same integers.
