@@ -323,30 +323,102 @@ impl TexturedScene {
 /// `hover` frames of slow drift (±`drift_m` in each axis, ±1° yaw) around the
 /// end point. Starts at (x0, 0, height) looking along +y, pitched down 4°.
 pub fn slide_and_hover(slide: usize, hover: usize, slide_m: f64, drift_m: f64, height: f64) -> Vec<CameraPose> {
+    (0..slide + hover)
+        .map(|i| slide_and_hover_at(slide, slide_m, drift_m, height, i as f64))
+        .collect()
+}
+
+/// The pose of [`slide_and_hover`] at a fractional frame index `f` (frame
+/// `i` at `f = i`; between the slide's last frame and the first of hovering
+/// the camera stays at the end point): what the camera passes through while
+/// the shutter is open.
+pub fn slide_and_hover_at(slide: usize, slide_m: f64, drift_m: f64, height: f64, f: f64) -> CameraPose {
     let x0 = -slide_m / 2.0;
     let pitch = 4f64.to_radians();
-    let mut out = Vec::with_capacity(slide + hover);
-    for i in 0..slide {
-        let s = i as f64 / (slide.max(2) - 1) as f64;
-        out.push(CameraPose::looking([x0 + slide_m * s, 0.0, height], 0.0, pitch));
+    if f < slide as f64 {
+        let s = (f / (slide.max(2) - 1) as f64).min(1.0);
+        return CameraPose::looking([x0 + slide_m * s, 0.0, height], 0.0, pitch);
     }
     let end = [x0 + slide_m, 0.0, height];
-    for i in 0..hover {
-        let t = i as f64 / 30.0;
-        let c = [
-            end[0] + drift_m * (0.9 * t).sin(),
-            end[1] + drift_m * (0.6 * t + 0.5).sin() - drift_m * 0.5f64.sin(),
-            end[2] + drift_m * 0.5 * (1.3 * t).sin(),
-        ];
-        let yaw = 1f64.to_radians() * (0.7 * t).sin();
-        out.push(CameraPose::looking(c, yaw, pitch));
+    let t = (f - slide as f64) / 30.0;
+    let c = [
+        end[0] + drift_m * (0.9 * t).sin(),
+        end[1] + drift_m * (0.6 * t + 0.5).sin() - drift_m * 0.5f64.sin(),
+        end[2] + drift_m * 0.5 * (1.3 * t).sin(),
+    ];
+    let yaw = 1f64.to_radians() * (0.7 * t).sin();
+    CameraPose::looking(c, yaw, pitch)
+}
+
+/// What a real camera adds to a clean frame: each pixel the mean of the
+/// frames rendered along the exposure (`exposure`, one per pose the camera
+/// passes through while the shutter is open: motion blur), then Gaussian
+/// sensor noise of `sigma` grey levels (seeded: the same `seed` gives the
+/// same noise), rounded and clamped to 8 bits. Depth and surfaces are those
+/// of the middle frame.
+pub fn expose(mut exposure: Vec<Rendered>, sigma: f64, seed: u64) -> Option<Rendered> {
+    let n = exposure.len();
+    if n == 0 || exposure.iter().any(|r| r.gray.len() != exposure[0].gray.len()) {
+        return None;
     }
-    out
+    let mut sum = vec![0u32; exposure[0].gray.len()];
+    for r in &exposure {
+        for (s, &g) in sum.iter_mut().zip(&r.gray) {
+            *s += u32::from(g);
+        }
+    }
+    let mut out = exposure.swap_remove(n / 2);
+    for (i, (o, s)) in out.gray.iter_mut().zip(&sum).enumerate() {
+        // Box–Muller on two hashed uniforms per pixel.
+        let (u1, u2) = (hash(seed, i as i64, 1).max(1e-12), hash(seed, i as i64, 2));
+        let z = (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos();
+        *o = (f64::from(*s) / n as f64 + sigma * z).round().clamp(0.0, 255.0) as u8;
+    }
+    Some(out)
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn exposure_averages_and_noise_is_seeded_with_the_given_sigma() {
+        let cam = Camera::BEBOP2;
+        let scene = TexturedScene::default();
+        let still = scene.render(&cam, &slide_and_hover_at(45, 1.0, 0.05, 1.8, 10.0));
+        // One frame without noise: itself; none: nothing.
+        assert_eq!(expose(vec![still.clone()], 0.0, 1), Some(still.clone()));
+        assert_eq!(expose(vec![], 1.0, 1), None);
+        // The same frame three times plus noise: the frame's depth and
+        // surfaces, the noise the same for the same seed, σ as asked.
+        let noisy = expose(vec![still.clone(); 3], 4.0, 7).unwrap();
+        assert_eq!(noisy, expose(vec![still.clone(); 3], 4.0, 7).unwrap());
+        assert_ne!(noisy.gray, expose(vec![still.clone(); 3], 4.0, 8).unwrap().gray);
+        assert_eq!((&noisy.depth, &noisy.surface), (&still.depth, &still.surface));
+        let d: Vec<f64> = noisy
+            .gray
+            .iter()
+            .zip(&still.gray)
+            .filter(|(_, &g)| (16..240).contains(&g))
+            .map(|(&a, &b)| f64::from(a) - f64::from(b))
+            .collect();
+        let mean = d.iter().sum::<f64>() / d.len() as f64;
+        let sd = (d.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / d.len() as f64).sqrt();
+        assert!(mean.abs() < 0.05 && (sd - 4.0).abs() < 0.1, "mean {mean}, sd {sd}");
+        // Frames along a slide: each pixel the rounded mean.
+        let a = scene.render(&cam, &slide_and_hover_at(45, 1.0, 0.05, 1.8, 0.0));
+        let b = scene.render(&cam, &slide_and_hover_at(45, 1.0, 0.05, 1.8, 1.0));
+        let m = expose(vec![a.clone(), b.clone()], 0.0, 1).unwrap();
+        for ((&x, &y), &z) in a.gray.iter().zip(&b.gray).zip(&m.gray) {
+            assert_eq!(z, ((f64::from(x) + f64::from(y)) / 2.0).round() as u8);
+        }
+        // The poses at whole frames are the flight's.
+        let flight = slide_and_hover(45, 10, 1.0, 0.05, 1.8);
+        for (i, p) in flight.iter().enumerate() {
+            assert_eq!(*p, slide_and_hover_at(45, 1.0, 0.05, 1.8, i as f64));
+        }
+    }
 
     #[test]
     fn depth_and_surfaces_are_those_of_the_geometry() {

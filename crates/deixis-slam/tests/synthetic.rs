@@ -4,7 +4,7 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use deixis_core::camera::{Camera, Distortion};
-use deixis_sim::render::{slide_and_hover, CameraPose, Rendered, Surface, TexturedScene};
+use deixis_sim::render::{expose, slide_and_hover, slide_and_hover_at, CameraPose, Rendered, Surface, TexturedScene};
 use deixis_slam::orb::Gray;
 use deixis_slam::system::{FrameResult, Slam, SlamParams, State};
 use deixis_slam::trajectory::{align_and_ate, path_length, Pose};
@@ -58,6 +58,50 @@ fn tum_truth(p: &CameraPose, t: f64) -> Pose {
     }
 }
 
+/// The person/facade ratio of median depths from a frame's map points
+/// (estimate, truth, person points, facade points); with fewer than
+/// 10 person or 50 facade points, an error naming the counts.
+fn depth_ratio(f: &FrameResult, img: &Rendered) -> Result<(f64, f64, usize, usize), String> {
+    let (mut est_p, mut est_f, mut tru_p, mut tru_f) = (vec![], vec![], vec![], vec![]);
+    for &[u, v, d] in &f.map_points {
+        let (x, y) = (u.round() as usize, v.round() as usize);
+        if x >= img.width || y >= img.height {
+            continue;
+        }
+        let i = y * img.width + x;
+        match img.surface[i] {
+            Surface::Person => {
+                est_p.push(d);
+                tru_p.push(f64::from(img.depth[i]));
+            }
+            Surface::Facade => {
+                est_f.push(d);
+                tru_f.push(f64::from(img.depth[i]));
+            }
+            _ => {}
+        }
+    }
+    if est_p.len() < 10 || est_f.len() < 50 {
+        return Err(format!(
+            "frame {}: {} person, {} facade points",
+            f.index,
+            est_p.len(),
+            est_f.len()
+        ));
+    }
+    let med = |v: &mut Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    let (np, nf) = (est_p.len(), est_f.len());
+    Ok((
+        med(&mut est_p) / med(&mut est_f),
+        med(&mut tru_p) / med(&mut tru_f),
+        np,
+        nf,
+    ))
+}
+
 #[test]
 fn initialises_during_the_slide_and_tracks_every_frame_after() {
     let r = run();
@@ -107,43 +151,10 @@ fn person_to_facade_depth_ratio_within_three_percent() {
     let r = run();
     let mut checked = 0;
     for (f, img) in r.results.iter().zip(&r.frames).skip(45).step_by(15) {
-        let (mut est_p, mut est_f, mut tru_p, mut tru_f) = (vec![], vec![], vec![], vec![]);
-        for &[u, v, d] in &f.map_points {
-            let (x, y) = (u.round() as usize, v.round() as usize);
-            if x >= img.width || y >= img.height {
-                continue;
-            }
-            let i = y * img.width + x;
-            match img.surface[i] {
-                Surface::Person => {
-                    est_p.push(d);
-                    tru_p.push(f64::from(img.depth[i]));
-                }
-                Surface::Facade => {
-                    est_f.push(d);
-                    tru_f.push(f64::from(img.depth[i]));
-                }
-                _ => {}
-            }
-        }
-        let med = |v: &mut Vec<f64>| {
-            v.sort_by(f64::total_cmp);
-            v[v.len() / 2]
-        };
-        assert!(
-            est_p.len() >= 10 && est_f.len() >= 50,
-            "frame {}: {} person, {} facade",
-            f.index,
-            est_p.len(),
-            est_f.len()
-        );
-        let est = med(&mut est_p) / med(&mut est_f);
-        let tru = med(&mut tru_p) / med(&mut tru_f);
+        let (est, tru, np, nf) = depth_ratio(f, img).unwrap();
         eprintln!(
-            "frame {}: ratio {est:.4} truth {tru:.4} ({} person, {} facade points)",
-            f.index,
-            est_p.len(),
-            est_f.len()
+            "frame {}: ratio {est:.4} truth {tru:.4} ({np} person, {nf} facade points)",
+            f.index
         );
         assert!((est / tru - 1.0).abs() < 0.03);
         checked += 1;
@@ -209,4 +220,88 @@ fn a_distorting_lens_is_undistorted() {
     );
     assert!(ate.rmse_m < 0.02 * len);
     assert!(ate.rmse_m < naive_ate);
+}
+
+/// As a real camera sees the flight: each frame exposed for the whole frame
+/// interval (the mean of five renders from 0.4 frame before to 0.4 after:
+/// motion blur of up to about 3 px on the person-sized box during the slide)
+/// and Gaussian sensor noise of σ = 4 grey levels (seeded per frame). The
+/// truth is the pose at the middle of each exposure.
+#[test]
+fn noise_and_motion_blur() {
+    const SIGMA: f64 = 4.0;
+    let cam = Camera::BEBOP2;
+    let scene = TexturedScene::default();
+    let (slide, hover) = (45, 45);
+    let at = |f: f64| slide_and_hover_at(slide, 1.0, 0.05, 1.8, f);
+    let render = |i: usize| {
+        let exposure = (0..5)
+            .map(|k| scene.render(&cam, &at(i as f64 + 0.2 * k as f64 - 0.4)))
+            .collect();
+        expose(exposure, SIGMA, i as u64).unwrap()
+    };
+    // Rendered on two threads (the frames' order kept).
+    let n = slide + hover;
+    let frames: Vec<Rendered> = std::thread::scope(|sc| {
+        let odd = sc.spawn(|| (1..n).step_by(2).map(render).collect::<Vec<_>>());
+        let even: Vec<Rendered> = (0..n).step_by(2).map(render).collect();
+        let odd = odd.join().unwrap();
+        let mut all = Vec::with_capacity(n);
+        for i in 0..n {
+            all.push(if i % 2 == 0 {
+                even[i / 2].clone()
+            } else {
+                odd[i / 2].clone()
+            });
+        }
+        all
+    });
+    let mut slam = Slam::new(cam, Distortion::default(), SlamParams::default()).unwrap();
+    let mut results = Vec::new();
+    for f in &frames {
+        let g = Gray {
+            width: f.width,
+            height: f.height,
+            data: f.gray.clone(),
+        };
+        results.push(slam.track(&g).unwrap());
+    }
+    let first = results.iter().position(|f| f.state.has_pose()).unwrap();
+    let lost = results[first..].iter().filter(|f| !f.state.has_pose()).count();
+    let est: Vec<Pose> = results
+        .iter()
+        .filter_map(|f| {
+            let w = f.world_from_camera()?;
+            Some(Pose {
+                t: f.index as f64 / FPS,
+                position: [w.t.x, w.t.y, w.t.z],
+                rotation: w.quaternion_xyzw(),
+            })
+        })
+        .collect();
+    let gt: Vec<Pose> = (0..n).map(|i| tum_truth(&at(i as f64), i as f64 / FPS)).collect();
+    let ate = align_and_ate(&est, &gt, 1e-3).unwrap();
+    let len = path_length(&gt);
+    // The person/facade depth ratio on the hovering frames, as above.
+    let mut worst: f64 = 0.0;
+    for (f, img) in results.iter().zip(&frames).skip(slide).step_by(15) {
+        let (est, tru, np, nf) = depth_ratio(f, img).unwrap();
+        eprintln!(
+            "noisy, blurred frame {}: ratio {est:.4} truth {tru:.4} ({np} person, {nf} facade points)",
+            f.index
+        );
+        worst = worst.max((est / tru - 1.0).abs());
+    }
+    eprintln!(
+        "noise σ {SIGMA} + motion blur: initialised at frame {first}, {lost} lost after, {} resets; ATE {:.4} m = {:.2} % of {len:.3} m over {} poses; worst depth-ratio error {:.2} %",
+        results.last().map_or(0, |r| r.resets),
+        ate.rmse_m,
+        100.0 * ate.rmse_m / len,
+        est.len(),
+        100.0 * worst
+    );
+    assert!(first < slide);
+    assert_eq!(lost, 0);
+    assert!(ate.rmse_m < 0.02 * len);
+    assert!(worst < 0.03);
 }
