@@ -4,8 +4,9 @@
 use crate::io::write_atomic;
 use anyhow::{Context, Result};
 use deixis_core::camera::Camera;
-use deixis_sim::render::{slide_and_hover, TexturedScene};
+use deixis_sim::render::{expose, slide_and_hover_at, TexturedScene};
 use deixis_slam::trajectory::{write_tum, Pose};
+use deixis_vision::media::VideoWriter;
 use std::path::PathBuf;
 
 /// Render a synthetic flight: PNG frames, the camera and the true trajectory.
@@ -15,12 +16,18 @@ use std::path::PathBuf;
 box 4 m away, seen by the Bebop 2 camera (856x480) at 30 fps: first a slide
 of --slide-m metres to the right (the paper's initialisation manoeuvre),
 then hovering with drift. Writes OUT/images/000000.png…, OUT/camera.yaml
-(ROS camera_info) and OUT/groundtruth.tum (world_from_camera, metres).
+(ROS camera_info) and OUT/groundtruth.tum (world_from_camera, metres); with
+--video also OUT/flight.mp4 (H.264). --exposure and --noise make the frames
+look as a real camera's: motion blur over the open shutter (five renders
+along it) and seeded Gaussian sensor noise. The truth is the pose at the
+middle of each exposure.
 
 Example:
   deixis render --out flight/
   deixis slam --input flight/images --camera flight/camera.yaml --fps 30 --trajectory flight/slam.tum
-  deixis ate --estimate flight/slam.tum --truth flight/groundtruth.tum"
+  deixis ate --estimate flight/slam.tum --truth flight/groundtruth.tum
+  deixis render --out real/ --exposure 1 --noise 4 --video
+  deixis slam --input real/flight.mp4 --camera real/camera.yaml --trajectory real/slam.tum"
 )]
 pub struct Args {
     /// Output folder.
@@ -38,9 +45,22 @@ pub struct Args {
     /// Amplitude of the hovering drift, m.
     #[arg(long, default_value_t = 0.05)]
     drift_m: f64,
-    /// Texture seed.
+    /// Texture seed (and the sensor noise's).
     #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// Shutter open for this fraction of the frame interval (0: instant,
+    /// 1: the whole 1/30 s).
+    #[arg(long, default_value_t = 0.0, value_name = "FRACTION")]
+    exposure: f64,
+    /// Sensor noise, standard deviation in grey levels.
+    #[arg(long, default_value_t = 0.0, value_name = "SIGMA")]
+    noise: f64,
+    /// Also write OUT/flight.mp4, H.264.
+    #[arg(long)]
+    video: bool,
+    /// Bit rate of the video, kbit/s.
+    #[arg(long, default_value_t = 4000)]
+    bitrate_kbps: u32,
 }
 
 /// The camera file of the rendered frames (no distortion).
@@ -52,30 +72,69 @@ fn camera_yaml(c: &Camera) -> String {
 }
 
 pub fn run(a: Args) -> Result<()> {
+    if !(0.0..=1.0).contains(&a.exposure) {
+        anyhow::bail!(
+            "--exposure {} is not a fraction of the frame interval (0-1)",
+            a.exposure
+        );
+    }
+    if !(a.noise.is_finite() && a.noise >= 0.0) {
+        anyhow::bail!("--noise {} is not a standard deviation (>= 0)", a.noise);
+    }
     let cam = Camera::BEBOP2;
     let scene = TexturedScene {
         seed: a.seed,
         ..TexturedScene::default()
     };
-    let flight = slide_and_hover(a.slide_frames, a.hover_frames, a.slide_m, a.drift_m, 1.8);
+    let at = |f: f64| slide_and_hover_at(a.slide_frames, a.slide_m, a.drift_m, 1.8, f);
+    let n = a.slide_frames + a.hover_frames;
     let images = a.out.join("images");
     std::fs::create_dir_all(&images).with_context(|| format!("cannot create {}", images.display()))?;
-    let mut truth = Vec::with_capacity(flight.len());
-    for (i, pose) in flight.iter().enumerate() {
-        let r = scene.render(&cam, pose);
+    let mut video = if a.video {
+        let path = a.out.join("flight.mp4");
+        Some(VideoWriter::create(
+            &path,
+            cam.width,
+            cam.height,
+            30.0,
+            a.bitrate_kbps.saturating_mul(1000),
+        )?)
+    } else {
+        None
+    };
+    let mut truth = Vec::with_capacity(n);
+    for i in 0..n {
+        // Five renders spread over the open shutter, centred on the frame.
+        let offsets: &[f64] = if a.exposure > 0.0 {
+            &[-0.4, -0.2, 0.0, 0.2, 0.4]
+        } else {
+            &[0.0]
+        };
+        let exposure = offsets
+            .iter()
+            .map(|o| scene.render(&cam, &at(i as f64 + o * a.exposure)))
+            .collect();
+        let r = expose(exposure, a.noise, a.seed.rotate_left(32) ^ i as u64).context("no frame rendered")?;
         let img = image::GrayImage::from_raw(r.width as u32, r.height as u32, r.gray)
             .context("rendered frame has the wrong size")?;
         let path = images.join(format!("{i:06}.png"));
         img.save(&path)
             .with_context(|| format!("cannot write {}", path.display()))?;
+        if let Some(v) = video.as_mut() {
+            v.write(&image::DynamicImage::ImageLuma8(img).to_rgb8())?;
+        }
+        let pose = at(i as f64);
         truth.push(Pose {
             t: i as f64 / 30.0,
             position: pose.centre,
             rotation: pose.world_from_camera_quaternion(),
         });
     }
+    if let Some(v) = video {
+        v.finish()?;
+    }
     write_atomic(&a.out.join("camera.yaml"), &camera_yaml(&cam))?;
     write_atomic(&a.out.join("groundtruth.tum"), &write_tum(&truth))?;
-    eprintln!("deixis: {} frames in {}", flight.len(), a.out.display());
+    eprintln!("deixis: {n} frames in {}", a.out.display());
     Ok(())
 }

@@ -746,6 +746,70 @@ fn slam_on_a_rendered_flight_then_ate() {
     assert!(rmse < 0.02 * len, "{v}");
 }
 
+/// The flight as a camera records it: motion blur over the whole frame
+/// interval, sensor noise, H.264 at 4 Mbit/s in an MP4; `deixis slam` reads
+/// the video through the real decoder.
+#[test]
+fn slam_on_an_encoded_noisy_blurred_video() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("flight");
+    let o = deixis(&[
+        "render",
+        "--out",
+        out.to_str().unwrap(),
+        "--slide-frames",
+        "30",
+        "--hover-frames",
+        "15",
+        "--exposure",
+        "1",
+        "--noise",
+        "4",
+        "--video",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let (video, cam, truth, tum) = (
+        out.join("flight.mp4"),
+        out.join("camera.yaml"),
+        out.join("groundtruth.tum"),
+        dir.path().join("slam.tum"),
+    );
+    let size = std::fs::metadata(&video).unwrap().len();
+    // About 4 Mbit/s over 1.5 s.
+    assert!((200_000..2_000_000).contains(&size), "{size} bytes");
+    let o = deixis(&[
+        "slam",
+        "--input",
+        video.to_str().unwrap(),
+        "--camera",
+        cam.to_str().unwrap(),
+        "--trajectory",
+        tum.to_str().unwrap(),
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let lines: Vec<serde_json::Value> = stdout(&o).lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    assert_eq!(lines.len(), 45);
+    assert_eq!(lines.last().unwrap()["state"], "tracking");
+    let o = deixis(&[
+        "ate",
+        "--estimate",
+        tum.to_str().unwrap(),
+        "--truth",
+        truth.to_str().unwrap(),
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_str(stdout(&o).trim()).unwrap();
+    let (rmse, len) = (v["rmse_m"].as_f64().unwrap(), v["truth_path_m"].as_f64().unwrap());
+    eprintln!("encoded, noisy, blurred flight: ATE {rmse:.4} m over a {len:.3} m path, {size} bytes of video");
+    assert!(rmse < 0.02 * len, "{v}");
+    // Bad settings are refused before anything is written.
+    let o = deixis(&["render", "--out", out.to_str().unwrap(), "--exposure", "2"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("--exposure"), "{}", stderr(&o));
+}
+
 #[test]
 fn slam_on_the_herz_jesu_photos() {
     let dir = tempfile::tempdir().unwrap();

@@ -305,3 +305,212 @@ impl Iterator for VideoReader {
         }
     }
 }
+
+/// Writes frames as an H.264 video in an MP4 file (OpenH264's encoder, the
+/// `mp4` crate's muxer): what a drone's recorder gives, for runs of the
+/// pipeline on encoded video.
+pub struct VideoWriter {
+    path: PathBuf,
+    mp4: Option<mp4::Mp4Writer<std::io::BufWriter<std::fs::File>>>,
+    encoder: openh264::encoder::Encoder,
+    size: (u32, u32),
+    timescale: u32,
+    index: u64,
+}
+
+/// One encoded frame, split for MP4: parameter sets (for the track's
+/// header) and the rest as one sample of length-prefixed NAL units.
+struct Coded {
+    sps: Option<Vec<u8>>,
+    pps: Option<Vec<u8>>,
+    sample: Vec<u8>,
+    is_sync: bool,
+    skipped: bool,
+}
+
+impl Coded {
+    fn of(bits: &openh264::encoder::EncodedBitStream<'_>) -> Coded {
+        use openh264::encoder::FrameType;
+        let (mut sps, mut pps, mut sample) = (None, None, Vec::new());
+        for l in 0..bits.num_layers() {
+            let Some(layer) = bits.layer(l) else { continue };
+            for n in 0..layer.nal_count() {
+                let Some(nal) = layer.nal_unit(n).map(strip_start_code) else {
+                    continue;
+                };
+                match nal.first().map(|b| b & 0x1f) {
+                    Some(7) => sps = Some(nal.to_vec()),
+                    Some(8) => pps = Some(nal.to_vec()),
+                    Some(_) => {
+                        sample.extend_from_slice(&(nal.len() as u32).to_be_bytes());
+                        sample.extend_from_slice(nal);
+                    }
+                    None => {}
+                }
+            }
+        }
+        let kind = bits.frame_type();
+        Coded {
+            sps,
+            pps,
+            skipped: kind == FrameType::Skip || sample.is_empty(),
+            is_sync: matches!(kind, FrameType::IDR | FrameType::I),
+            sample,
+        }
+    }
+}
+
+/// A NAL unit of an Annex B stream without its start code.
+fn strip_start_code(nal: &[u8]) -> &[u8] {
+    nal.strip_prefix(&[0, 0, 0, 1][..])
+        .or_else(|| nal.strip_prefix(&[0, 0, 1][..]))
+        .unwrap_or(nal)
+}
+
+impl VideoWriter {
+    /// A new video of `width` × `height` frames (both even) at `fps`,
+    /// encoded at `bitrate_bps`.
+    pub fn create(path: &Path, width: u32, height: u32, fps: f64, bitrate_bps: u32) -> Result<VideoWriter, MediaError> {
+        use openh264::encoder::{BitRate, Encoder, EncoderConfig, FrameRate, RateControlMode};
+        if width == 0 || height == 0 || width % 2 != 0 || height % 2 != 0 || width > 4096 || height > 4096 {
+            return Err(MediaError(format!(
+                "{}: H.264 frames must have even sides up to 4096 px, not {width}x{height}",
+                path.display()
+            )));
+        }
+        if !(fps.is_finite() && (1.0..=240.0).contains(&fps)) || bitrate_bps < 10_000 {
+            return Err(MediaError(format!(
+                "{}: frame rate {fps} (1-240) or bit rate {bitrate_bps} bit/s (>= 10000) out of range",
+                path.display()
+            )));
+        }
+        let config = EncoderConfig::new()
+            .bitrate(BitRate::from_bps(bitrate_bps))
+            .max_frame_rate(FrameRate::from_hz(fps as f32))
+            // The bit rate held by the encoder's rate control, which may
+            // skip a frame to do so (`write` encodes it again).
+            .rate_control_mode(RateControlMode::Bitrate)
+            .skip_frames(true);
+        let encoder = Encoder::with_api_config(openh264::OpenH264API::from_source(), config)
+            .map_err(|e| MediaError(format!("H.264 encoder: {e}")))?;
+        let file =
+            std::fs::File::create(path).map_err(|e| MediaError(format!("cannot create {}: {e}", path.display())))?;
+        let brand = |s: &str| {
+            s.parse::<mp4::FourCC>()
+                .map_err(|e| MediaError(format!("MP4 brand {s}: {e}")))
+        };
+        let config = mp4::Mp4Config {
+            major_brand: brand("isom")?,
+            minor_version: 512,
+            compatible_brands: vec![brand("isom")?, brand("iso2")?, brand("avc1")?, brand("mp41")?],
+            timescale: 1000,
+        };
+        let mp4 = mp4::Mp4Writer::write_start(std::io::BufWriter::new(file), &config)
+            .map_err(|e| MediaError(format!("{}: {e}", path.display())))?;
+        Ok(VideoWriter {
+            path: path.to_path_buf(),
+            mp4: Some(mp4),
+            encoder,
+            size: (width, height),
+            // A frame lasts 1000 ticks.
+            timescale: (fps * 1000.0).round() as u32,
+            index: 0,
+        })
+    }
+
+    /// Encodes one frame (of the video's size) and appends it.
+    pub fn write(&mut self, frame: &RgbImage) -> Result<(), MediaError> {
+        use openh264::formats::{RgbSliceU8, YUVBuffer};
+        if frame.dimensions() != self.size {
+            return Err(MediaError(format!(
+                "{}: frame {} is {}x{}, the video {}x{}",
+                self.path.display(),
+                self.index,
+                frame.width(),
+                frame.height(),
+                self.size.0,
+                self.size.1
+            )));
+        }
+        let yuv = YUVBuffer::from_rgb_source(RgbSliceU8::new(
+            frame.as_raw(),
+            (self.size.0 as usize, self.size.1 as usize),
+        ));
+        // A frame the rate control skips would be a frame lost (the frames'
+        // times are their indices): it is encoded again as an intra frame.
+        let (path, index) = (self.path.display().to_string(), self.index);
+        let fail = |e: openh264::Error| MediaError(format!("{path}: frame {index} does not encode: {e}"));
+        let mut coded = Coded::of(&self.encoder.encode(&yuv).map_err(fail)?);
+        if coded.skipped {
+            self.encoder.force_intra_frame();
+            coded = Coded::of(&self.encoder.encode(&yuv).map_err(fail)?);
+        }
+        if coded.skipped {
+            return Err(MediaError(format!(
+                "{}: the encoder skips frame {} even as an intra frame: the bit rate is too low",
+                self.path.display(),
+                self.index
+            )));
+        }
+        let Coded {
+            sps,
+            pps,
+            sample,
+            is_sync,
+            ..
+        } = coded;
+        let Some(mp4) = self.mp4.as_mut() else {
+            return Err(MediaError(format!("{}: already finished", self.path.display())));
+        };
+        let err = |e: mp4::Error| MediaError(format!("{}: {e}", self.path.display()));
+        if self.index == 0 {
+            let (Some(sps), Some(pps)) = (sps, pps) else {
+                return Err(MediaError(format!(
+                    "{}: the encoder gave no SPS/PPS with the first frame",
+                    self.path.display()
+                )));
+            };
+            mp4.add_track(&mp4::TrackConfig {
+                track_type: mp4::TrackType::Video,
+                timescale: self.timescale,
+                language: "und".into(),
+                media_conf: mp4::MediaConfig::AvcConfig(mp4::AvcConfig {
+                    width: self.size.0 as u16,
+                    height: self.size.1 as u16,
+                    seq_param_set: sps,
+                    pic_param_set: pps,
+                }),
+            })
+            .map_err(err)?;
+        }
+        mp4.write_sample(
+            1,
+            &mp4::Mp4Sample {
+                start_time: self.index * 1000,
+                duration: 1000,
+                rendering_offset: 0,
+                is_sync,
+                bytes: bytes::Bytes::from(sample),
+            },
+        )
+        .map_err(err)?;
+        self.index += 1;
+        Ok(())
+    }
+
+    /// Frames written so far.
+    pub fn frames(&self) -> u64 {
+        self.index
+    }
+
+    /// Writes the index and closes the file.
+    pub fn finish(mut self) -> Result<(), MediaError> {
+        let Some(mut mp4) = self.mp4.take() else { return Ok(()) };
+        let path = self.path.display().to_string();
+        mp4.write_end().map_err(|e| MediaError(format!("{path}: {e}")))?;
+        use std::io::Write;
+        mp4.into_writer()
+            .flush()
+            .map_err(|e| MediaError(format!("{path}: {e}")))
+    }
+}
