@@ -85,7 +85,10 @@ fn a_starved_bit_rate_loses_no_frame() {
         }
     }
     v.finish().unwrap();
-    let back = Frames::open(&path, None).unwrap().inspect(|f| assert!(f.is_ok(), "{f:?}")).count();
+    let back = Frames::open(&path, None)
+        .unwrap()
+        .inspect(|f| assert!(f.is_ok(), "{f:?}"))
+        .count();
     eprintln!("10 kbit/s: {written} frames written, {back} read back");
     assert_eq!(back, written);
 }
