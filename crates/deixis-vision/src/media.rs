@@ -1,7 +1,8 @@
 //! Frames from image files, folders of images and H.264 video (MP4/MOV),
 //! decoded for real: JPEG and PNG by the `image` crate, the MP4 container by
 //! `mp4`, H.264 by Cisco's OpenH264 (compiled from source by the `openh264`
-//! crate; no system library needed).
+//! crate; no system library needed). And the other way: frames written as
+//! H.264 in an MP4 ([`VideoWriter`], OpenH264's encoder).
 
 use std::path::{Path, PathBuf};
 
