@@ -143,7 +143,7 @@ pub struct KeyFrame {
 pub struct MapPoint {
     /// Position in the world.
     pub pos: Vector3<f64>,
-    /// Descriptor (of its first observation).
+    /// Descriptor: the most distinctive of its observations' ([`Map::refresh_descriptor`]).
     pub desc: Descriptor,
     /// Observations: (keyframe, keypoint).
     pub obs: Vec<(usize, usize)>,
@@ -173,8 +173,36 @@ impl Map {
             if k.points.get(kp).is_some_and(|s| s.is_none()) && !pt.obs.iter().any(|o| o.0 == kf) {
                 k.points[kp] = Some(p);
                 pt.obs.push((kf, kp));
+                self.refresh_descriptor(p);
             }
         }
+    }
+
+    /// Sets point `p`'s descriptor to the most distinctive of its
+    /// observations' (ORB-SLAM's choice): the one with the least median
+    /// Hamming distance to the others (the earliest on a tie).
+    pub fn refresh_descriptor(&mut self, p: usize) {
+        let Some(pt) = self.points.get(p) else { return };
+        let descs: Vec<Descriptor> = pt
+            .obs
+            .iter()
+            .filter_map(|&(kf, kp)| self.keyframes.get(kf).and_then(|k| k.features.desc.get(kp)).copied())
+            .collect();
+        if descs.len() < 2 {
+            return;
+        }
+        let mut best = (u32::MAX, descs[0]);
+        let mut row = Vec::with_capacity(descs.len());
+        for a in &descs {
+            row.clear();
+            row.extend(descs.iter().map(|b| hamming(a, b)));
+            row.sort_unstable();
+            let median = row[(row.len() - 1) / 2];
+            if median < best.0 {
+                best = (median, *a);
+            }
+        }
+        self.points[p].desc = best.1;
     }
 
     /// Removes the observation of point `p` by keyframe `kf`.
@@ -188,6 +216,8 @@ impl Map {
         }
         if self.points[p].obs.len() < 2 {
             self.cull(p);
+        } else {
+            self.refresh_descriptor(p);
         }
     }
 
@@ -333,4 +363,63 @@ pub fn search_by_descriptor(
         .enumerate()
         .filter_map(|(i, m)| m.map(|(p, _)| (i, p)))
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A keyframe with one keypoint of descriptor `d`.
+    fn keyframe(d: Descriptor) -> KeyFrame {
+        let kps = vec![Keypoint {
+            u: 10.0,
+            v: 10.0,
+            level: 0,
+        }];
+        KeyFrame {
+            frame: 0,
+            pose: Se3::default(),
+            features: Arc::new(Features {
+                grid: Grid::new(&kps, 64, 64, 16.0),
+                kps,
+                desc: vec![d],
+                width: 64,
+                height: 64,
+            }),
+            points: vec![None],
+        }
+    }
+
+    #[test]
+    fn a_point_takes_its_most_distinctive_descriptor() {
+        // Observed first as an outlier (64 bits set), then as three
+        // descriptors one bit each from the centre's (all zero), then as the
+        // centre: the centre has the least median distance to the others (1
+        // bit; the three 2 bits, the outlier 64 or more).
+        let bit = |b: u32| -> Descriptor { [1 << b, 0, 0, 0, 0, 0, 0, 0] };
+        let descs: [Descriptor; 5] = [[0, u32::MAX, u32::MAX, 0, 0, 0, 0, 0], bit(0), bit(1), bit(2), [0; 8]];
+        let mut map = Map {
+            keyframes: descs.iter().map(|&d| keyframe(d)).collect(),
+            points: vec![MapPoint {
+                pos: Vector3::new(0.0, 0.0, 1.0),
+                desc: descs[0],
+                obs: Vec::new(),
+                first_kf: 0,
+                visible: 1,
+                found: 1,
+                bad: false,
+            }],
+        };
+        // One observation: its own descriptor is kept.
+        map.observe(0, 0, 0);
+        assert_eq!(map.points[0].desc, descs[0]);
+        for kf in 1..5 {
+            map.observe(0, kf, 0);
+        }
+        assert_eq!(map.points[0].desc, descs[4]);
+        // Losing the centre recomputes it: the three tie (median 2 bits),
+        // the earliest observed is taken.
+        map.forget(0, 4);
+        assert_eq!(map.points[0].desc, descs[1]);
+    }
 }
