@@ -28,12 +28,7 @@ fn run() -> &'static Run {
         let mut slam = Slam::new(cam, Distortion::default(), SlamParams::default()).unwrap();
         let mut results = Vec::new();
         for f in &frames {
-            let g = Gray {
-                width: f.width,
-                height: f.height,
-                data: f.gray.clone(),
-            };
-            let r = slam.track(&g).unwrap();
+            let r = slam.track(&gray(f)).unwrap();
             eprintln!(
                 "frame {:3} {:15} kf {} features {} points {}",
                 r.index,
@@ -48,6 +43,30 @@ fn run() -> &'static Run {
         eprintln!("{slam:?}");
         Run { truth, frames, results }
     })
+}
+
+/// A rendered frame as the SLAM's input.
+fn gray(f: &Rendered) -> Gray {
+    Gray {
+        width: f.width,
+        height: f.height,
+        data: f.gray.clone(),
+    }
+}
+
+/// The posed frames of a run as a TUM trajectory (frames 1/30 s apart).
+fn estimate(results: &[FrameResult]) -> Vec<Pose> {
+    results
+        .iter()
+        .filter_map(|f| {
+            let w = f.world_from_camera()?;
+            Some(Pose {
+                t: f.index as f64 / FPS,
+                position: [w.t.x, w.t.y, w.t.z],
+                rotation: w.quaternion_xyzw(),
+            })
+        })
+        .collect()
 }
 
 fn tum_truth(p: &CameraPose, t: f64) -> Pose {
@@ -115,19 +134,7 @@ fn initialises_during_the_slide_and_tracks_every_frame_after() {
 #[test]
 fn trajectory_error_is_under_two_percent_of_the_path() {
     let r = run();
-    let est: Vec<Pose> = r
-        .results
-        .iter()
-        .filter_map(|f| {
-            let w = f.world_from_camera()?;
-            let c = w.t;
-            Some(Pose {
-                t: f.index as f64 / FPS,
-                position: [c.x, c.y, c.z],
-                rotation: w.quaternion_xyzw(),
-            })
-        })
-        .collect();
+    let est = estimate(&r.results);
     let gt: Vec<Pose> = r
         .truth
         .iter()
@@ -176,14 +183,7 @@ fn a_distorting_lens_is_undistorted() {
     let truth = slide_and_hover(40, 20, 1.0, 0.05, 1.8);
     let frames: Vec<Gray> = truth
         .iter()
-        .map(|p| {
-            let f = scene.render_distorted(&cam, &d, p);
-            Gray {
-                width: f.width,
-                height: f.height,
-                data: f.gray,
-            }
-        })
+        .map(|p| gray(&scene.render_distorted(&cam, &d, p)))
         .collect();
     let run = |dist: Distortion| {
         let mut slam = Slam::new(cam, dist, SlamParams::default()).unwrap();
@@ -240,45 +240,19 @@ fn noise_and_motion_blur() {
             .collect();
         expose(exposure, SIGMA, i as u64).unwrap()
     };
-    // Rendered on two threads (the frames' order kept).
+    // Rendered on two threads, a half each.
     let n = slide + hover;
     let frames: Vec<Rendered> = std::thread::scope(|sc| {
-        let odd = sc.spawn(|| (1..n).step_by(2).map(render).collect::<Vec<_>>());
-        let even: Vec<Rendered> = (0..n).step_by(2).map(render).collect();
-        let odd = odd.join().unwrap();
-        let mut all = Vec::with_capacity(n);
-        for i in 0..n {
-            all.push(if i % 2 == 0 {
-                even[i / 2].clone()
-            } else {
-                odd[i / 2].clone()
-            });
-        }
-        all
+        let second = sc.spawn(|| (n / 2..n).map(render).collect::<Vec<_>>());
+        let mut frames: Vec<Rendered> = (0..n / 2).map(render).collect();
+        frames.extend(second.join().unwrap());
+        frames
     });
     let mut slam = Slam::new(cam, Distortion::default(), SlamParams::default()).unwrap();
-    let mut results = Vec::new();
-    for f in &frames {
-        let g = Gray {
-            width: f.width,
-            height: f.height,
-            data: f.gray.clone(),
-        };
-        results.push(slam.track(&g).unwrap());
-    }
+    let results: Vec<FrameResult> = frames.iter().map(|f| slam.track(&gray(f)).unwrap()).collect();
     let first = results.iter().position(|f| f.state.has_pose()).unwrap();
     let lost = results[first..].iter().filter(|f| !f.state.has_pose()).count();
-    let est: Vec<Pose> = results
-        .iter()
-        .filter_map(|f| {
-            let w = f.world_from_camera()?;
-            Some(Pose {
-                t: f.index as f64 / FPS,
-                position: [w.t.x, w.t.y, w.t.z],
-                rotation: w.quaternion_xyzw(),
-            })
-        })
-        .collect();
+    let est = estimate(&results);
     let gt: Vec<Pose> = (0..n).map(|i| tum_truth(&at(i as f64), i as f64 / FPS)).collect();
     let ate = align_and_ate(&est, &gt, 1e-3).unwrap();
     let len = path_length(&gt);
