@@ -681,6 +681,22 @@ fn detect_with_an_onnx_model() {
     assert!(stderr(&o).contains("nonexistent.onnx"), "{}", stderr(&o));
 }
 
+/// `deixis ate --json` of a TUM estimate against a truth: (RMSE, truth's
+/// path length), m.
+fn ate(estimate: &std::path::Path, truth: &std::path::Path) -> (f64, f64) {
+    let o = deixis(&[
+        "ate",
+        "--estimate",
+        estimate.to_str().unwrap(),
+        "--truth",
+        truth.to_str().unwrap(),
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_str(stdout(&o).trim()).unwrap();
+    (v["rmse_m"].as_f64().unwrap(), v["truth_path_m"].as_f64().unwrap())
+}
+
 #[test]
 fn slam_on_a_rendered_flight_then_ate() {
     let dir = tempfile::tempdir().unwrap();
@@ -732,18 +748,8 @@ fn slam_on_a_rendered_flight_then_ate() {
     // TUM lines: timestamp and 7 numbers; frames are 1/30 s apart.
     let t = std::fs::read_to_string(&tum).unwrap();
     assert!(t.lines().count() >= 30 && t.lines().all(|l| l.split_whitespace().count() == 8));
-    let o = deixis(&[
-        "ate",
-        "--estimate",
-        tum.to_str().unwrap(),
-        "--truth",
-        truth.to_str().unwrap(),
-        "--json",
-    ]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    let v: serde_json::Value = serde_json::from_str(stdout(&o).trim()).unwrap();
-    let (rmse, len) = (v["rmse_m"].as_f64().unwrap(), v["truth_path_m"].as_f64().unwrap());
-    assert!(rmse < 0.02 * len, "{v}");
+    let (rmse, len) = ate(&tum, &truth);
+    assert!(rmse < 0.02 * len, "ATE {rmse} m over {len} m");
 }
 
 /// The flight as a camera records it: motion blur over the whole frame
@@ -791,19 +797,9 @@ fn slam_on_an_encoded_noisy_blurred_video() {
     let lines: Vec<serde_json::Value> = stdout(&o).lines().map(|l| serde_json::from_str(l).unwrap()).collect();
     assert_eq!(lines.len(), 45);
     assert_eq!(lines.last().unwrap()["state"], "tracking");
-    let o = deixis(&[
-        "ate",
-        "--estimate",
-        tum.to_str().unwrap(),
-        "--truth",
-        truth.to_str().unwrap(),
-        "--json",
-    ]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    let v: serde_json::Value = serde_json::from_str(stdout(&o).trim()).unwrap();
-    let (rmse, len) = (v["rmse_m"].as_f64().unwrap(), v["truth_path_m"].as_f64().unwrap());
+    let (rmse, len) = ate(&tum, &truth);
     eprintln!("encoded, noisy, blurred flight: ATE {rmse:.4} m over a {len:.3} m path, {size} bytes of video");
-    assert!(rmse < 0.02 * len, "{v}");
+    assert!(rmse < 0.02 * len, "ATE {rmse} m over {len} m");
     // Bad settings are refused before anything is written.
     let o = deixis(&["render", "--out", out.to_str().unwrap(), "--exposure", "2"]);
     assert_eq!(o.status.code(), Some(2));
