@@ -126,21 +126,6 @@ fn yolo(a: YoloArgs) -> Result<()> {
     Ok(())
 }
 
-/// Undistorts keypoints with the camera file's plumb_bob model (nothing to
-/// do when it has none).
-pub(crate) fn undistort_people(cam: &deixis_core::camera::CameraFile, people: &mut [deixis_core::skeleton::Skeleton]) {
-    if cam.distortion.is_zero() {
-        return;
-    }
-    for p in people {
-        for k in p.joints.iter_mut().flatten() {
-            let (u, v) = cam.distortion.undistort_pixel(&cam.camera, k.x, k.y);
-            k.x = u;
-            k.y = v;
-        }
-    }
-}
-
 fn openpose(a: OpenposeArgs) -> Result<()> {
     if !(a.fps.is_finite() && a.fps > 0.0) {
         bail!("--fps must be a positive frame rate");
@@ -153,7 +138,7 @@ fn openpose(a: OpenposeArgs) -> Result<()> {
     let mut frames = Vec::with_capacity(files.len());
     for (i, f) in files.iter().enumerate() {
         let mut people = parse_people(&read(f)?, &f.display().to_string())?;
-        undistort_people(&cam, &mut people);
+        deixis_pipeline::undistort::people(&cam, &mut people);
         frames.push(Frame {
             trial: a.trial.clone(),
             t: i as f64 / a.fps,

@@ -176,7 +176,7 @@ pub fn run(a: Args) -> Result<()> {
                 );
             }
             let mut skel = skeletons;
-            crate::cmd_import::undistort_people(c, &mut skel);
+            deixis_pipeline::undistort::people(c, &mut skel);
             log_frames.push(LogFrame {
                 trial: a.trial.clone(),
                 t: f.t,

@@ -55,6 +55,58 @@ pub struct Args {
     /// Where the sweep's PNG goes.
     #[arg(long, value_name = "FILE.png", default_value = "deixis-sweep.png")]
     plot: PathBuf,
+    /// At pixel level: each trial rendered (rigged, clothed people in the
+    /// protocol's scene) and run through the real perception (BlazePose, the
+    /// window detector, the SLAM) before selection.
+    #[arg(long)]
+    pixels: bool,
+    /// With --pixels: stages replaced by their truth, comma-separated
+    /// (pose, windows, map).
+    #[arg(long, value_name = "LIST", default_value = "")]
+    oracle: String,
+    /// With --pixels: run every N-th clip (a user at one place) only.
+    #[arg(long, value_name = "N", default_value_t = 1)]
+    every: usize,
+    /// With --pixels: frames rendered per gesture [default: the protocol's, 4-5 s at 16 fps].
+    #[arg(long, value_name = "N")]
+    gesture_frames: Option<usize>,
+    /// With --pixels: frames of the initial 1 m slide (SLAM initialisation).
+    #[arg(long, value_name = "N", default_value_t = 30)]
+    slide_frames: usize,
+    /// With --pixels: the BlazePose models' folder [default: $DEIXIS_MODELS, else models/].
+    #[arg(long, value_name = "DIR")]
+    models: Option<PathBuf>,
+    /// With --pixels: inference runtime of the pose models, tract or ort.
+    #[arg(long, default_value = "tract")]
+    backend: deixis_vision::infer::Runtime,
+}
+
+fn pixel_options(a: &Args) -> Result<deixis_pipeline::pixels::PixelOptions> {
+    let mut o = deixis_pipeline::pixels::PixelOptions::new(
+        a.models
+            .clone()
+            .unwrap_or_else(deixis_vision::blazepose::default_model_dir),
+    );
+    for s in a.oracle.split(',').map(str::trim).filter(|s| !s.is_empty()) {
+        match s {
+            "pose" => o.oracle.pose = true,
+            "windows" => o.oracle.windows = true,
+            "map" => o.oracle.map = true,
+            other => bail!("unknown --oracle stage `{other}` (pose, windows, map)"),
+        }
+    }
+    if a.every == 0 {
+        bail!("--every must be at least 1");
+    }
+    if a.gesture_frames.is_some_and(|n| n == 0 || n > 10_000) || a.slide_frames > 10_000 {
+        bail!("--gesture-frames must be 1 to 10000 and --slide-frames at most 10000");
+    }
+    o.every = a.every;
+    o.gesture_frames = a.gesture_frames;
+    o.slide_frames = a.slide_frames;
+    o.backend = a.backend;
+    o.seed = a.seed;
+    Ok(o)
 }
 
 fn methods(s: &str) -> Result<Vec<Method>> {
@@ -79,6 +131,8 @@ struct Outcome {
     protocol: Protocol,
     run: SimRun,
     decisions: Vec<(Method, Vec<Decision>)>,
+    /// At pixel level: the stages against the rendered truth.
+    account: Option<deixis_pipeline::pixels::StageAccount>,
 }
 
 fn progress_bar(total: usize, label: &str) -> indicatif::ProgressBar {
@@ -101,6 +155,35 @@ fn simulate(p: Protocol, seed: u64, mode: CalibrationMode, ms: &[Method], smooth
         pb.set_position(i as u64);
     });
     pb.finish_and_clear();
+    decide_all(p, run, None, ms, smooth)
+}
+
+fn simulate_pixels(
+    p: Protocol,
+    o: &deixis_pipeline::pixels::PixelOptions,
+    ms: &[Method],
+    smooth: usize,
+) -> Result<Outcome> {
+    let pb = progress_bar(0, &format!("{} (pixels)", p.name));
+    pb.set_draw_target(indicatif::ProgressDrawTarget::stderr());
+    if let Ok(style) = indicatif::ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} clips") {
+        pb.set_style(style.progress_chars("=> "));
+    }
+    let r = deixis_pipeline::pixels::run(&p, o, |i, n| {
+        pb.set_length(n as u64);
+        pb.set_position(i as u64);
+    })?;
+    pb.finish_and_clear();
+    Ok(decide_all(p, r.run, Some(r.account), ms, smooth))
+}
+
+fn decide_all(
+    p: Protocol,
+    run: SimRun,
+    account: Option<deixis_pipeline::pixels::StageAccount>,
+    ms: &[Method],
+    smooth: usize,
+) -> Outcome {
     let decisions = ms
         .iter()
         .map(|&m| {
@@ -121,6 +204,7 @@ fn simulate(p: Protocol, seed: u64, mode: CalibrationMode, ms: &[Method], smooth
         protocol: p,
         run,
         decisions,
+        account,
     }
 }
 
@@ -406,8 +490,12 @@ pub fn run(a: Args) -> Result<()> {
         }
     };
     let mut outs = Vec::new();
+    let pixels = if a.pixels { Some(pixel_options(&a)?) } else { None };
     for p in protocols {
-        outs.push(simulate(p, a.seed, mode, &ms, a.smooth, started));
+        outs.push(match &pixels {
+            Some(o) => simulate_pixels(p, o, &ms, a.smooth)?,
+            None => simulate(p, a.seed, mode, &ms, a.smooth, started),
+        });
     }
     if let Some(dir) = &a.write {
         for o in &outs {
@@ -423,6 +511,14 @@ pub fn run(a: Args) -> Result<()> {
     } else {
         for o in &outs {
             crate::io::out(&format!("{}\n", print_tables(o, ours)))?;
+            if let Some(acc) = &o.account {
+                crate::io::out(&format!(
+                    "Stages at pixel level ({}, oracle: {}):\n{}\n\n",
+                    o.protocol.name,
+                    if a.oracle.is_empty() { "none" } else { &a.oracle },
+                    acc.summary()
+                ))?;
+            }
         }
         crate::io::out(&format!(
             "seed {}, repeat {}, calibration {}; {:.2} s\n",

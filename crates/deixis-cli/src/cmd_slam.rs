@@ -2,10 +2,9 @@
 
 use crate::io::{out, write_atomic};
 use anyhow::{bail, Context, Result};
-use deixis_core::camera::CameraFile;
 use deixis_core::log::{write_log, Frame as LogFrame, Header, Log, MapPoint};
 use deixis_slam::orb::{Gray, OrbParams};
-use deixis_slam::system::{FrameResult, Slam, SlamParams};
+use deixis_slam::system::{Slam, SlamParams};
 use deixis_slam::trajectory::{write_tum, Pose};
 use deixis_vision::media::Frames;
 use serde_json::json;
@@ -56,30 +55,6 @@ pub struct Args {
     /// ORB features per frame.
     #[arg(long, default_value_t = 1500)]
     features: usize,
-}
-
-/// Colour of a depth relative to the frame's median: near red, far blue.
-fn depth_colour(d: f64, med: f64) -> [u8; 3] {
-    let s = ((d / med).ln() / 0.7).clamp(-1.0, 1.0);
-    let t = 0.5 * (s + 1.0);
-    [
-        (255.0 * (1.0 - t)) as u8,
-        (160.0 * (1.0 - (2.0 * t - 1.0).abs())) as u8,
-        (255.0 * t) as u8,
-    ]
-}
-
-pub(crate) fn draw(img: &mut image::RgbImage, c: &CameraFile, r: &FrameResult) {
-    let mut d: Vec<f64> = r.map_points.iter().map(|p| p[2]).collect();
-    d.sort_by(f64::total_cmp);
-    let med = d.get(d.len() / 2).copied().unwrap_or(1.0);
-    let k = &c.camera;
-    let radius = (f64::from(img.width()) / 350.0).max(2.5);
-    for &[u, v, z] in &r.map_points {
-        // Back to the distorted image the frame is.
-        let (x, y) = c.distortion.distort((u - k.cx) / k.fx, (v - k.cy) / k.fy);
-        deixis_vision::draw::disc(img, k.cx + k.fx * x, k.cy + k.fy * y, radius, depth_colour(z, med));
-    }
 }
 
 pub fn run(a: Args) -> Result<()> {
@@ -146,7 +121,7 @@ pub fn run(a: Args) -> Result<()> {
         }
         if let Some(d) = &a.draw {
             let mut img = f.image;
-            draw(&mut img, &cf, &r);
+            deixis_pipeline::draw::map_points(&mut img, &cf, &r.map_points);
             let path = d.join(format!("{:06}.png", f.index));
             img.save(&path)
                 .with_context(|| format!("cannot write {}", path.display()))?;

@@ -29,6 +29,11 @@ pub fn cross(a: V3, b: V3) -> V3 {
         a[0] * b[1] - a[1] * b[0],
     ]
 }
+/// Euclidean length.
+pub fn norm(a: V3) -> f64 {
+    dot(a, a).sqrt()
+}
+
 /// a / |a| (a itself when zero).
 pub fn unit(a: V3) -> V3 {
     let n = dot(a, a).sqrt();

@@ -12,10 +12,12 @@
 //! ```
 #![deny(missing_docs)]
 
+pub mod body;
 pub mod experiment;
 pub mod geom;
 pub mod human;
 pub mod observe;
+pub mod pixels;
 pub mod protocol;
 pub mod render;
 pub mod scenario;

@@ -147,7 +147,13 @@ pub struct Rendered {
     pub surface: Vec<Surface>,
 }
 
-fn hash(seed: u64, i: i64, j: i64) -> f64 {
+/// A uniform value in [0, 1) hashed from a seed and two integers (the
+/// textures' and the sensor noise's source of randomness).
+pub fn value_hash(seed: u64, i: i64, j: i64) -> f64 {
+    hash(seed, i, j)
+}
+
+pub(crate) fn hash(seed: u64, i: i64, j: i64) -> f64 {
     let mut z = seed
         .wrapping_mul(0x9E37_79B9_7F4A_7C15)
         .wrapping_add((i as u64).wrapping_mul(0xBF58_476D_1CE4_E5B9))
@@ -159,7 +165,7 @@ fn hash(seed: u64, i: i64, j: i64) -> f64 {
 }
 
 /// Value noise in [0, 1] at (u, v) on a lattice of unit cells.
-fn noise(seed: u64, u: f64, v: f64) -> f64 {
+pub(crate) fn noise(seed: u64, u: f64, v: f64) -> f64 {
     let (fu, fv) = (u.floor(), v.floor());
     let (i, j) = (fu as i64, fv as i64);
     let s = |t: f64| t * t * (3.0 - 2.0 * t);
@@ -173,7 +179,7 @@ fn noise(seed: u64, u: f64, v: f64) -> f64 {
 
 /// A blotchy texture of cell size `cell` (m): two octaves of noise through a
 /// steep sigmoid, grey levels between `lo` and `hi`.
-fn texture(seed: u64, u: f64, v: f64, cell: f64, lo: f64, hi: f64) -> f64 {
+pub(crate) fn texture(seed: u64, u: f64, v: f64, cell: f64, lo: f64, hi: f64) -> f64 {
     let n = 0.65 * noise(seed, u / cell, v / cell) + 0.35 * noise(seed ^ 0xABCD, 2.3 * u / cell, 2.3 * v / cell);
     let s = 1.0 / (1.0 + (-(n - 0.5) * 14.0).exp());
     lo + (hi - lo) * s

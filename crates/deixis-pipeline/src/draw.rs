@@ -1,0 +1,45 @@
+//! Pictures of what perception saw: map points coloured by depth (near
+//! red, far blue), window boxes and skeletons, drawn on the frame itself.
+
+use crate::Perceived;
+use deixis_core::camera::CameraFile;
+
+/// Colour of a depth relative to the frame's median: near red, far blue.
+fn depth_colour(d: f64, med: f64) -> [u8; 3] {
+    let s = ((d / med).ln() / 0.7).clamp(-1.0, 1.0);
+    let t = 0.5 * (s + 1.0);
+    [
+        (255.0 * (1.0 - t)) as u8,
+        (160.0 * (1.0 - (2.0 * t - 1.0).abs())) as u8,
+        (255.0 * t) as u8,
+    ]
+}
+
+/// Draws map points `[u, v, depth]` (undistorted pixels) back into the
+/// distorted frame they were seen in.
+pub fn map_points(img: &mut image::RgbImage, c: &CameraFile, points: &[[f64; 3]]) {
+    let mut d: Vec<f64> = points.iter().map(|p| p[2]).collect();
+    d.sort_by(f64::total_cmp);
+    let med = d.get(d.len() / 2).copied().unwrap_or(1.0);
+    let k = &c.camera;
+    let radius = (f64::from(img.width()) / 350.0).max(2.5);
+    for &[u, v, z] in points {
+        let (x, y) = c.distortion.distort((u - k.cx) / k.fx, (v - k.cy) / k.fy);
+        deixis_vision::draw::disc(img, k.cx + k.fx * x, k.cy + k.fy * y, radius, depth_colour(z, med));
+    }
+}
+
+/// Draws a frame's perception on it: map points, window boxes (as found)
+/// and skeletons (as found).
+pub fn perceived(img: &mut image::RgbImage, c: &CameraFile, p: &Perceived) {
+    if let Some(r) = &p.slam {
+        map_points(img, c, &r.map_points);
+    }
+    let width = (f64::from(img.width().max(img.height())) / 400.0).max(2.0);
+    for b in &p.boxes {
+        deixis_vision::draw::rect(img, [b.x1, b.y1, b.x2, b.y2], width, [0, 230, 255]);
+    }
+    for s in p.people.iter().map(|q| q.body25()) {
+        deixis_vision::draw::skeleton(img, &s);
+    }
+}

@@ -1,0 +1,332 @@
+//! Per-frame perception: one frame in, one observation-log frame out —
+//! people (BlazePose → BODY_25), window boxes (the built-in detector or a
+//! YOLO model), the SLAM's current-frame map points (in a thread of its own,
+//! beside the networks), everything undistorted with the camera file.
+
+use crate::{undistort, PipelineError, SourceFrame};
+use deixis_core::camera::CameraFile;
+use deixis_core::log::{Frame as LogFrame, Header, MapPoint, WindowBox};
+use deixis_core::skeleton::Skeleton;
+use deixis_slam::orb::Gray;
+use deixis_slam::system::{FrameResult, Slam, SlamError, SlamParams};
+use deixis_vision::blazepose::{Person, PoseEstimator, PoseOptions};
+use deixis_vision::infer::Runtime;
+use deixis_vision::windows::{DetectOptions, Window, WindowDetector};
+use std::path::PathBuf;
+use std::sync::mpsc;
+use std::thread::JoinHandle;
+
+/// Which stages run (a stage switched off reports nothing; the pixel-level
+/// simulator puts its truth there instead).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Stages {
+    /// People.
+    pub pose: bool,
+    /// Window boxes.
+    pub windows: bool,
+    /// Map points.
+    pub slam: bool,
+}
+
+impl Default for Stages {
+    fn default() -> Self {
+        Stages {
+            pose: true,
+            windows: true,
+            slam: true,
+        }
+    }
+}
+
+/// How to build a [`Perception`].
+#[derive(Debug, Clone)]
+pub struct PerceptionConfig {
+    /// The camera (intrinsics and distortion).
+    pub camera: CameraFile,
+    /// Folder with the BlazePose models.
+    pub models: PathBuf,
+    /// Inference runtime of the pose models.
+    pub backend: Runtime,
+    /// Pose options (tracking between frames for video).
+    pub pose: PoseOptions,
+    /// A YOLO window detector (ONNX) instead of the built-in one.
+    pub detector_model: Option<PathBuf>,
+    /// Detector options.
+    pub detect: DetectOptions,
+    /// SLAM parameters.
+    pub slam: SlamParams,
+    /// Stages to run.
+    pub stages: Stages,
+}
+
+impl PerceptionConfig {
+    /// Every stage with its defaults, the models from `models`.
+    pub fn new(camera: CameraFile, models: PathBuf) -> PerceptionConfig {
+        PerceptionConfig {
+            camera,
+            models,
+            backend: Runtime::Tract,
+            pose: PoseOptions::default(),
+            detector_model: None,
+            detect: DetectOptions::default(),
+            slam: SlamParams::default(),
+            stages: Stages::default(),
+        }
+    }
+}
+
+/// One frame's perception.
+#[derive(Debug)]
+pub struct Perceived {
+    /// The observation-log frame (undistorted).
+    pub frame: LogFrame,
+    /// The people as found, in the distorted frame.
+    pub people: Vec<Person>,
+    /// The window boxes as found, in the distorted frame.
+    pub boxes: Vec<Window>,
+    /// The SLAM's result, when the SLAM runs.
+    pub slam: Option<FrameResult>,
+}
+
+type SlamReply = Result<FrameResult, SlamError>;
+
+struct SlamThread {
+    to: Option<mpsc::Sender<Gray>>,
+    from: mpsc::Receiver<SlamReply>,
+    handle: Option<JoinHandle<()>>,
+}
+
+impl SlamThread {
+    fn start(slam: Slam) -> SlamThread {
+        let (to, rx) = mpsc::channel::<Gray>();
+        let (tx, from) = mpsc::channel::<SlamReply>();
+        let handle = std::thread::spawn(move || {
+            let mut slam = slam;
+            for g in rx {
+                if tx.send(slam.track(&g)).is_err() {
+                    break;
+                }
+            }
+        });
+        SlamThread {
+            to: Some(to),
+            from,
+            handle: Some(handle),
+        }
+    }
+
+    /// Why the thread stopped: its panic message, if it panicked.
+    fn stopped(&mut self) -> PipelineError {
+        self.to = None;
+        let why = match self.handle.take().map(JoinHandle::join) {
+            Some(Err(p)) => {
+                let msg = p
+                    .downcast_ref::<&str>()
+                    .map(|s| s.to_string())
+                    .or_else(|| p.downcast_ref::<String>().cloned())
+                    .unwrap_or_else(|| "no message".into());
+                format!("the SLAM thread panicked: {msg}")
+            }
+            _ => "the SLAM thread stopped".into(),
+        };
+        PipelineError(why)
+    }
+
+    fn send(&mut self, g: Gray) -> Result<(), PipelineError> {
+        match &self.to {
+            Some(to) if to.send(g).is_ok() => Ok(()),
+            _ => Err(self.stopped()),
+        }
+    }
+
+    fn recv(&mut self) -> Result<SlamReply, PipelineError> {
+        match self.from.recv() {
+            Ok(r) => Ok(r),
+            Err(_) => Err(self.stopped()),
+        }
+    }
+}
+
+impl Drop for SlamThread {
+    fn drop(&mut self) {
+        self.to = None;
+        if let Some(h) = self.handle.take() {
+            let _ = h.join();
+        }
+    }
+}
+
+/// The perception stages, loaded once, run frame after frame.
+pub struct Perception {
+    camera: CameraFile,
+    pose: Option<PoseEstimator>,
+    windows: Option<WindowDetector>,
+    slam: Option<SlamThread>,
+    describe: [String; 3],
+    /// Frames perceived.
+    pub frames: usize,
+    /// People found, over all frames.
+    pub people: usize,
+    /// Window boxes found, over all frames.
+    pub boxes: usize,
+    /// Frames with a SLAM pose.
+    pub posed: usize,
+}
+
+impl Perception {
+    /// Loads the models and starts the SLAM thread.
+    pub fn new(cfg: PerceptionConfig) -> Result<Perception, PipelineError> {
+        let pose = if cfg.stages.pose {
+            Some(
+                match cfg.backend {
+                    Runtime::Tract => PoseEstimator::load_tract(&cfg.models, cfg.pose),
+                    Runtime::Ort => PoseEstimator::load_ort(&cfg.models, cfg.pose),
+                }
+                .map_err(|e| PipelineError(e.to_string()))?,
+            )
+        } else {
+            None
+        };
+        let windows = if cfg.stages.windows {
+            Some(
+                match &cfg.detector_model {
+                    Some(p) => WindowDetector::load_onnx(p, cfg.detect.clone()),
+                    None => WindowDetector::builtin(cfg.detect.clone()),
+                }
+                .map_err(|e| PipelineError(e.to_string()))?,
+            )
+        } else {
+            None
+        };
+        let slam = if cfg.stages.slam {
+            let s = Slam::new(cfg.camera.camera, cfg.camera.distortion, cfg.slam)
+                .map_err(|e| PipelineError(format!("the camera: {e}")))?;
+            Some(SlamThread::start(s))
+        } else {
+            None
+        };
+        let describe = [
+            pose.as_ref()
+                .map_or("off".into(), |p| format!("blazepose-full ({})", p.backend_name())),
+            match (&windows, &cfg.detector_model) {
+                (None, _) => "off".into(),
+                (Some(_), Some(p)) => p.display().to_string(),
+                (Some(_), None) => "built-in".into(),
+            },
+            if slam.is_some() {
+                "deixis-slam (map unit: median depth of the first keyframe)".into()
+            } else {
+                "off".into()
+            },
+        ];
+        Ok(Perception {
+            camera: cfg.camera,
+            pose,
+            windows,
+            slam,
+            describe,
+            frames: 0,
+            people: 0,
+            boxes: 0,
+            posed: 0,
+        })
+    }
+
+    /// The camera file.
+    pub fn camera(&self) -> &CameraFile {
+        &self.camera
+    }
+
+    /// The log header for this perception's frames (`input` names the
+    /// source in the header's meta).
+    pub fn header(&self, input: Option<&str>) -> Header {
+        let mut meta = serde_json_meta(&self.describe);
+        if let Some(i) = input {
+            meta.insert("input".into(), i.into());
+        }
+        Header {
+            camera: self.camera.camera,
+            calibration: None,
+            meta: Some(serde_json::Value::Object(meta)),
+        }
+    }
+
+    /// Turns one frame into one log frame labelled `trial`.
+    pub fn perceive(&mut self, f: &SourceFrame, trial: Option<&str>) -> Result<Perceived, PipelineError> {
+        let cam = &self.camera.camera;
+        let (w, h) = (f.image.width(), f.image.height());
+        let at = || format!("{} frame {}", f.source, f.index);
+        if (w, h) != (cam.width, cam.height) {
+            return Err(PipelineError(format!(
+                "{} is {w}x{h} but the camera file is {}x{}",
+                at(),
+                cam.width,
+                cam.height
+            )));
+        }
+        if let Some(s) = &mut self.slam {
+            s.send(Gray::from_rgb(&f.image))?;
+        }
+        let people = match &mut self.pose {
+            Some(p) => p
+                .process(&f.image)
+                .map_err(|e| PipelineError(e.to_string()).context(at()))?,
+            None => Vec::new(),
+        };
+        let boxes = match &mut self.windows {
+            Some(d) => d
+                .detect(&f.image)
+                .map_err(|e| PipelineError(e.to_string()).context(at()))?,
+            None => Vec::new(),
+        };
+        let slam = match &mut self.slam {
+            Some(s) => Some(s.recv()?.map_err(|e| PipelineError(e.to_string()).context(at()))?),
+            None => None,
+        };
+        let mut skeletons: Vec<Skeleton> = people.iter().map(Person::body25).collect();
+        undistort::people(&self.camera, &mut skeletons);
+        self.frames += 1;
+        self.people += skeletons.len();
+        self.boxes += boxes.len();
+        self.posed += usize::from(slam.as_ref().is_some_and(|r| r.state.has_pose()));
+        let frame = LogFrame {
+            trial: trial.map(str::to_string),
+            t: f.t,
+            people: skeletons,
+            windows: boxes
+                .iter()
+                .map(|b| {
+                    let [x1, y1, x2, y2] = undistort::window_box(&self.camera, [b.x1, b.y1, b.x2, b.y2]);
+                    WindowBox {
+                        x1,
+                        y1,
+                        x2,
+                        y2,
+                        score: Some((b.score * 1e4).round() / 1e4),
+                        id: None,
+                    }
+                })
+                .collect(),
+            map_points: slam
+                .iter()
+                .flat_map(|r| r.map_points.iter())
+                .map(|&[u, v, depth]| MapPoint { u, v, depth })
+                .collect(),
+        };
+        Ok(Perceived {
+            frame,
+            people,
+            boxes,
+            slam,
+        })
+    }
+}
+
+fn serde_json_meta(d: &[String; 3]) -> serde_json::Map<String, serde_json::Value> {
+    let mut m = serde_json::Map::new();
+    m.insert("source".into(), "deixis perceive".into());
+    m.insert("pose".into(), d[0].clone().into());
+    m.insert("windows".into(), d[1].clone().into());
+    m.insert("slam".into(), d[2].clone().into());
+    m
+}

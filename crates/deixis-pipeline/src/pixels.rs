@@ -1,0 +1,668 @@
+//! The pixel-level simulator: a protocol's trials rendered as clips — the
+//! drone slides 1 m sideways to initialise the SLAM, then the user holds
+//! each gesture — with rigged, clothed people ([`deixis_sim::body`]) in the
+//! protocol's scene ([`deixis_sim::pixels`]), run through the real
+//! [`Perception`] (BlazePose, the window detector, the SLAM), written as
+//! observation logs with the same truth as the skeleton-level simulator, so
+//! that selection and the metrics are unchanged. Each user is calibrated
+//! from rendered T-pose frames through the same pose stage, so the
+//! calibration's lengths are measured with the gesture's keypoints.
+//!
+//! Oracles swap a stage's output for the truth (the rig's joints
+//! projected, the true window boxes, map points on the true surfaces), so
+//! each loss can be put down to its stage.
+
+use crate::{Perception, PerceptionConfig, PipelineError, SourceFrame, Stages};
+use deixis_core::anthropometry::SURFACE_OFFSET;
+use deixis_core::calibration::{Calibration, PAPER_CALIBRATION_DISTANCE_M};
+use deixis_core::camera::{CameraFile, Distortion};
+use deixis_core::log::{Header, Log, MapPoint, Truth, WindowBox};
+use deixis_core::skeleton::{joint, Keypoint, Skeleton, JOINTS};
+use deixis_sim::body::{ArmsPose, Body, BodyAssets, Look, Posed};
+use deixis_sim::geom::{add, mul, sub, unit, UavCamera, V3};
+use deixis_sim::human::{Human, Pose};
+use deixis_sim::observe::trial_seed;
+use deixis_sim::pixels::{render, Facade};
+use deixis_sim::protocol::{Protocol, SimRun};
+use deixis_sim::scene::{ground_truth, window_box, MIN_VISIBLE};
+use deixis_vision::blazepose::PoseOptions;
+use deixis_vision::infer::Runtime;
+use serde_json::json;
+use std::path::PathBuf;
+
+/// Which stages are replaced by their truth.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Oracle {
+    /// The rig's BODY_25 joints instead of BlazePose's.
+    pub pose: bool,
+    /// The true window boxes instead of the detector's.
+    pub windows: bool,
+    /// Map points on the true surfaces instead of the SLAM's.
+    pub map: bool,
+}
+
+/// How to run a protocol at pixel level.
+#[derive(Debug, Clone)]
+pub struct PixelOptions {
+    /// The BlazePose models.
+    pub models: PathBuf,
+    /// Runtime of the pose models.
+    pub backend: Runtime,
+    /// Stages replaced by truth.
+    pub oracle: Oracle,
+    /// Frames of the initial 1 m slide.
+    pub slide_frames: usize,
+    /// Frames rendered per gesture (the protocol's frame count when `None`).
+    pub gesture_frames: Option<usize>,
+    /// Keep every `every`-th clip (user at a place) of the protocol.
+    pub every: usize,
+    /// Sensor noise, grey levels (σ).
+    pub noise_sigma: f64,
+    /// The run's seed (looks, textures, noise).
+    pub seed: u64,
+}
+
+impl PixelOptions {
+    /// Defaults: the real stages, 30 slide frames, the protocol's gesture
+    /// length, every clip, σ = 2 sensor noise.
+    pub fn new(models: PathBuf) -> PixelOptions {
+        PixelOptions {
+            models,
+            backend: Runtime::Tract,
+            oracle: Oracle::default(),
+            slide_frames: 30,
+            gesture_frames: None,
+            every: 1,
+            noise_sigma: 2.0,
+            seed: 1,
+        }
+    }
+}
+
+/// What each stage got right, against the rendered truth.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct StageAccount {
+    /// Gesture frames perceived.
+    pub frames: usize,
+    /// Pixel error of joints 2–7 (shoulders, elbows, wrists) found, px.
+    pub joint_err_px: Vec<f64>,
+    /// Joints 2–7 in view but not found (or the user not found).
+    pub joints_missing: usize,
+    /// Frames in which the user was found.
+    pub user_found: usize,
+    /// Window boxes matched to a true box at IoU ≥ 0.5.
+    pub boxes_tp: usize,
+    /// Boxes matching no true box.
+    pub boxes_fp: usize,
+    /// True boxes in view not matched.
+    pub boxes_fn: usize,
+    /// Gesture frames with a SLAM pose.
+    pub slam_posed: usize,
+    /// Per frame with map points: median relative depth error of the map
+    /// points after the best scale (the map's unit is arbitrary).
+    pub depth_err: Vec<f64>,
+    /// Seconds spent rendering.
+    pub render_s: f64,
+    /// Seconds spent in perception.
+    pub perceive_s: f64,
+    /// Frames rendered (slides, calibrations and gestures).
+    pub rendered: usize,
+}
+
+fn median(v: &[f64]) -> Option<f64> {
+    let mut s: Vec<f64> = v.iter().copied().filter(|x| x.is_finite()).collect();
+    if s.is_empty() {
+        return None;
+    }
+    s.sort_by(f64::total_cmp);
+    Some(s[s.len() / 2])
+}
+
+impl StageAccount {
+    /// A summary, one line a stage.
+    pub fn summary(&self) -> String {
+        let f = |x: Option<f64>| x.map_or("N/A".to_string(), |v| format!("{v:.2}"));
+        let mut e = self.joint_err_px.clone();
+        e.sort_by(f64::total_cmp);
+        let p90 = e.get(e.len() * 9 / 10).copied();
+        let (tp, fp, fn_) = (self.boxes_tp as f64, self.boxes_fp as f64, self.boxes_fn as f64);
+        format!(
+            "pose: user found in {}/{} frames; joints 2-7: median error {} px, 90th percentile {} px, {} missing\n\
+             windows: recall {} precision {} ({} matched, {} false, {} missed)\n\
+             slam: posed in {}/{} gesture frames; map-point depth error after scale, median of frames {}\n\
+             time: {} frames rendered, {:.0} ms a frame rendering, {:.0} ms a frame perceiving",
+            self.user_found,
+            self.frames,
+            f(median(&self.joint_err_px)),
+            f(p90),
+            self.joints_missing,
+            f((tp + fn_ > 0.0).then(|| tp / (tp + fn_))),
+            f((tp + fp > 0.0).then(|| tp / (tp + fp))),
+            self.boxes_tp,
+            self.boxes_fp,
+            self.boxes_fn,
+            self.slam_posed,
+            self.frames,
+            f(median(&self.depth_err)),
+            self.rendered,
+            1e3 * self.render_s / self.rendered.max(1) as f64,
+            1e3 * self.perceive_s / self.rendered.max(1) as f64,
+        )
+    }
+}
+
+/// A pixel-level run: the logs and truth (as the skeleton-level run's) and
+/// the per-stage account.
+#[derive(Debug, Clone)]
+pub struct PixelRun {
+    /// Logs and truth.
+    pub run: SimRun,
+    /// The stages against the truth.
+    pub account: StageAccount,
+}
+
+/// The arms of a simulated pose on the rig, and the pointing direction
+/// re-aimed from the rig's own shoulder at the point the protocol's ray
+/// meets the facade (so that the rendered arm points where the trial says).
+fn arms_for(body: &Body, h: &Human, facade_y: f64) -> (ArmsPose, Option<(V3, V3)>) {
+    let hang = |right: bool| {
+        let d = unit([if right { 0.12 } else { -0.12 }, 0.05, -0.99]);
+        (d, d)
+    };
+    let to_body = |d: V3| {
+        let (s, c) = h.heading_rad.sin_cos();
+        [d[0] * c - d[1] * s, d[0] * s + d[1] * c, d[2]]
+    };
+    match h.pose {
+        Pose::Hanging => (
+            ArmsPose {
+                right: hang(true),
+                left: hang(false),
+            },
+            None,
+        ),
+        Pose::TPose => (
+            ArmsPose {
+                right: ([1.0, 0.0, 0.0], [1.0, 0.0, 0.0]),
+                left: ([-1.0, 0.0, 0.0], [-1.0, 0.0, 0.0]),
+            },
+            None,
+        ),
+        Pose::Point { right, dir } => {
+            // Where the protocol's ray goes, from the joint model's shoulder.
+            let (o, _) = h.arm_ray().unwrap_or(([0.0; 3], dir));
+            let s_body = body.shoulders()[usize::from(!right)];
+            let s_world = h.dir_to_world(s_body);
+            let s_world = [s_world[0] + h.position_m[0], s_world[1] + h.position_m[1], s_world[2]];
+            let d = if dir[1] > 1e-6 {
+                let l = (facade_y - o[1]) / dir[1];
+                unit(sub(add(o, mul(dir, l)), s_world))
+            } else {
+                dir
+            };
+            let db = to_body(d);
+            let arms = if right {
+                ArmsPose {
+                    right: (db, db),
+                    left: hang(false),
+                }
+            } else {
+                ArmsPose {
+                    right: hang(true),
+                    left: (db, db),
+                }
+            };
+            (arms, Some((s_world, d)))
+        }
+    }
+}
+
+fn to_image(f: deixis_sim::pixels::Frame, index: u64, t: f64, source: &str) -> Result<SourceFrame, PipelineError> {
+    let image = image::RgbImage::from_raw(f.width as u32, f.height as u32, f.rgb)
+        .ok_or_else(|| PipelineError("a rendered frame of the wrong size".into()))?;
+    Ok(SourceFrame {
+        source: source.to_string(),
+        index,
+        t,
+        image,
+    })
+}
+
+/// The rig's joints as a skeleton seen by `cam` (joints out of view
+/// missing).
+pub fn rig_skeleton(cam: &UavCamera, joints: &[V3; JOINTS]) -> Skeleton {
+    let mut s = Skeleton::default();
+    for (j, p) in joints.iter().enumerate() {
+        if let Some((uv, _)) = cam.project(*p) {
+            if cam.in_image(uv) {
+                s.joints[j] = Some(Keypoint {
+                    x: uv[0],
+                    y: uv[1],
+                    c: 1.0,
+                });
+            }
+        }
+    }
+    s
+}
+
+fn true_boxes(cam: &UavCamera, b: &deixis_sim::scene::Building) -> Vec<[f64; 4]> {
+    b.windows()
+        .iter()
+        .filter_map(|w| window_box(cam, w, b.distance_m))
+        .filter(|(_, vis)| *vis >= MIN_VISIBLE)
+        .map(|(bx, _)| bx)
+        .collect()
+}
+
+fn iou(a: &[f64; 4], b: &[f64; 4]) -> f64 {
+    let ix = (a[2].min(b[2]) - a[0].max(b[0])).max(0.0);
+    let iy = (a[3].min(b[3]) - a[1].max(b[1])).max(0.0);
+    let i = ix * iy;
+    let u = (a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - i;
+    if u > 0.0 {
+        i / u
+    } else {
+        0.0
+    }
+}
+
+/// Camera-frame depth of what pixel (u, v) shows of the building or the
+/// ground (the person aside).
+fn scene_depth(cam: &UavCamera, b: &deixis_sim::scene::Building, u: f64, v: f64) -> Option<f64> {
+    let [ax, ay, az] = cam.axes();
+    let r = cam.intrinsics.ray(u, v);
+    let d = add(add(mul(ax, r[0]), mul(ay, r[1])), az);
+    let o = cam.position_m;
+    let mut best = f64::INFINITY;
+    if d[1] > 1e-9 {
+        let t = (b.distance_m - o[1]) / d[1];
+        let p = add(o, mul(d, t));
+        let (x0, x1) = b.wall_x();
+        if t > 0.0 && p[0] >= x0 && p[0] <= x1 && p[2] >= 0.0 && p[2] <= b.wall_top() {
+            best = t;
+        }
+    }
+    if d[2] < -1e-9 {
+        let t = -o[2] / d[2];
+        if t > 0.0 && t < best {
+            best = t;
+        }
+    }
+    // d has unit z in the camera frame: t is the depth.
+    best.is_finite().then_some(best)
+}
+
+/// Map points on the true surfaces: the facade's window corners and wall,
+/// and the user's torso surface, at their true depth (metres as the map
+/// unit; the selectors rescale it).
+fn oracle_map(
+    cam: &UavCamera,
+    b: &deixis_sim::scene::Building,
+    j: &[V3; JOINTS],
+    height_m: f64,
+    seed: u64,
+) -> Vec<MapPoint> {
+    let mut out = Vec::new();
+    let mut push = |p: V3| {
+        if let Some((uv, z)) = cam.project(p) {
+            if cam.in_image(uv) {
+                out.push(MapPoint {
+                    u: uv[0],
+                    v: uv[1],
+                    depth: z,
+                });
+            }
+        }
+    };
+    for w in b.windows() {
+        for c in w.corners(b.distance_m) {
+            push(c);
+        }
+    }
+    let (x0, x1) = b.wall_x();
+    for k in 0..120 {
+        let (a, c) = (
+            deixis_sim::render::value_hash(seed, k, 1),
+            deixis_sim::render::value_hash(seed, k, 2),
+        );
+        push([x0 + a * (x1 - x0), b.distance_m, c * b.wall_top()]);
+    }
+    let to_cam = unit(sub(cam.position_m, j[joint::NECK]));
+    let off = mul([to_cam[0], to_cam[1], 0.0], SURFACE_OFFSET * height_m);
+    for k in 0..20 {
+        let (a, t) = (
+            0.1 + 0.8 * deixis_sim::render::value_hash(seed, k, 3),
+            0.05 + 0.9 * deixis_sim::render::value_hash(seed, k, 4),
+        );
+        let top = add(mul(j[joint::R_SHOULDER], a), mul(j[joint::L_SHOULDER], 1.0 - a));
+        let bot = add(mul(j[joint::R_HIP], a), mul(j[joint::L_HIP], 1.0 - a));
+        push(add(add(mul(top, 1.0 - t), mul(bot, t)), off));
+    }
+    out
+}
+
+/// Builds the perception for one clip.
+fn perception(cam: &UavCamera, opts: &PixelOptions, stages: Stages) -> Result<Perception, PipelineError> {
+    let mut cfg = PerceptionConfig::new(
+        CameraFile {
+            camera: cam.intrinsics,
+            distortion: Distortion::default(),
+        },
+        opts.models.clone(),
+    );
+    cfg.backend = opts.backend;
+    cfg.pose = PoseOptions {
+        tracking: true,
+        ..PoseOptions::default()
+    };
+    cfg.stages = stages;
+    Perception::new(cfg)
+}
+
+/// The user's calibration from rendered T-pose frames at the paper's 3 m,
+/// facing the drone, through the pose stage (or the rig, with the pose
+/// oracle).
+fn calibrate(
+    body: &Body,
+    facade: &Facade,
+    camera: &deixis_core::camera::Camera,
+    opts: &PixelOptions,
+    account: &mut StageAccount,
+) -> Result<Calibration, PipelineError> {
+    let d = PAPER_CALIBRATION_DISTANCE_M;
+    let cam = UavCamera {
+        intrinsics: *camera,
+        position_m: [0.0, facade.building.distance_m - 8.0 - d, 1.5],
+        yaw_rad: 0.0,
+        pitch_rad: 0.0,
+    };
+    let h = Human {
+        position_m: [0.0, cam.position_m[1] + d],
+        heading_rad: std::f64::consts::PI,
+        height_m: body.height_m,
+        pose: Pose::TPose,
+        proportions: deixis_core::anthropometry::Proportions::AVERAGE,
+    };
+    let (arms, _) = arms_for(body, &h, facade.building.distance_m);
+    let posed = body.pose(&arms, h.position_m, h.heading_rad);
+    let mut p = perception(
+        &cam,
+        opts,
+        Stages {
+            pose: !opts.oracle.pose,
+            windows: false,
+            slam: false,
+        },
+    )?;
+    let mut skels = Vec::new();
+    for k in 0..10u64 {
+        let t0 = std::time::Instant::now();
+        let img = render(facade, &cam, &[(body, &posed)], opts.noise_sigma, opts.seed ^ k);
+        account.render_s += t0.elapsed().as_secs_f64();
+        account.rendered += 1;
+        let f = to_image(img, k, k as f64 / 16.0, "calibration")?;
+        let t0 = std::time::Instant::now();
+        let got = p.perceive(&f, None)?;
+        account.perceive_s += t0.elapsed().as_secs_f64();
+        if opts.oracle.pose {
+            skels.push(rig_skeleton(&cam, &posed.joints));
+        } else if let Some(s) = got.frame.people.first() {
+            skels.push(*s);
+        }
+    }
+    let j = &posed.joints;
+    let torso = deixis_sim::geom::norm(sub(j[joint::NECK], j[joint::MID_HIP]));
+    Ok(Calibration::from_tpose(&skels, d, torso, body.height_m)
+        .map(|c| c.0)
+        .unwrap_or_else(|| Calibration::general(camera, Some(body.height_m))))
+}
+
+/// Runs protocol `p` at pixel level. `progress(done, total)` after each
+/// clip.
+pub fn run(
+    p: &Protocol,
+    opts: &PixelOptions,
+    mut progress: impl FnMut(usize, usize),
+) -> Result<PixelRun, PipelineError> {
+    let assets = BodyAssets::load(&deixis_sim::body::default_dir()).map_err(|e| PipelineError(e.to_string()))?;
+    // Clips: consecutive trials of one user at one place, seen from one spot.
+    let mut clips: Vec<Vec<usize>> = Vec::new();
+    for (i, (spec, ui)) in p.trials.iter().enumerate() {
+        let same = clips.last().and_then(|c| c.last()).is_some_and(|&k| {
+            let (s, u) = &p.trials[k];
+            u == ui
+                && s.camera == spec.camera
+                && s.human.position_m == spec.human.position_m
+                && s.building == spec.building
+        });
+        if same {
+            if let Some(c) = clips.last_mut() {
+                c.push(i);
+            }
+        } else {
+            clips.push(vec![i]);
+        }
+    }
+    let every = opts.every.max(1);
+    let clips: Vec<Vec<usize>> = clips.into_iter().step_by(every).collect();
+    let mut account = StageAccount::default();
+    let mut bodies: Vec<Option<(Body, Calibration)>> = vec![None; p.users.len()];
+    let mut logs: Vec<(String, Log)> = Vec::new();
+    let mut truth = Vec::new();
+    for (ci, clip) in clips.iter().enumerate() {
+        let (spec0, ui) = &p.trials[clip[0]];
+        let facade = Facade::new(&spec0.building, trial_seed(opts.seed, &format!("facade-{}", p.name)));
+        if bodies[*ui].is_none() {
+            let u = &p.users[*ui];
+            let look = Look::seeded(&assets, trial_seed(opts.seed, &format!("look-{}", u.name)));
+            let body = Body::new(&assets, &look, u.height_m).map_err(|e| PipelineError(e.to_string()))?;
+            let cal = calibrate(&body, &facade, &p.camera, opts, &mut account)?;
+            bodies[*ui] = Some((body, cal));
+        }
+        let Some((body, cal)) = &bodies[*ui] else {
+            continue;
+        };
+        let log_name = format!("{}-{}", p.name, p.users[*ui].name);
+        if !logs.iter().any(|l| l.0 == log_name) {
+            logs.push((
+                log_name.clone(),
+                Log {
+                    header: Header {
+                        camera: p.camera,
+                        calibration: Some(cal.clone()),
+                        meta: Some(json!({"source": "deixis-sim --pixels", "protocol": p.name,
+                            "user": p.users[*ui].name, "height_m": p.users[*ui].height_m, "seed": opts.seed,
+                            "oracle": {"pose": opts.oracle.pose, "windows": opts.oracle.windows, "map": opts.oracle.map}})),
+                    },
+                    frames: Vec::new(),
+                },
+            ));
+        }
+        let mut perc = perception(
+            &spec0.camera,
+            opts,
+            Stages {
+                pose: !opts.oracle.pose,
+                windows: !opts.oracle.windows,
+                slam: !opts.oracle.map,
+            },
+        )?;
+        let b = &spec0.building;
+        let fps = spec0.fps;
+        let mut index = 0u64;
+        let drift = p.noise.drift_sigma_m > 0.0;
+        let frame_cam = |k: u64| {
+            let mut c = spec0.camera;
+            if drift {
+                let t = k as f64 / fps;
+                c.position_m[0] += 0.03 * (0.9 * t).sin();
+                c.position_m[1] += 0.03 * (0.6 * t + 0.5).sin();
+                c.position_m[2] += 0.015 * (1.3 * t).sin();
+                c.yaw_rad += 0.3f64.to_radians() * (0.7 * t).sin();
+            }
+            c
+        };
+        // The slide: 1 m to the right, ending where the gestures are seen
+        // from; the user stands with arms hanging.
+        let stand = Human {
+            pose: Pose::Hanging,
+            ..spec0.human
+        };
+        let (arms, _) = arms_for(body, &stand, b.distance_m);
+        let posed = body.pose(&arms, stand.position_m, stand.heading_rad);
+        let right = spec0.camera.axes()[0];
+        for k in 0..opts.slide_frames {
+            let s = k as f64 / (opts.slide_frames.max(2) - 1) as f64 - 1.0;
+            let mut c = frame_cam(0);
+            c.position_m = add(c.position_m, mul(right, s));
+            let t0 = std::time::Instant::now();
+            let img = render(&facade, &c, &[(body, &posed)], opts.noise_sigma, opts.seed ^ index);
+            account.render_s += t0.elapsed().as_secs_f64();
+            account.rendered += 1;
+            let f = to_image(img, index, index as f64 / fps, &log_name)?;
+            let t0 = std::time::Instant::now();
+            perc.perceive(&f, None)?;
+            account.perceive_s += t0.elapsed().as_secs_f64();
+            index += 1;
+        }
+        let windows = b.windows();
+        for &ti in clip {
+            let (spec, _) = &p.trials[ti];
+            let (arms, ray) = arms_for(body, &spec.human, b.distance_m);
+            let posed: Posed = body.pose(&arms, spec.human.position_m, spec.human.heading_rad);
+            let truth_window = match (spec.human.pose, ray) {
+                (Pose::Point { .. }, Some((o, d))) => ground_truth(b, &windows, &spec.camera, o, d),
+                _ => None,
+            };
+            truth.push(Truth {
+                trial: spec.name.clone(),
+                window: truth_window,
+                row: Some(spec.row),
+                experiment: Some(spec.experiment.clone()),
+            });
+            let n = opts.gesture_frames.unwrap_or(spec.frames);
+            for _ in 0..n {
+                let cam = frame_cam(index);
+                let t0 = std::time::Instant::now();
+                let img = render(&facade, &cam, &[(body, &posed)], opts.noise_sigma, opts.seed ^ index);
+                account.render_s += t0.elapsed().as_secs_f64();
+                account.rendered += 1;
+                let f = to_image(img, index, index as f64 / fps, &log_name)?;
+                let t0 = std::time::Instant::now();
+                let mut got = perc.perceive(&f, Some(&spec.name))?;
+                account.perceive_s += t0.elapsed().as_secs_f64();
+                index += 1;
+                let rig = rig_skeleton(&cam, &posed.joints);
+                let tb = true_boxes(&cam, b);
+                // The account, against the truth.
+                account.frames += 1;
+                if opts.oracle.pose {
+                    got.frame.people = vec![rig];
+                }
+                let user = got.frame.people.iter().min_by(|a, c| {
+                    let d = |s: &Skeleton| match (s.joints[joint::NECK], rig.joints[joint::NECK]) {
+                        (Some(x), Some(y)) => x.dist(&y),
+                        _ => f64::INFINITY,
+                    };
+                    d(a).total_cmp(&d(c))
+                });
+                account.user_found += usize::from(user.is_some());
+                for j in 2..=7 {
+                    match (user.and_then(|s| s.joints[j]), rig.joints[j]) {
+                        (Some(a), Some(t)) => account.joint_err_px.push(a.dist(&t)),
+                        (None, Some(_)) => account.joints_missing += 1,
+                        _ => {}
+                    }
+                }
+                if opts.oracle.windows {
+                    got.frame.windows = windows
+                        .iter()
+                        .filter_map(|w| window_box(&cam, w, b.distance_m).map(|x| (w, x)))
+                        .filter(|(_, (_, vis))| *vis >= MIN_VISIBLE)
+                        .map(|(w, (bx, _))| WindowBox {
+                            x1: bx[0],
+                            y1: bx[1],
+                            x2: bx[2],
+                            y2: bx[3],
+                            score: Some(1.0),
+                            id: Some(w.id.clone()),
+                        })
+                        .collect();
+                }
+                let mut used = vec![false; tb.len()];
+                for wb in &got.frame.windows {
+                    let bx = [wb.x1, wb.y1, wb.x2, wb.y2];
+                    let best = (0..tb.len())
+                        .filter(|&k| !used[k])
+                        .max_by(|&x, &y| iou(&bx, &tb[x]).total_cmp(&iou(&bx, &tb[y])));
+                    match best {
+                        Some(k) if iou(&bx, &tb[k]) >= 0.5 => {
+                            used[k] = true;
+                            account.boxes_tp += 1;
+                        }
+                        _ => account.boxes_fp += 1,
+                    }
+                }
+                account.boxes_fn += used.iter().filter(|u| !**u).count();
+                if opts.oracle.map {
+                    got.frame.map_points = oracle_map(&cam, b, &posed.joints, body.height_m, opts.seed ^ index);
+                } else {
+                    account.slam_posed += usize::from(got.slam.as_ref().is_some_and(|r| r.state.has_pose()));
+                }
+                // Depth error after the best scale, on points that show the
+                // building or the ground (off the person's joints' box).
+                let sk = rig;
+                let pts: Vec<(f64, f64)> = got
+                    .frame
+                    .map_points
+                    .iter()
+                    .filter(|m| !near_person(&sk, m.u, m.v))
+                    .filter_map(|m| scene_depth(&cam, b, m.u, m.v).map(|t| (m.depth, t)))
+                    .collect();
+                if pts.len() >= 10 {
+                    let ratios: Vec<f64> = pts.iter().map(|(m, t)| t / m).collect();
+                    if let Some(s) = median(&ratios) {
+                        let errs: Vec<f64> = pts.iter().map(|(m, t)| (s * m - t).abs() / t).collect();
+                        if let Some(e) = median(&errs) {
+                            account.depth_err.push(e);
+                        }
+                    }
+                }
+                if let Some(l) = logs.iter_mut().find(|l| l.0 == log_name) {
+                    l.1.frames.push(got.frame);
+                }
+            }
+        }
+        progress(ci + 1, clips.len());
+    }
+    // Frames of one log must be in time order per user: clips of a user
+    // restart the clock, so shift each clip after the last.
+    for (_, l) in &mut logs {
+        let mut offset = 0.0;
+        let mut last = f64::NEG_INFINITY;
+        for f in &mut l.frames {
+            if f.t + offset <= last {
+                offset = last - f.t + 1.0;
+            }
+            f.t += offset;
+            last = f.t;
+        }
+    }
+    Ok(PixelRun {
+        run: SimRun { logs, truth },
+        account,
+    })
+}
+
+fn near_person(s: &Skeleton, u: f64, v: f64) -> bool {
+    let (mut x0, mut y0, mut x1, mut y1) = (f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY);
+    for k in s.joints.iter().flatten() {
+        x0 = x0.min(k.x);
+        y0 = y0.min(k.y);
+        x1 = x1.max(k.x);
+        y1 = y1.max(k.y);
+    }
+    let m = 0.25 * (y1 - y0).max(1.0);
+    u >= x0 - m && u <= x1 + m && v >= y0 - m && v <= y1 + m
+}
