@@ -68,7 +68,7 @@ pub struct Args {
 pub fn run(a: Args) -> Result<()> {
     let cf = crate::io::camera_file(&a.camera)?;
     let video = is_video(&a.input);
-    let mut cfg = PerceptionConfig::new(cf.clone(), a.models.clone().unwrap_or_else(default_model_dir));
+    let mut cfg = PerceptionConfig::new(cf, a.models.clone().unwrap_or_else(default_model_dir));
     cfg.backend = a.backend;
     cfg.pose = PoseOptions {
         tracking: video,

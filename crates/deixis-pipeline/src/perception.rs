@@ -97,13 +97,12 @@ struct SlamThread {
 }
 
 impl SlamThread {
-    fn start(slam: Slam) -> SlamThread {
+    fn start(mut track: impl FnMut(&Gray) -> SlamReply + Send + 'static) -> SlamThread {
         let (to, rx) = mpsc::channel::<Gray>();
         let (tx, from) = mpsc::channel::<SlamReply>();
         let handle = std::thread::spawn(move || {
-            let mut slam = slam;
             for g in rx {
-                if tx.send(slam.track(&g)).is_err() {
+                if tx.send(track(&g)).is_err() {
                     break;
                 }
             }
@@ -176,6 +175,22 @@ pub struct Perception {
 impl Perception {
     /// Loads the models and starts the SLAM thread.
     pub fn new(cfg: PerceptionConfig) -> Result<Perception, PipelineError> {
+        let slam = if cfg.stages.slam {
+            let mut s = Slam::new(cfg.camera.camera, cfg.camera.distortion, cfg.slam)
+                .map_err(|e| PipelineError(format!("the camera: {e}")))?;
+            Some(move |g: &Gray| s.track(g))
+        } else {
+            None
+        };
+        Self::with_tracker(cfg, slam)
+    }
+
+    /// As [`Perception::new`], with `track` in the SLAM's place on its
+    /// thread (for tests of what the pipeline does when the SLAM fails).
+    pub fn with_tracker(
+        cfg: PerceptionConfig,
+        track: Option<impl FnMut(&Gray) -> Result<FrameResult, SlamError> + Send + 'static>,
+    ) -> Result<Perception, PipelineError> {
         let pose = if cfg.stages.pose {
             Some(
                 match cfg.backend {
@@ -198,13 +213,7 @@ impl Perception {
         } else {
             None
         };
-        let slam = if cfg.stages.slam {
-            let s = Slam::new(cfg.camera.camera, cfg.camera.distortion, cfg.slam)
-                .map_err(|e| PipelineError(format!("the camera: {e}")))?;
-            Some(SlamThread::start(s))
-        } else {
-            None
-        };
+        let slam = track.map(SlamThread::start);
         let describe = [
             pose.as_ref()
                 .map_or("off".into(), |p| format!("blazepose-full ({})", p.backend_name())),

@@ -689,6 +689,8 @@ impl Body {
         };
         let lr =
             |stem: &str| -> Result<[usize; 2], BodyError> { Ok([b(&format!("{stem}.R"))?, b(&format!("{stem}.L"))?]) };
+        // The shoulder joint is the upper arm bone's head (the humeral head);
+        // the arm turns about it.
         let (ua, la) = (lr("upperarm01")?, lr("lowerarm01")?);
         // Nose: the most forward body vertex between the eyes' height and
         // 6 cm below; ears: the outermost head vertices at the eyes' height.

@@ -1,0 +1,200 @@
+//! The pipeline on rendered frames: perception of a rendered person against
+//! the rig, a SLAM thread that panics, and a reduced pixel-level protocol
+//! (the CI run of `deixis simulate --pixels`).
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use deixis_core::camera::{Camera, CameraFile, Distortion};
+use deixis_core::skeleton::joint;
+use deixis_pipeline::pixels::{rig_skeleton, Oracle, PixelOptions};
+use deixis_pipeline::{Perception, PerceptionConfig, SourceFrame, Stages};
+use deixis_sim::body::{default_dir, ArmsPose, Body, BodyAssets, Look};
+use deixis_sim::geom::{unit, UavCamera};
+use deixis_sim::pixels::{render, Facade};
+use deixis_sim::scene::Building;
+use deixis_slam::system::{Slam, SlamParams};
+use deixis_vision::blazepose::default_model_dir;
+
+fn camera_file() -> CameraFile {
+    CameraFile {
+        camera: Camera::BEBOP2,
+        distortion: Distortion::default(),
+    }
+}
+
+fn frame(img: deixis_sim::pixels::Frame, index: u64) -> SourceFrame {
+    SourceFrame {
+        source: "rendered".into(),
+        index,
+        t: index as f64 / 16.0,
+        image: image::RgbImage::from_raw(img.width as u32, img.height as u32, img.rgb).unwrap(),
+    }
+}
+
+fn scene(back_m: f64) -> (Facade, UavCamera, Body, deixis_sim::body::Posed) {
+    let a = BodyAssets::load(&default_dir()).unwrap();
+    let body = Body::new(&a, &Look::seeded(&a, 11), 1.75).unwrap();
+    let b = Building::default();
+    let cam = UavCamera {
+        intrinsics: Camera::BEBOP2,
+        position_m: [0.0, 0.0, 2.5],
+        yaw_rad: 0.0,
+        pitch_rad: 8f64.to_radians(),
+    };
+    let dir = unit([0.5, 1.0, 0.25]);
+    let arms = ArmsPose {
+        right: (dir, dir),
+        left: body.rest_arms().left,
+    };
+    let posed = body.pose(&arms, [0.5, back_m], 0.0);
+    (Facade::new(&b, 2), cam, body, posed)
+}
+
+/// BlazePose on a rendered person seen from behind at 4 and 6 m: the
+/// shoulders, elbows and wrists against the rig's joints.
+#[test]
+fn blazepose_finds_the_rendered_person_near_the_rig_joints() {
+    for (back, bound_px) in [(4.0, 12.0), (6.0, 12.0)] {
+        let (f, cam, body, posed) = scene(back);
+        let mut cfg = PerceptionConfig::new(camera_file(), default_model_dir());
+        cfg.stages = Stages {
+            pose: true,
+            windows: false,
+            slam: false,
+        };
+        let mut p = Perception::new(cfg).unwrap();
+        let got = p
+            .perceive(&frame(render(&f, &cam, &[(&body, &posed)], 2.0, 1), 0), None)
+            .unwrap();
+        assert_eq!(got.frame.people.len(), 1, "at {back} m");
+        let s = got.frame.people[0];
+        let rig = rig_skeleton(&cam, &posed.joints);
+        let mut errs: Vec<f64> = (2..=7)
+            .filter_map(|j| Some(s.joints[j]?.dist(&rig.joints[j]?)))
+            .collect();
+        errs.sort_by(f64::total_cmp);
+        println!("{back} m: joints 2-7 errors {errs:.1?} px");
+        assert!(errs.len() >= 5, "{errs:?}");
+        assert!(errs[errs.len() / 2] < bound_px, "{errs:?}");
+        // No left/right swap: the right shoulder is on the image's right
+        // (seen from behind).
+        assert!(s.joints[joint::R_SHOULDER].unwrap().x > s.joints[joint::L_SHOULDER].unwrap().x);
+    }
+}
+
+/// A panic inside the SLAM thread reaches the caller as an error that
+/// says so, never as silence or a hang.
+#[test]
+fn a_panic_in_the_slam_thread_is_an_error() {
+    let mut cfg = PerceptionConfig::new(camera_file(), default_model_dir());
+    cfg.stages = Stages {
+        pose: false,
+        windows: false,
+        slam: true,
+    };
+    let mut slam = Slam::new(Camera::BEBOP2, Distortion::default(), SlamParams::default()).unwrap();
+    let mut n = 0;
+    let tracker = move |g: &deixis_slam::orb::Gray| {
+        n += 1;
+        if n == 3 {
+            panic!("map corrupted at frame 2");
+        }
+        slam.track(g)
+    };
+    let mut p = Perception::with_tracker(cfg, Some(tracker)).unwrap();
+    let (f, cam, body, posed) = scene(4.0);
+    let img = render(&f, &cam, &[(&body, &posed)], 0.0, 1);
+    for k in 0..2 {
+        assert!(p.perceive(&frame(img.clone(), k), None).is_ok());
+    }
+    let e = p.perceive(&frame(img.clone(), 2), None).unwrap_err().to_string();
+    assert!(
+        e.contains("SLAM thread panicked") && e.contains("map corrupted at frame 2"),
+        "{e}"
+    );
+    // And after it, every frame is refused the same way.
+    let e = p.perceive(&frame(img, 3), None).unwrap_err().to_string();
+    assert!(e.contains("SLAM thread"), "{e}");
+}
+
+/// A frame of another size than the camera's is refused, naming both.
+#[test]
+fn a_frame_of_another_size_is_refused() {
+    let mut cfg = PerceptionConfig::new(camera_file(), default_model_dir());
+    cfg.stages = Stages {
+        pose: false,
+        windows: true,
+        slam: true,
+    };
+    let mut p = Perception::new(cfg).unwrap();
+    let f = SourceFrame {
+        source: "small".into(),
+        index: 0,
+        t: 0.0,
+        image: image::RgbImage::new(64, 48),
+    };
+    let e = p.perceive(&f, None).unwrap_err().to_string();
+    assert!(e.contains("64x48") && e.contains("856x480"), "{e}");
+}
+
+/// The reduced pixel-level run of CI: two clips of Table 2 (user at 3 m,
+/// the 3 fixed angles and the four windows), every stage's truth swapped in
+/// (so the scores are those of selection alone, the harness checked), then
+/// the real chain on the same clips with its per-stage account.
+#[test]
+fn reduced_pixel_level_table2() {
+    let p = deixis_sim::protocol::table2(1);
+    let mut o = PixelOptions::new(default_model_dir());
+    o.every = 8;
+    o.gesture_frames = Some(16);
+    o.slide_frames = 24;
+    o.oracle = Oracle {
+        pose: true,
+        windows: true,
+        map: true,
+    };
+    let r = deixis_pipeline::pixels::run(&p, &o, |_, _| {}).unwrap();
+    assert_eq!(r.run.truth.len(), 3 * 3 + 4, "{:?}", r.run.truth);
+    let score = |run: &deixis_sim::protocol::SimRun, m| {
+        let d = deixis_sim::experiment::decide(
+            run,
+            deixis_core::engine::SelectOptions {
+                method: m,
+                smooth: 10,
+                window_s: 4.0,
+            },
+        );
+        deixis_sim::experiment::score(&run.truth, &d, |_| true)
+    };
+    let c = score(&r.run, deixis_core::select::Method::FusedRay);
+    println!("oracles: fused-ray {c:?}\n{}", r.account.summary());
+    assert_eq!(r.account.boxes_fp + r.account.boxes_fn, 0);
+    // Measured: 4 TP, 8 TN, 1 FP of 13 (seed 1).
+    assert!(c.tp + c.tn >= 12, "{c:?}");
+    o.oracle = Oracle::default();
+    let r = deixis_pipeline::pixels::run(&p, &o, |_, _| {}).unwrap();
+    let c = score(&r.run, deixis_core::select::Method::FusedRay);
+    println!("real chain: fused-ray {c:?}\n{}", r.account.summary());
+    let a = &r.account;
+    // Measured (seed 1, 208 gesture frames): the user found in every frame,
+    // joints 2-7 6.8 px from the rig (median), box recall 0.97 and
+    // precision 0.57 (the detector also boxes single panes), every gesture
+    // frame posed by the SLAM. The real chain's decisions here: fused-ray
+    // 0 TP, 3 TN, 8 FP, 2 FN — the pose stage is where it loses (with the
+    // pose oracle alone it recovers; README).
+    assert_eq!(a.user_found, a.frames);
+    let mut e = a.joint_err_px.clone();
+    e.sort_by(f64::total_cmp);
+    let med = e[e.len() / 2];
+    assert!((med - 6.8).abs() < 1.5, "joint error median {med}");
+    let recall = a.boxes_tp as f64 / (a.boxes_tp + a.boxes_fn) as f64;
+    let precision = a.boxes_tp as f64 / (a.boxes_tp + a.boxes_fp) as f64;
+    assert!(
+        (recall - 0.97).abs() < 0.03 && (precision - 0.57).abs() < 0.06,
+        "{recall} {precision}"
+    );
+    assert_eq!(a.slam_posed, a.frames);
+    assert!(
+        c.tp + c.tn <= 5,
+        "the real chain got better: {c:?}; update the README and this bound"
+    );
+}
