@@ -246,12 +246,14 @@ pub fn rig_skeleton(cam: &UavCamera, joints: &[V3; JOINTS]) -> Skeleton {
     s
 }
 
-fn true_boxes(cam: &UavCamera, b: &deixis_sim::scene::Building) -> Vec<[f64; 4]> {
+/// The windows in view (at least [`MIN_VISIBLE`] of the box inside the
+/// image): name and box.
+fn true_boxes(cam: &UavCamera, b: &deixis_sim::scene::Building) -> Vec<(String, [f64; 4])> {
     b.windows()
         .iter()
-        .filter_map(|w| window_box(cam, w, b.distance_m))
-        .filter(|(_, vis)| *vis >= MIN_VISIBLE)
-        .map(|(bx, _)| bx)
+        .filter_map(|w| window_box(cam, w, b.distance_m).map(|x| (w, x)))
+        .filter(|(_, (_, vis))| *vis >= MIN_VISIBLE)
+        .map(|(w, (bx, _))| (w.id.clone(), bx))
         .collect()
 }
 
@@ -576,30 +578,35 @@ pub fn run(
                     }
                 }
                 if opts.oracle.windows {
-                    got.frame.windows = windows
+                    got.frame.windows = tb
                         .iter()
-                        .filter_map(|w| window_box(&cam, w, b.distance_m).map(|x| (w, x)))
-                        .filter(|(_, (_, vis))| *vis >= MIN_VISIBLE)
-                        .map(|(w, (bx, _))| WindowBox {
+                        .map(|(id, bx)| WindowBox {
                             x1: bx[0],
                             y1: bx[1],
                             x2: bx[2],
                             y2: bx[3],
                             score: Some(1.0),
-                            id: Some(w.id.clone()),
+                            id: Some(id.clone()),
                         })
                         .collect();
                 }
+                // Match found boxes to the true ones (IoU >= 0.5, best
+                // first); a matched box takes its window's name, as an
+                // annotator labels a detection, so that a decision can be
+                // scored against the truth's names (the box itself stays
+                // the detector's; unmatched boxes stay unnamed and the
+                // engine tracks them as `t1`, `t2`, …).
                 let mut used = vec![false; tb.len()];
-                for wb in &got.frame.windows {
+                for wb in &mut got.frame.windows {
                     let bx = [wb.x1, wb.y1, wb.x2, wb.y2];
                     let best = (0..tb.len())
                         .filter(|&k| !used[k])
-                        .max_by(|&x, &y| iou(&bx, &tb[x]).total_cmp(&iou(&bx, &tb[y])));
+                        .max_by(|&x, &y| iou(&bx, &tb[x].1).total_cmp(&iou(&bx, &tb[y].1)));
                     match best {
-                        Some(k) if iou(&bx, &tb[k]) >= 0.5 => {
+                        Some(k) if iou(&bx, &tb[k].1) >= 0.5 => {
                             used[k] = true;
                             account.boxes_tp += 1;
+                            wb.id = Some(tb[k].0.clone());
                         }
                         _ => account.boxes_fp += 1,
                     }

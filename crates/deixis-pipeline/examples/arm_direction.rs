@@ -1,0 +1,154 @@
+//! Which evidence gives the pointing direction best, from pixels: rendered
+//! people pointing at a facade 10-25 m ahead, seen from 2-5 m behind (the
+//! paper's real-world runs), through BlazePose. Per trial, the error of the
+//! arm's direction in the camera frame from (a) the 2D shoulder→wrist line
+//! with the wrist's depth from the true arm length (what `fused-ray` does,
+//! here with a perfect calibration and the true shoulder depth), (b) the
+//! landmark model's metric world landmarks, shoulder→wrist and
+//! shoulder→index fingertip, (c) its per-landmark relative depth `z`; and
+//! the 2D direction error of shoulder→wrist in the image.
+//!
+//! `cargo run --release -p deixis-pipeline --example arm_direction -- [TRIALS] [SEED]`
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use deixis_core::camera::Camera;
+use deixis_sim::body::{default_dir, ArmsPose, Body, BodyAssets, Look};
+use deixis_sim::geom::{dot, norm, sub, unit, UavCamera, V3};
+use deixis_sim::pixels::{render, Facade};
+use deixis_sim::render::value_hash;
+use deixis_sim::scene::Building;
+use deixis_vision::blazepose::{default_model_dir, PoseEstimator, PoseOptions};
+
+fn angle(a: V3, b: V3) -> f64 {
+    dot(unit(a), unit(b)).clamp(-1.0, 1.0).acos().to_degrees()
+}
+
+fn pct(v: &mut [f64], p: f64) -> f64 {
+    v.sort_by(f64::total_cmp);
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v[((v.len() - 1) as f64 * p).round() as usize]
+}
+
+fn main() {
+    let a: Vec<String> = std::env::args().collect();
+    let trials: u64 = a.get(1).map_or(40, |s| s.parse().unwrap());
+    let seed: u64 = a.get(2).map_or(1, |s| s.parse().unwrap());
+    let assets = BodyAssets::load(&default_dir()).unwrap();
+    let mut pose = PoseEstimator::load_tract(
+        &default_model_dir(),
+        PoseOptions {
+            tracking: false,
+            ..PoseOptions::default()
+        },
+    )
+    .unwrap();
+    let k = Camera::BEBOP2;
+    let (mut e2d, mut elen, mut ewl, mut ewi, mut ez, mut found) = (vec![], vec![], vec![], vec![], vec![], 0);
+    let (mut eel, mut emix) = (vec![], vec![]);
+    for t in 0..trials {
+        let r = |i: i64| value_hash(seed, t as i64, i);
+        let body = Body::new(&assets, &Look::seeded(&assets, seed ^ t), 1.6 + 0.25 * r(1)).unwrap();
+        let dist = 10.0 + 15.0 * r(2);
+        let back = 2.0 + 3.0 * r(3);
+        let height = 1.7 + 1.3 * r(4);
+        let b = Building {
+            distance_m: back + dist,
+            floors: 3,
+            columns: 5,
+            pitch_m: 3.5,
+            window_h_m: 1.5,
+            ..Building::default()
+        };
+        let cam = UavCamera {
+            intrinsics: k,
+            position_m: [(r(5) - 0.5) * 2.0, 0.0, height],
+            yaw_rad: 0.0,
+            pitch_rad: ((height - 0.9).atan2(back) - 18f64.to_radians()).clamp(-10f64.to_radians(), 15f64.to_radians()),
+        };
+        let ws = b.windows();
+        let w = &ws[((r(6) * ws.len() as f64) as usize).min(ws.len() - 1)];
+        let target = w.centre(b.distance_m);
+        let user = [0.0, back];
+        let sh = body.shoulders()[0];
+        let s_world = [sh[0] + user[0], sh[1] + user[1], sh[2]];
+        let dir = unit(sub(target, s_world));
+        let arms = ArmsPose {
+            right: (dir, dir),
+            left: body.rest_arms().left,
+        };
+        let posed = body.pose(&arms, user, 0.0);
+        let img = render(&Facade::new(&b, seed ^ t), &cam, &[(&body, &posed)], 2.0, t);
+        let img = image::RgbImage::from_raw(img.width as u32, img.height as u32, img.rgb).unwrap();
+        pose.reset();
+        let people = pose.process(&img).unwrap();
+        let j = &posed.joints;
+        let (s3, w3) = (cam.to_camera(j[2]), cam.to_camera(j[4]));
+        let d_true = sub(w3, s3);
+        let Some(p) = people.iter().min_by(|x, y| {
+            let d = |q: &deixis_vision::blazepose::Person| {
+                let (u, _) = cam.project(j[2]).unwrap();
+                (q.landmarks[12].x - u[0]).hypot(q.landmarks[12].y - u[1])
+            };
+            d(x).total_cmp(&d(y))
+        }) else {
+            continue;
+        };
+        found += 1;
+        // (2D) the image direction of shoulder→wrist.
+        let (ps, pw) = (cam.project(j[2]).unwrap().0, cam.project(j[4]).unwrap().0);
+        let (ls, lw) = (&p.landmarks[12], &p.landmarks[16]);
+        let t2 = [pw[0] - ps[0], pw[1] - ps[1], 0.0];
+        let g2 = [lw.x - ls.x, lw.y - ls.y, 0.0];
+        e2d.push(angle(t2, g2));
+        // (a) depth from the true length, farther root, true shoulder depth.
+        let l = norm(d_true);
+        let ray = k.ray(lw.x, lw.y);
+        let (aa, bb, cc) = (dot(ray, ray), -2.0 * dot(ray, s3), dot(s3, s3) - l * l);
+        let disc = bb * bb - 4.0 * aa * cc;
+        let z = if disc >= 0.0 { (-bb + disc.sqrt()) / (2.0 * aa) } else { -bb / (2.0 * aa) };
+        let d_len = sub([ray[0] * z, ray[1] * z, z], s3);
+        elen.push(angle(d_len, d_true));
+        // (a') the same through the elbow: shoulder→elbow with the upper
+        // arm's true length.
+        let le = &p.landmarks[14];
+        let e3 = cam.to_camera(j[3]);
+        let lu = norm(sub(e3, s3));
+        let ray_e = k.ray(le.x, le.y);
+        let (aa, bb, cc) = (dot(ray_e, ray_e), -2.0 * dot(ray_e, s3), dot(s3, s3) - lu * lu);
+        let disc = bb * bb - 4.0 * aa * cc;
+        let ze = if disc >= 0.0 { (-bb + disc.sqrt()) / (2.0 * aa) } else { -bb / (2.0 * aa) };
+        let d_el = sub([ray_e[0] * ze, ray_e[1] * ze, ze], s3);
+        eel.push(angle(d_el, d_true));
+        // (a'') both, averaged as unit vectors.
+        let m = deixis_sim::geom::add(unit(d_len), unit(d_el));
+        emix.push(angle(m, d_true));
+        // (b) world landmarks: camera-aligned metric directions.
+        ewl.push(angle(sub(p.world[16], p.world[12]), d_true));
+        ewi.push(angle(sub(p.world[20], p.world[12]), d_true));
+        // (c) relative depth z (pixel scale of x), weak perspective.
+        ez.push(angle([lw.x - ls.x, lw.y - ls.y, p.z[16] - p.z[12]], d_true));
+        println!(
+            "trial {t}: back {back:.1} m, facade {dist:.1} m: 2D {:.1}°, length {:.1}°, world wrist {:.1}°, world index {:.1}°, z {:.1}°",
+            e2d[e2d.len() - 1],
+            elen[elen.len() - 1],
+            ewl[ewl.len() - 1],
+            ewi[ewi.len() - 1],
+            ez[ez.len() - 1]
+        );
+    }
+    println!("{found} of {trials} found; median / 90th percentile of the direction error, degrees:");
+    for (name, v) in [
+        ("2D shoulder-wrist (image)", &mut e2d),
+        ("depth from true arm length", &mut elen),
+        ("depth from length, via elbow", &mut eel),
+        ("mean of wrist and elbow rays", &mut emix),
+        ("world landmarks shoulder-wrist", &mut ewl),
+        ("world landmarks shoulder-index", &mut ewi),
+        ("landmark z shoulder-wrist", &mut ez),
+    ] {
+        let (m, p90) = (pct(v, 0.5), pct(v, 0.9));
+        println!("  {name:32} {m:6.1} {p90:6.1}");
+    }
+}
