@@ -107,7 +107,11 @@ fn main() {
         let ray = k.ray(lw.x, lw.y);
         let (aa, bb, cc) = (dot(ray, ray), -2.0 * dot(ray, s3), dot(s3, s3) - l * l);
         let disc = bb * bb - 4.0 * aa * cc;
-        let z = if disc >= 0.0 { (-bb + disc.sqrt()) / (2.0 * aa) } else { -bb / (2.0 * aa) };
+        let z = if disc >= 0.0 {
+            (-bb + disc.sqrt()) / (2.0 * aa)
+        } else {
+            -bb / (2.0 * aa)
+        };
         let d_len = sub([ray[0] * z, ray[1] * z, z], s3);
         elen.push(angle(d_len, d_true));
         // (a') the same through the elbow: shoulder→elbow with the upper
@@ -118,7 +122,11 @@ fn main() {
         let ray_e = k.ray(le.x, le.y);
         let (aa, bb, cc) = (dot(ray_e, ray_e), -2.0 * dot(ray_e, s3), dot(s3, s3) - lu * lu);
         let disc = bb * bb - 4.0 * aa * cc;
-        let ze = if disc >= 0.0 { (-bb + disc.sqrt()) / (2.0 * aa) } else { -bb / (2.0 * aa) };
+        let ze = if disc >= 0.0 {
+            (-bb + disc.sqrt()) / (2.0 * aa)
+        } else {
+            -bb / (2.0 * aa)
+        };
         let d_el = sub([ray_e[0] * ze, ray_e[1] * ze, ze], s3);
         eel.push(angle(d_el, d_true));
         // (a'') both, averaged as unit vectors.

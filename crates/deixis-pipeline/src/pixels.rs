@@ -26,6 +26,7 @@ use deixis_sim::pixels::{render, Facade};
 use deixis_sim::protocol::{Protocol, SimRun};
 use deixis_sim::scene::{ground_truth, window_box, MIN_VISIBLE};
 use deixis_vision::blazepose::PoseOptions;
+use deixis_vision::detect::iou;
 use deixis_vision::infer::Runtime;
 use serde_json::json;
 use std::path::PathBuf;
@@ -257,18 +258,6 @@ fn true_boxes(cam: &UavCamera, b: &deixis_sim::scene::Building) -> Vec<(String, 
         .collect()
 }
 
-fn iou(a: &[f64; 4], b: &[f64; 4]) -> f64 {
-    let ix = (a[2].min(b[2]) - a[0].max(b[0])).max(0.0);
-    let iy = (a[3].min(b[3]) - a[1].max(b[1])).max(0.0);
-    let i = ix * iy;
-    let u = (a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - i;
-    if u > 0.0 {
-        i / u
-    } else {
-        0.0
-    }
-}
-
 /// Camera-frame depth of what pixel (u, v) shows of the building or the
 /// ground (the person aside).
 fn scene_depth(cam: &UavCamera, b: &deixis_sim::scene::Building, u: f64, v: f64) -> Option<f64> {
@@ -344,6 +333,31 @@ fn oracle_map(
     out
 }
 
+/// Renders one frame, perceives it and counts the time of each.
+#[allow(clippy::too_many_arguments)]
+fn shoot(
+    perc: &mut Perception,
+    facade: &Facade,
+    cam: &UavCamera,
+    people: &[(&Body, &Posed)],
+    opts: &PixelOptions,
+    index: u64,
+    t: f64,
+    source: &str,
+    trial: Option<&str>,
+    account: &mut StageAccount,
+) -> Result<crate::Perceived, PipelineError> {
+    let t0 = std::time::Instant::now();
+    let img = render(facade, cam, people, opts.noise_sigma, opts.seed ^ index);
+    account.render_s += t0.elapsed().as_secs_f64();
+    account.rendered += 1;
+    let f = to_image(img, index, t, source)?;
+    let t0 = std::time::Instant::now();
+    let got = perc.perceive(&f, trial)?;
+    account.perceive_s += t0.elapsed().as_secs_f64();
+    Ok(got)
+}
+
 /// Builds the perception for one clip.
 fn perception(cam: &UavCamera, opts: &PixelOptions, stages: Stages) -> Result<Perception, PipelineError> {
     let mut cfg = PerceptionConfig::new(
@@ -399,14 +413,18 @@ fn calibrate(
     )?;
     let mut skels = Vec::new();
     for k in 0..10u64 {
-        let t0 = std::time::Instant::now();
-        let img = render(facade, &cam, &[(body, &posed)], opts.noise_sigma, opts.seed ^ k);
-        account.render_s += t0.elapsed().as_secs_f64();
-        account.rendered += 1;
-        let f = to_image(img, k, k as f64 / 16.0, "calibration")?;
-        let t0 = std::time::Instant::now();
-        let got = p.perceive(&f, None)?;
-        account.perceive_s += t0.elapsed().as_secs_f64();
+        let got = shoot(
+            &mut p,
+            facade,
+            &cam,
+            &[(body, &posed)],
+            opts,
+            k,
+            k as f64 / 16.0,
+            "calibration",
+            None,
+            account,
+        )?;
         if opts.oracle.pose {
             skels.push(rig_skeleton(&cam, &posed.joints));
         } else if let Some(s) = got.frame.people.first() {
@@ -518,14 +536,19 @@ pub fn run(
             let s = k as f64 / (opts.slide_frames.max(2) - 1) as f64 - 1.0;
             let mut c = frame_cam(0);
             c.position_m = add(c.position_m, mul(right, s));
-            let t0 = std::time::Instant::now();
-            let img = render(&facade, &c, &[(body, &posed)], opts.noise_sigma, opts.seed ^ index);
-            account.render_s += t0.elapsed().as_secs_f64();
-            account.rendered += 1;
-            let f = to_image(img, index, index as f64 / fps, &log_name)?;
-            let t0 = std::time::Instant::now();
-            perc.perceive(&f, None)?;
-            account.perceive_s += t0.elapsed().as_secs_f64();
+            let t = index as f64 / fps;
+            shoot(
+                &mut perc,
+                &facade,
+                &c,
+                &[(body, &posed)],
+                opts,
+                index,
+                t,
+                &log_name,
+                None,
+                &mut account,
+            )?;
             index += 1;
         }
         let windows = b.windows();
@@ -546,14 +569,21 @@ pub fn run(
             let n = opts.gesture_frames.unwrap_or(spec.frames);
             for _ in 0..n {
                 let cam = frame_cam(index);
-                let t0 = std::time::Instant::now();
-                let img = render(&facade, &cam, &[(body, &posed)], opts.noise_sigma, opts.seed ^ index);
-                account.render_s += t0.elapsed().as_secs_f64();
-                account.rendered += 1;
-                let f = to_image(img, index, index as f64 / fps, &log_name)?;
-                let t0 = std::time::Instant::now();
-                let mut got = perc.perceive(&f, Some(&spec.name))?;
-                account.perceive_s += t0.elapsed().as_secs_f64();
+                let t = index as f64 / fps;
+                let people = [(body, &posed)];
+                let trial = Some(spec.name.as_str());
+                let mut got = shoot(
+                    &mut perc,
+                    &facade,
+                    &cam,
+                    &people,
+                    opts,
+                    index,
+                    t,
+                    &log_name,
+                    trial,
+                    &mut account,
+                )?;
                 index += 1;
                 let rig = rig_skeleton(&cam, &posed.joints);
                 let tb = true_boxes(&cam, b);

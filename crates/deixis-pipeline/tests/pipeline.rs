@@ -179,8 +179,8 @@ fn reduced_pixel_level_table2() {
     // joints 2-7 6.8 px from the rig (median), box recall 0.97 and
     // precision 0.57 (the detector also boxes single panes), every gesture
     // frame posed by the SLAM. The real chain's decisions here: fused-ray
-    // 0 TP, 3 TN, 8 FP, 2 FN — the pose stage is where it loses (with the
-    // pose oracle alone it recovers; README).
+    // 2 TP, 3 TN, 6 FP, 2 FN (5 of 13 right) — the pose stage is where it
+    // loses most (with the pose oracle it gets 12 of 13; README).
     assert_eq!(a.user_found, a.frames);
     let mut e = a.joint_err_px.clone();
     e.sort_by(f64::total_cmp);

@@ -249,7 +249,8 @@ fn parse_proxy(dir: &Path, n: usize) -> Result<Proxy, BodyError> {
         }
     }
     let obj = obj.ok_or_else(|| BodyError(format!("{} names no obj_file", path.display())))?;
-    let (v, faces) = parse_obj(&dir.join(obj), None)?;
+    let (v, faces) = parse_obj(&dir.join(obj), None)
+        .map_err(|e| BodyError(format!("{} (the obj_file of {})", e.0, path.display())))?;
     if v.len() != refs.len() {
         return Err(BodyError(format!(
             "{}: {} fitted vertices for the {} of its mesh",
@@ -331,6 +332,16 @@ impl BodyAssets {
                 parent,
                 head,
             });
+        }
+        for (i, b) in bones.iter().enumerate() {
+            let (mut p, mut steps) = (Some(i), 0);
+            while let Some(k) = p {
+                p = bones[k].parent;
+                steps += 1;
+                if steps > bones.len() {
+                    return Err(bad(&format!("the parents of `{}` form a cycle", b.name)));
+                }
+            }
         }
         let w_path = mh.join("rigs/default_weights.mhw");
         let wj: serde_json::Value =
@@ -778,6 +789,7 @@ impl Body {
         let mut done = vec![false; nb];
         let mut left = nb;
         while left > 0 {
+            let before = left;
             for i in 0..nb {
                 if done[i] || self.parents[i].is_some_and(|p| !done[p]) {
                     continue;
@@ -790,6 +802,11 @@ impl Body {
                 rot[i] = own[i].unwrap_or(prot);
                 done[i] = true;
                 left -= 1;
+            }
+            if left == before {
+                // A cycle of parents (a malformed skeleton): the rest keep
+                // their rest pose.
+                break;
             }
         }
         let (sh, ch) = heading_rad.sin_cos();
@@ -842,5 +859,56 @@ impl Body {
             j[heel] = [j[ankle][0], j[ankle][1], 0.01];
         }
         Posed { verts, joints: j }
+    }
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
+        let p = dir.join(name);
+        std::fs::write(&p, text).unwrap();
+        p
+    }
+
+    #[test]
+    fn obj_faces_and_groups() {
+        let d = std::env::temp_dir().join(format!("deixis-obj-{}", std::process::id()));
+        std::fs::create_dir_all(&d).unwrap();
+        let p = write(
+            &d,
+            "a.obj",
+            "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\ng other\nf 1 2 3\ng body\nf 1/1 2/2 3/3 4/4\n",
+        );
+        let (v, f) = parse_obj(&p, Some("body")).unwrap();
+        assert_eq!((v.len(), f), (4, vec![vec![0, 1, 2, 3]]));
+        let p = write(&d, "b.obj", "v 0 0 0\nf 1 2 3\n");
+        assert!(parse_obj(&p, None).unwrap_err().0.contains("beyond the 1"));
+        let p = write(&d, "c.obj", "v 0 nan 0\n");
+        assert!(parse_obj(&p, None).unwrap_err().0.contains("line 1"));
+        let _ = std::fs::remove_dir_all(&d);
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(200))]
+        /// No text makes the OBJ, target or fitting parsers panic; each
+        /// either parses or names its file.
+        #[test]
+        fn parsers_never_panic(text in "[ -~\n]{0,300}", lines in proptest::collection::vec("(v|f|g|verts|delete_verts|x_scale|obj_file|[0-9 .-]{1,30})[ 0-9./-]{0,40}", 0..20)) {
+            let d = std::env::temp_dir().join(format!("deixis-prop-{}", std::process::id()));
+            std::fs::create_dir_all(d.join("x")).unwrap();
+            for t in [text.clone(), lines.join("\n")] {
+                let p = write(&d, "t.obj", &t);
+                if let Err(e) = parse_obj(&p, Some("body")) { prop_assert!(e.0.contains("t.obj")); }
+                let p = write(&d, "t.target", &t);
+                if let Err(e) = parse_target(&p, 50) { prop_assert!(e.0.contains("t.target")); }
+                write(&d.join("x"), "x.mhclo", &t);
+                write(&d.join("x"), "m.obj", "v 0 0 0\n");
+                if let Err(e) = parse_proxy(&d.join("x"), 50) { prop_assert!(e.0.contains("x.mhclo") || e.0.contains(".obj")); }
+            }
+        }
     }
 }

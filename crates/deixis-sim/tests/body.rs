@@ -106,6 +106,18 @@ fn a_malformed_target_names_its_file_and_line() {
         e.contains("asian-male-young.target") && e.contains(&format!("line {n}")),
         "{e}"
     );
+    std::fs::write(
+        &t,
+        std::fs::read_to_string(src.join("makehuman/targets/macrodetails/asian-male-young.target")).unwrap(),
+    )
+    .unwrap();
+    // A skeleton whose root has a parent below it: a cycle, refused.
+    let sk = dir.path().join("makehuman/rigs/default.mhskel");
+    let mut j: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&sk).unwrap()).unwrap();
+    j["bones"]["root"]["parent"] = "spine05".into();
+    std::fs::write(&sk, j.to_string()).unwrap();
+    let e = BodyAssets::load(dir.path()).unwrap_err().to_string();
+    assert!(e.contains("cycle"), "{e}");
     std::fs::remove_file(dir.path().join("makehuman/rigs/default.mhskel")).unwrap();
     let e = BodyAssets::load(dir.path()).unwrap_err().to_string();
     assert!(e.contains("cannot read") && e.contains("default.mhskel"), "{e}");
