@@ -20,11 +20,11 @@ use deixis_core::log::{Header, Log, MapPoint, Truth, WindowBox};
 use deixis_core::skeleton::{joint, Keypoint, Skeleton, JOINTS};
 use deixis_sim::body::{ArmsPose, Body, BodyAssets, Look, Posed};
 use deixis_sim::geom::{add, mul, sub, unit, UavCamera, V3};
-use deixis_sim::human::{Human, Pose};
+use deixis_sim::human::{Human, Pose, HANG};
 use deixis_sim::observe::trial_seed;
 use deixis_sim::pixels::{render, Facade};
 use deixis_sim::protocol::{Protocol, SimRun};
-use deixis_sim::scene::{ground_truth, window_box, MIN_VISIBLE};
+use deixis_sim::scene::{ground_truth, window_box, Window, MIN_VISIBLE};
 use deixis_vision::blazepose::PoseOptions;
 use deixis_vision::detect::iou;
 use deixis_vision::infer::Runtime;
@@ -167,12 +167,8 @@ pub struct PixelRun {
 /// meets the facade (so that the rendered arm points where the trial says).
 fn arms_for(body: &Body, h: &Human, facade_y: f64) -> (ArmsPose, Option<(V3, V3)>) {
     let hang = |right: bool| {
-        let d = unit([if right { 0.12 } else { -0.12 }, 0.05, -0.99]);
+        let d = unit([if right { HANG[0] } else { -HANG[0] }, HANG[1], HANG[2]]);
         (d, d)
-    };
-    let to_body = |d: V3| {
-        let (s, c) = h.heading_rad.sin_cos();
-        [d[0] * c - d[1] * s, d[0] * s + d[1] * c, d[2]]
     };
     match h.pose {
         Pose::Hanging => (
@@ -192,16 +188,14 @@ fn arms_for(body: &Body, h: &Human, facade_y: f64) -> (ArmsPose, Option<(V3, V3)
         Pose::Point { right, dir } => {
             // Where the protocol's ray goes, from the joint model's shoulder.
             let (o, _) = h.arm_ray().unwrap_or(([0.0; 3], dir));
-            let s_body = body.shoulders()[usize::from(!right)];
-            let s_world = h.dir_to_world(s_body);
-            let s_world = [s_world[0] + h.position_m[0], s_world[1] + h.position_m[1], s_world[2]];
+            let s_world = h.body_to_world(body.shoulders()[usize::from(!right)]);
             let d = if dir[1] > 1e-6 {
                 let l = (facade_y - o[1]) / dir[1];
                 unit(sub(add(o, mul(dir, l)), s_world))
             } else {
                 dir
             };
-            let db = to_body(d);
+            let db = h.dir_to_body(d);
             let arms = if right {
                 ArmsPose {
                     right: (db, db),
@@ -249,39 +243,13 @@ pub fn rig_skeleton(cam: &UavCamera, joints: &[V3; JOINTS]) -> Skeleton {
 
 /// The windows in view (at least [`MIN_VISIBLE`] of the box inside the
 /// image): name and box.
-fn true_boxes(cam: &UavCamera, b: &deixis_sim::scene::Building) -> Vec<(String, [f64; 4])> {
-    b.windows()
+fn true_boxes(cam: &UavCamera, b: &deixis_sim::scene::Building, windows: &[Window]) -> Vec<(String, [f64; 4])> {
+    windows
         .iter()
         .filter_map(|w| window_box(cam, w, b.distance_m).map(|x| (w, x)))
         .filter(|(_, (_, vis))| *vis >= MIN_VISIBLE)
         .map(|(w, (bx, _))| (w.id.clone(), bx))
         .collect()
-}
-
-/// Camera-frame depth of what pixel (u, v) shows of the building or the
-/// ground (the person aside).
-fn scene_depth(cam: &UavCamera, b: &deixis_sim::scene::Building, u: f64, v: f64) -> Option<f64> {
-    let [ax, ay, az] = cam.axes();
-    let r = cam.intrinsics.ray(u, v);
-    let d = add(add(mul(ax, r[0]), mul(ay, r[1])), az);
-    let o = cam.position_m;
-    let mut best = f64::INFINITY;
-    if d[1] > 1e-9 {
-        let t = (b.distance_m - o[1]) / d[1];
-        let p = add(o, mul(d, t));
-        let (x0, x1) = b.wall_x();
-        if t > 0.0 && p[0] >= x0 && p[0] <= x1 && p[2] >= 0.0 && p[2] <= b.wall_top() {
-            best = t;
-        }
-    }
-    if d[2] < -1e-9 {
-        let t = -o[2] / d[2];
-        if t > 0.0 && t < best {
-            best = t;
-        }
-    }
-    // d has unit z in the camera frame: t is the depth.
-    best.is_finite().then_some(best)
 }
 
 /// Map points on the true surfaces: the facade's window corners and wall,
@@ -484,8 +452,11 @@ pub fn run(
             continue;
         };
         let log_name = format!("{}-{}", p.name, p.users[*ui].name);
-        if !logs.iter().any(|l| l.0 == log_name) {
-            logs.push((
+        // The user's log: found once a clip, not once a frame.
+        let li = match logs.iter().position(|l| l.0 == log_name) {
+            Some(i) => i,
+            None => {
+                logs.push((
                 log_name.clone(),
                 Log {
                     header: Header {
@@ -498,7 +469,9 @@ pub fn run(
                     frames: Vec::new(),
                 },
             ));
-        }
+                logs.len() - 1
+            }
+        };
         let mut perc = perception(
             &spec0.camera,
             opts,
@@ -586,7 +559,7 @@ pub fn run(
                 )?;
                 index += 1;
                 let rig = rig_skeleton(&cam, &posed.joints);
-                let tb = true_boxes(&cam, b);
+                let tb = true_boxes(&cam, b, &windows);
                 // The account, against the truth.
                 account.frames += 1;
                 if opts.oracle.pose {
@@ -655,7 +628,7 @@ pub fn run(
                     .map_points
                     .iter()
                     .filter(|m| !near_person(&sk, m.u, m.v))
-                    .filter_map(|m| scene_depth(&cam, b, m.u, m.v).map(|t| (m.depth, t)))
+                    .filter_map(|m| deixis_sim::pixels::depth(&facade, &cam, m.u, m.v).map(|t| (m.depth, t)))
                     .collect();
                 if pts.len() >= 10 {
                     let ratios: Vec<f64> = pts.iter().map(|(m, t)| t / m).collect();
@@ -666,9 +639,7 @@ pub fn run(
                         }
                     }
                 }
-                if let Some(l) = logs.iter_mut().find(|l| l.0 == log_name) {
-                    l.1.frames.push(got.frame);
-                }
+                logs[li].1.frames.push(got.frame);
             }
         }
         progress(ci + 1, clips.len());

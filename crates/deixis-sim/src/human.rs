@@ -37,11 +37,13 @@ pub struct Human {
     pub proportions: Proportions,
 }
 
-/// A hanging arm, body frame: down, a little out and forward.
-const HANG: V3 = [0.12, 0.05, -0.99];
+/// A hanging right arm, body frame: down, a little out and forward (the
+/// left arm's mirrors x).
+pub const HANG: V3 = [0.12, 0.05, -0.99];
 
 impl Human {
-    fn body_to_world(&self, p: V3) -> V3 {
+    /// World position of a body-frame point.
+    pub fn body_to_world(&self, p: V3) -> V3 {
         let (s, c) = self.heading_rad.sin_cos();
         // body x (right) → (c, −s, 0); body y (forward) → (s, c, 0).
         [
@@ -51,7 +53,8 @@ impl Human {
         ]
     }
 
-    fn dir_to_body(&self, d: V3) -> V3 {
+    /// Body-frame direction of a world direction.
+    pub fn dir_to_body(&self, d: V3) -> V3 {
         let (s, c) = self.heading_rad.sin_cos();
         [d[0] * c - d[1] * s, d[0] * s + d[1] * c, d[2]]
     }

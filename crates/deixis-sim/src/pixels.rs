@@ -141,6 +141,16 @@ fn shade(f: &Facade, region: u32, d: V3, p: V3) -> V3 {
     }
 }
 
+/// Camera-frame depth (z) of what pixel (u, v) shows of the building or
+/// the ground, people aside; `None` for the sky.
+pub fn depth(f: &Facade, cam: &UavCamera, u: f64, v: f64) -> Option<f64> {
+    let [ax, ay, az] = cam.axes();
+    let r = cam.intrinsics.ray(u, v);
+    // The ray with unit z in the camera frame: its parameter is the depth.
+    let (region, t, _) = classify(f, cam.position_m, add(add(mul(ax, r[0]), mul(ay, r[1])), az));
+    (region != 0).then_some(t)
+}
+
 /// A rendered colour frame.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Frame {
