@@ -57,7 +57,8 @@ pub struct Args {
     plot: PathBuf,
     /// At pixel level: each trial rendered (rigged, clothed people in the
     /// protocol's scene) and run through the real perception (BlazePose, the
-    /// window detector, the SLAM) before selection.
+    /// window detector, the SLAM) before selection; each user is calibrated
+    /// from rendered T-pose frames (--calibration does not apply).
     #[arg(long)]
     pixels: bool,
     /// With --pixels: stages replaced by their truth, comma-separated

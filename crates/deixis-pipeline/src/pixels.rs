@@ -406,6 +406,9 @@ fn calibrate(
         .unwrap_or_else(|| Calibration::general(camera, Some(body.height_m))))
 }
 
+/// The largest image side the pixel-level run renders (4K UHD is 3840).
+pub const MAX_SIDE_PX: u64 = 4096;
+
 /// Runs protocol `p` at pixel level. `progress(done, total)` after each
 /// clip.
 pub fn run(
@@ -413,6 +416,13 @@ pub fn run(
     opts: &PixelOptions,
     mut progress: impl FnMut(usize, usize),
 ) -> Result<PixelRun, PipelineError> {
+    // Frames are rendered whole in memory: bound the size a scenario may ask.
+    let (w, h) = (u64::from(p.camera.width), u64::from(p.camera.height));
+    if w == 0 || h == 0 || w > MAX_SIDE_PX || h > MAX_SIDE_PX {
+        return Err(PipelineError(format!(
+            "a camera of {w}x{h} cannot be rendered: each side must be 1 to {MAX_SIDE_PX} px"
+        )));
+    }
     let assets = BodyAssets::load(&deixis_sim::body::default_dir()).map_err(|e| PipelineError(e.to_string()))?;
     // Clips: consecutive trials of one user at one place, seen from one spot.
     let mut clips: Vec<Vec<usize>> = Vec::new();

@@ -198,3 +198,44 @@ fn reduced_pixel_level_table2() {
         "the real chain got better: {c:?}; update the README and this bound"
     );
 }
+
+/// The pipeline: perception into the engine, a decision when a trial ends
+/// and the last one at the end of the stream; a protocol whose camera is too
+/// big to render is refused before anything is allocated.
+#[test]
+fn the_pipeline_decides_as_trials_end() {
+    let mut cfg = PerceptionConfig::new(camera_file(), default_model_dir());
+    cfg.stages = Stages {
+        pose: true,
+        windows: true,
+        slam: false,
+    };
+    let mut pl = deixis_pipeline::Pipeline::new(
+        Perception::new(cfg).unwrap(),
+        deixis_core::engine::SelectOptions {
+            method: deixis_core::select::Method::Paper2d,
+            smooth: 1,
+            window_s: 4.0,
+        },
+        None,
+    );
+    let (f, cam, body, posed) = scene(4.0);
+    let img = render(&f, &cam, &[(&body, &posed)], 0.0, 1);
+    let mut decided = Vec::new();
+    for (k, trial) in ["a", "a", "a", "b", "b"].iter().enumerate() {
+        let s = pl.step(&frame(img.clone(), k as u64), Some(trial)).unwrap();
+        assert_eq!(s.perceived.frame.trial.as_deref(), Some(*trial));
+        assert_eq!(s.perceived.frame.people.len(), 1);
+        decided.extend(s.decision.map(|d| (k, d.trial, d.frames)));
+    }
+    decided.extend(pl.finish().map(|d| (5, d.trial, d.frames)));
+    assert_eq!(decided, vec![(3, "a".to_string(), 3), (5, "b".to_string(), 2)]);
+    assert_eq!(pl.perception().frames, 5);
+
+    let mut p = deixis_sim::protocol::table2(1);
+    p.camera.width = 100_000;
+    let e = deixis_pipeline::pixels::run(&p, &PixelOptions::new(default_model_dir()), |_, _| {})
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("100000x480") && e.contains("4096"), "{e}");
+}
