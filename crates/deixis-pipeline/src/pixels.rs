@@ -61,6 +61,10 @@ pub struct PixelOptions {
     pub noise_sigma: f64,
     /// The run's seed (looks, textures, noise).
     pub seed: u64,
+    /// Where to leave every rendered frame as a PNG, `DIR/<log>/NNNNNN.png`
+    /// (the calibration's as `DIR/<log>-calibration/`), so that `deixis
+    /// perceive` can be run on them.
+    pub frames_dir: Option<PathBuf>,
 }
 
 impl PixelOptions {
@@ -76,6 +80,7 @@ impl PixelOptions {
             every: 1,
             noise_sigma: 2.0,
             seed: 1,
+            frames_dir: None,
         }
     }
 }
@@ -108,7 +113,21 @@ pub struct StageAccount {
     pub perceive_s: f64,
     /// Frames rendered (slides, calibrations and gestures).
     pub rendered: usize,
+    /// Gesture frames of pointing trials with the pointing wrist in view.
+    pub wrist_frames: usize,
+    /// Of those, frames where the body hides the pointing wrist (a surface
+    /// more than [`HIDDEN_M`] in front of it: the hand behind the head or
+    /// the shoulder, seen from behind).
+    pub wrist_hidden: usize,
+    /// Pointing trials whose wrist is hidden in more than half their frames:
+    /// no pose estimator sees where that arm ends.
+    pub hidden_trials: Vec<String>,
 }
+
+/// A joint is hidden when the body's nearest surface at its pixel lies more
+/// than this in front of it (a wrist is about 3 cm in radius and the hand
+/// around it reaches 10 cm; the head or the torso in front is 15 cm or more).
+pub const HIDDEN_M: f64 = 0.10;
 
 fn median(v: &[f64]) -> Option<f64> {
     let mut s: Vec<f64> = v.iter().copied().filter(|x| x.is_finite()).collect();
@@ -131,6 +150,7 @@ impl StageAccount {
             "pose: user found in {}/{} frames; joints 2-7: median error {} px, 90th percentile {} px, {} missing\n\
              windows: recall {} precision {} ({} matched, {} false, {} missed)\n\
              slam: posed in {}/{} gesture frames; map-point depth error after scale, median of frames {}\n\
+             pointing wrist hidden by the body in {}/{} gesture frames ({} trials mostly hidden)\n\
              time: {} frames rendered, {:.0} ms a frame rendering, {:.0} ms a frame perceiving",
             self.user_found,
             self.frames,
@@ -145,6 +165,9 @@ impl StageAccount {
             self.slam_posed,
             self.frames,
             f(median(&self.depth_err)),
+            self.wrist_hidden,
+            self.wrist_frames,
+            self.hidden_trials.len(),
             self.rendered,
             1e3 * self.render_s / self.rendered.max(1) as f64,
             1e3 * self.perceive_s / self.rendered.max(1) as f64,
@@ -320,6 +343,14 @@ fn shoot(
     account.render_s += t0.elapsed().as_secs_f64();
     account.rendered += 1;
     let f = to_image(img, index, t, source)?;
+    if let Some(dir) = &opts.frames_dir {
+        let d = dir.join(source);
+        let path = d.join(format!("{index:06}.png"));
+        std::fs::create_dir_all(&d)
+            .map_err(|e| e.to_string())
+            .and_then(|()| f.image.save(&path).map_err(|e| e.to_string()))
+            .map_err(|e| PipelineError(format!("cannot write {}: {e}", path.display())))?;
+    }
     let t0 = std::time::Instant::now();
     let got = perc.perceive(&f, trial)?;
     account.perceive_s += t0.elapsed().as_secs_f64();
@@ -352,6 +383,7 @@ fn calibrate(
     facade: &Facade,
     camera: &deixis_core::camera::Camera,
     opts: &PixelOptions,
+    source: &str,
     account: &mut StageAccount,
 ) -> Result<Calibration, PipelineError> {
     let d = PAPER_CALIBRATION_DISTANCE_M;
@@ -389,7 +421,7 @@ fn calibrate(
             opts,
             k,
             k as f64 / 16.0,
-            "calibration",
+            source,
             None,
             account,
         )?;
@@ -455,7 +487,8 @@ pub fn run(
             let u = &p.users[*ui];
             let look = Look::seeded(&assets, trial_seed(opts.seed, &format!("look-{}", u.name)));
             let body = Body::new(&assets, &look, u.height_m).map_err(|e| PipelineError(e.to_string()))?;
-            let cal = calibrate(&body, &facade, &p.camera, opts, &mut account)?;
+            let source = format!("{}-{}-calibration", p.name, u.name);
+            let cal = calibrate(&body, &facade, &p.camera, opts, &source, &mut account)?;
             bodies[*ui] = Some((body, cal));
         }
         let Some((body, cal)) = &bodies[*ui] else {
@@ -550,6 +583,11 @@ pub fn run(
                 experiment: Some(spec.experiment.clone()),
             });
             let n = opts.gesture_frames.unwrap_or(spec.frames);
+            let pointing_wrist = match spec.human.pose {
+                Pose::Point { right, .. } => Some(if right { joint::R_WRIST } else { joint::L_WRIST }),
+                _ => None,
+            };
+            let (mut seen, mut hidden) = (0usize, 0usize);
             for _ in 0..n {
                 let cam = frame_cam(index);
                 let t = index as f64 / fps;
@@ -569,6 +607,14 @@ pub fn run(
                 )?;
                 index += 1;
                 let rig = rig_skeleton(&cam, &posed.joints);
+                if let Some(j) = pointing_wrist {
+                    let c = cam.to_camera(posed.joints[j]);
+                    if let Some(k) = rig.joints[j] {
+                        seen += 1;
+                        let front = deixis_sim::pixels::body_depth(&cam, body, &posed, k.x, k.y);
+                        hidden += usize::from(front.is_some_and(|z| z < c[2] - HIDDEN_M));
+                    }
+                }
                 let tb = true_boxes(&cam, b, &windows);
                 // The account, against the truth.
                 account.frames += 1;
@@ -650,6 +696,11 @@ pub fn run(
                     }
                 }
                 logs[li].1.frames.push(got.frame);
+            }
+            account.wrist_frames += seen;
+            account.wrist_hidden += hidden;
+            if pointing_wrist.is_some() && 2 * hidden > seen {
+                account.hidden_trials.push(spec.name.clone());
             }
         }
         progress(ci + 1, clips.len());

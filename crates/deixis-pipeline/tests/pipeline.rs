@@ -170,6 +170,11 @@ fn reduced_pixel_level_table2() {
     assert_eq!(r.account.boxes_fp + r.account.boxes_fn, 0);
     // Measured: 4 TP, 8 TN, 1 FP of 13 (seed 1).
     assert!(c.tp + c.tn >= 12, "{c:?}");
+    // The rig's pointing wrist behind the body (measured: 32 of the 208
+    // gesture frames; two trials hidden in every frame): no pose stage sees
+    // where those arms end.
+    assert_eq!((r.account.wrist_frames, r.account.wrist_hidden), (208, 32));
+    assert_eq!(r.account.hidden_trials.len(), 2, "{:?}", r.account.hidden_trials);
     o.oracle = Oracle::default();
     let r = deixis_pipeline::pixels::run(&p, &o, |_, _| {}).unwrap();
     let c = score(&r.run, deixis_core::select::Method::FusedRay);

@@ -344,3 +344,43 @@ fn rasterise(rgb: &mut [u8], w: usize, h: usize, cam: &UavCamera, body: &Body, p
         }
     }
 }
+
+/// The camera depth (m) of the nearest surface of the posed `body` that
+/// covers pixel (`u`, `v`), or `None` when the body does not cover it. With
+/// it a joint's visibility is known: a joint is hidden when a surface lies
+/// well in front of it (the arm behind the head, seen from behind).
+pub fn body_depth(cam: &UavCamera, body: &Body, posed: &Posed, u: f64, v: f64) -> Option<f64> {
+    let k = cam.intrinsics;
+    let sp: Vec<Option<[f64; 3]>> = posed
+        .verts
+        .iter()
+        .map(|&p| {
+            let c = cam.to_camera(p);
+            k.project(c)
+                .filter(|_| c[2] > 0.05)
+                .map(|uv| [uv[0], uv[1], 1.0 / c[2]])
+        })
+        .collect();
+    let mut best: Option<f64> = None;
+    for &(t, _) in &body.tris {
+        let [a, b, c] = t.map(|i| i as usize);
+        let (Some(pa), Some(pb), Some(pc)) = (sp[a], sp[b], sp[c]) else {
+            continue;
+        };
+        let area = (pb[0] - pa[0]) * (pc[1] - pa[1]) - (pb[1] - pa[1]) * (pc[0] - pa[0]);
+        if area.abs() < 1e-12 {
+            continue;
+        }
+        let w0 = ((pb[0] - u) * (pc[1] - v) - (pb[1] - v) * (pc[0] - u)) / area;
+        let w1 = ((pc[0] - u) * (pa[1] - v) - (pc[1] - v) * (pa[0] - u)) / area;
+        let w2 = 1.0 - w0 - w1;
+        if w0 < 0.0 || w1 < 0.0 || w2 < 0.0 {
+            continue;
+        }
+        let iz = w0 * pa[2] + w1 * pb[2] + w2 * pc[2];
+        if iz > 0.0 && best.is_none_or(|z| 1.0 / iz < z) {
+            best = Some(1.0 / iz);
+        }
+    }
+    best
+}

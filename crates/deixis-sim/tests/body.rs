@@ -168,3 +168,45 @@ fn rendering_shows_the_person_over_the_facade_and_is_deterministic() {
     let wall = [w.x1 + 0.6, b.distance_m, c[2]];
     assert!(grey(px(&without, c)) + 20.0 < grey(px(&without, wall)) || grey(px(&without, c)) > 200.0);
 }
+
+/// The body's depth at a pixel tells a visible joint from a hidden one: seen
+/// from behind at head height, a hand pointing straight ahead is behind the
+/// head; the same hand held out sideways is in sight, at its own depth.
+#[test]
+fn body_depth_tells_a_hidden_wrist_from_a_visible_one() {
+    let a = assets();
+    let body = Body::new(a, &Look::seeded(a, 2), 1.75).unwrap();
+    let posed_with = |dir: [f64; 3]| {
+        let arms = ArmsPose {
+            right: (dir, dir),
+            left: body.rest_arms().left,
+        };
+        body.pose(&arms, [0.0, 4.0], 0.0)
+    };
+    // Straight ahead, along the camera's axis through the shoulder.
+    let ahead = posed_with([0.0, 1.0, 0.0]);
+    let s = ahead.joints[joint::R_SHOULDER];
+    let cam = UavCamera {
+        intrinsics: Camera::BEBOP2,
+        position_m: [s[0], 0.5, s[2]],
+        yaw_rad: 0.0,
+        pitch_rad: 0.0,
+    };
+    let depth_of = |posed: &deixis_sim::body::Posed, j: usize| {
+        let c = cam.to_camera(posed.joints[j]);
+        let (uv, _) = cam.project(posed.joints[j]).unwrap();
+        (c[2], deixis_sim::pixels::body_depth(&cam, &body, posed, uv[0], uv[1]))
+    };
+    let (z, front) = depth_of(&ahead, joint::R_WRIST);
+    let front = front.unwrap();
+    assert!(front < z - 0.3, "the wrist at {z} m, the body in front at {front} m");
+    let sideways = posed_with([1.0, 0.0, 0.0]);
+    let (z, front) = depth_of(&sideways, joint::R_WRIST);
+    let front = front.unwrap();
+    assert!(
+        (z - front) > 0.0 && (z - front) < 0.06,
+        "the wrist at {z} m, its skin at {front} m"
+    );
+    // Off the body: nothing.
+    assert_eq!(deixis_sim::pixels::body_depth(&cam, &body, &sideways, 2.0, 2.0), None);
+}
