@@ -38,14 +38,12 @@ pub struct Args {
 }
 
 pub fn run(a: Args) -> Result<()> {
-    for (name, v, lo, hi) in [
-        ("--distance-m", a.distance_m, 0.3, 100.0),
-        ("--torso-m", a.torso_m, 0.1, 1.5),
-        ("--height-m", a.height_m, 0.5, 2.8),
+    for (flag, name, v) in [
+        ("--distance-m", "distance_m", a.distance_m),
+        ("--torso-m", "torso_m", a.torso_m),
+        ("--height-m", "height_m", a.height_m),
     ] {
-        if !(v.is_finite() && v >= lo && v <= hi) {
-            bail!("{name} must be between {lo} and {hi} metres, found {v}");
-        }
+        deixis_core::calibration::check_range(name, v).map_err(|m| anyhow::anyhow!("{flag}: {m}"))?;
     }
     let log = read_log(&read(&a.log)?).with_context(|| format!("{}", a.log.display()))?;
     let mut tracker = UserTracker::default();

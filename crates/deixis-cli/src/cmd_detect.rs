@@ -55,6 +55,10 @@ pub struct Args {
 }
 
 pub fn run(a: Args) -> Result<()> {
+    crate::io::check_fps(a.fps)?;
+    if let Some(s) = a.min_score {
+        crate::io::in_range_f64("--min-score", s, 0.0, 1.0)?;
+    }
     let options = DetectOptions {
         classes: crate::io::classes(&a.window_class, "--window-class")?,
         min_score: a.min_score.unwrap_or(match (&a.eval, &a.detector_model) {
@@ -68,9 +72,6 @@ pub fn run(a: Args) -> Result<()> {
         Some(p) => WindowDetector::load_onnx(p, options)?,
         None => WindowDetector::builtin(options)?,
     };
-    if let Some(d) = &a.draw {
-        std::fs::create_dir_all(d).with_context(|| format!("cannot create {}", d.display()))?;
-    }
     if let Some(dir) = &a.eval {
         return eval(
             &mut det,
@@ -81,6 +82,10 @@ pub fn run(a: Args) -> Result<()> {
     }
     let input = a.input.as_deref().unwrap_or(Path::new("."));
     let video = deixis_vision::media::is_video(input);
+    let mut outputs = crate::io::Outputs::new();
+    if let Some(d) = &a.draw {
+        outputs.folder(d)?;
+    }
     let (mut n, mut found) = (0u64, 0usize);
     for f in Frames::open(input, a.fps)? {
         let f = f?;
@@ -114,10 +119,10 @@ pub fn run(a: Args) -> Result<()> {
             } else {
                 format!("{stem}.png")
             };
-            img.save(d.join(&name))
-                .with_context(|| format!("cannot write {}", d.join(&name).display()))?;
+            outputs.stage(&d.join(&name), |tmp| img.save(tmp).map_err(|e| anyhow::anyhow!("{e}")))?;
         }
     }
+    outputs.commit()?;
     eprintln!("deixis: {n} frames, {found} windows");
     Ok(())
 }

@@ -55,6 +55,9 @@ fn depth_colour(d: f64, lo: f64, hi: f64) -> RGBColor {
     RGBColor((255.0 * (1.0 - t)) as u8, (80.0 + 100.0 * t) as u8, (255.0 * t) as u8)
 }
 
+/// The largest drawing, px a side (a header may name any camera size).
+pub const MAX_SIDE_PX: u32 = 8192;
+
 pub fn run(a: Args) -> Result<()> {
     let method = Method::parse(&a.method).with_context(|| format!("unknown method `{}`", a.method))?;
     let log = read_log(&read(&a.log)?).with_context(|| format!("{}", a.log.display()))?;
@@ -101,9 +104,15 @@ pub fn run(a: Args) -> Result<()> {
     let (w, h) = (log.header.camera.width, log.header.camera.height);
     plotters::style::register_font("sans-serif", FontStyle::Normal, dejavu::sans::regular())
         .map_err(|_| anyhow!("the embedded font does not load"))?;
-    let tmp = a.output.with_extension("tmp.png");
-    {
-        let root = BitMapBackend::new(&tmp, (w, h)).into_drawing_area();
+    if w == 0 || h == 0 || w > MAX_SIDE_PX || h > MAX_SIDE_PX {
+        bail!(
+            "{}: the camera is {w}x{h} px; a drawing is 1 to {MAX_SIDE_PX} px a side",
+            a.log.display()
+        );
+    }
+    let mut outputs = crate::io::Outputs::new();
+    outputs.stage_as(&a.output, Some("png"), |tmp| {
+        let root = BitMapBackend::new(tmp, (w, h)).into_drawing_area();
         let e = |e: DrawingAreaErrorKind<_>| anyhow!("{e}");
         root.fill(&RGBColor(250, 250, 245)).map_err(e)?;
         let (lo, hi) = f.map_points.iter().fold((f64::INFINITY, 0.0f64), |(lo, hi), p| {
@@ -177,8 +186,9 @@ pub fn run(a: Args) -> Result<()> {
         );
         root.draw(&Text::new(label, (8, 8), ("sans-serif", 16))).map_err(e)?;
         root.present().map_err(e)?;
-    }
-    std::fs::rename(&tmp, &a.output).with_context(|| format!("cannot write {}", a.output.display()))?;
+        Ok(())
+    })?;
+    outputs.commit()?;
     eprintln!("deixis: wrote {}", a.output.display());
     Ok(())
 }

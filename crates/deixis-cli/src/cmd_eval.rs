@@ -46,6 +46,17 @@ pub fn run(a: Args) -> Result<()> {
             bail!("{}: trial `{t}` is decided twice", a.decisions.display());
         }
     }
+    let mut seen: HashMap<&str, usize> = HashMap::new();
+    for (i, t) in truth.iter().enumerate() {
+        if let Some(first) = seen.insert(t.trial.as_str(), i + 1) {
+            bail!(
+                "{}: trial `{}` is in the truth twice (entries {first} and {}); it would be scored twice",
+                a.truth.display(),
+                t.trial,
+                i + 1
+            );
+        }
+    }
     let missing: Vec<&str> = truth
         .iter()
         .filter(|t| !by_trial.contains_key(t.trial.as_str()))

@@ -95,6 +95,7 @@ fn files_ending(dir: &std::path::Path, suffix: &str) -> Result<Vec<PathBuf>> {
 
 fn yolo(a: YoloArgs) -> Result<()> {
     let classes: Vec<u32> = crate::io::classes(&a.window_class, "--window-class")?;
+    crate::io::in_range_f64("--min-score", a.min_score, 0.0, 1.0)?;
     let mut log = deixis_core::log::read_log(&read(&a.log)?).with_context(|| format!("{}", a.log.display()))?;
     let files = files_ending(&a.dir, ".txt")?;
     if files.len() != log.frames.len() {
@@ -127,9 +128,7 @@ fn yolo(a: YoloArgs) -> Result<()> {
 }
 
 fn openpose(a: OpenposeArgs) -> Result<()> {
-    if !(a.fps.is_finite() && a.fps > 0.0) {
-        bail!("--fps must be a positive frame rate");
-    }
+    crate::io::check_fps(Some(a.fps))?;
     let cam = crate::io::camera_file(&a.camera)?;
     let files = files_ending(&a.dir, "_keypoints.json")?;
     if files.is_empty() {

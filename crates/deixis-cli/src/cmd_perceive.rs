@@ -4,8 +4,8 @@
 //! (the monocular SLAM, in a thread of its own) — and becomes one frame of
 //! an observation log, which `deixis select` turns into decisions.
 
-use crate::io::{out, write_atomic};
-use anyhow::{bail, Context, Result};
+use crate::io::out;
+use anyhow::{bail, Result};
 use deixis_core::log::{frame_to_json, header_to_json};
 use deixis_pipeline::{FrameSource, Perception, PerceptionConfig};
 use deixis_vision::blazepose::{default_model_dir, PoseOptions};
@@ -66,6 +66,10 @@ pub struct Args {
 }
 
 pub fn run(a: Args) -> Result<()> {
+    crate::io::check_fps(a.fps)?;
+    if let Some(s) = a.min_score {
+        crate::io::in_range_f64("--min-score", s, 0.0, 1.0)?;
+    }
     let cf = crate::io::camera_file(&a.camera)?;
     let video = is_video(&a.input);
     let mut cfg = PerceptionConfig::new(cf, a.models.clone().unwrap_or_else(default_model_dir));
@@ -83,8 +87,9 @@ pub fn run(a: Args) -> Result<()> {
     };
     cfg.detector_model = a.detector_model.clone();
     let mut perception = Perception::new(cfg)?;
+    let mut outputs = crate::io::Outputs::new();
     if let Some(d) = &a.draw {
-        std::fs::create_dir_all(d).with_context(|| format!("cannot create {}", d.display()))?;
+        outputs.folder(d)?;
     }
     let header = perception.header(Some(&a.input.display().to_string()));
     let streaming = a.log.as_os_str() == "-";
@@ -109,8 +114,7 @@ pub fn run(a: Args) -> Result<()> {
             let mut img = f.image;
             deixis_pipeline::draw::perceived(&mut img, &cf, &p);
             let path = d.join(format!("{:06}.png", f.index));
-            img.save(&path)
-                .with_context(|| format!("cannot write {}", path.display()))?;
+            outputs.stage(&path, |tmp| img.save(tmp).map_err(|e| anyhow::anyhow!("{e}")))?;
         }
         let line = frame_to_json(&p.frame) + "\n";
         if streaming {
@@ -120,7 +124,11 @@ pub fn run(a: Args) -> Result<()> {
         }
     }
     if !streaming {
-        write_atomic(&a.log, &text)?;
+        outputs.text(&a.log, &text)?;
+    }
+    // All or nothing: a frame that fails to decode fails the run.
+    if failure.is_none() {
+        outputs.commit()?;
     }
     let n = perception.frames;
     eprintln!(
@@ -128,7 +136,7 @@ pub fn run(a: Args) -> Result<()> {
         perception.people, perception.boxes, perception.posed
     );
     if let Some(e) = failure {
-        bail!("{e} ({n} frames before it were processed and written)");
+        bail!("{e} ({n} frames before it were processed; no file was written)");
     }
     Ok(())
 }

@@ -1,6 +1,6 @@
 //! `deixis pose`: BODY_25 skeletons from images and video with BlazePose.
 
-use crate::io::{out, write_atomic};
+use crate::io::out;
 use anyhow::{bail, Context, Result};
 use deixis_core::log::{write_log, Frame as LogFrame, Header, Log};
 use deixis_core::skeleton::Skeleton;
@@ -83,11 +83,16 @@ fn stem(name: &str) -> &str {
         .unwrap_or(name)
 }
 
+/// The most people a frame may ask for (`--max-people`).
+pub const MAX_PEOPLE: usize = 100;
+
 pub fn run(a: Args) -> Result<()> {
     let video = is_video(&a.input);
+    crate::io::in_range("--max-people", a.max_people, 1, MAX_PEOPLE)?;
+    crate::io::check_fps(a.fps)?;
     let options = PoseOptions {
         tracking: video && !a.no_tracking,
-        max_people: a.max_people.max(1),
+        max_people: a.max_people,
         ..PoseOptions::default()
     };
     let dir = a.models.clone().unwrap_or_else(default_model_dir);
@@ -99,8 +104,9 @@ pub fn run(a: Args) -> Result<()> {
         Some(p) => Some(crate::io::camera_file(p)?),
         None => None,
     };
+    let mut outputs = crate::io::Outputs::new();
     for d in [&a.openpose_dir, &a.draw].into_iter().flatten() {
-        std::fs::create_dir_all(d).with_context(|| format!("cannot create {}", d.display()))?;
+        outputs.folder(d)?;
     }
     let frames = Frames::open(&a.input, a.fps)?;
     let mut log_frames = Vec::new();
@@ -153,7 +159,7 @@ pub fn run(a: Args) -> Result<()> {
                 "face_keypoints_2d": [], "hand_left_keypoints_2d": [], "hand_right_keypoints_2d": [],
                 "pose_keypoints_3d": [], "face_keypoints_3d": [], "hand_left_keypoints_3d": [], "hand_right_keypoints_3d": [],
             })).collect::<Vec<_>>()});
-            write_atomic(&d.join(format!("{name}_keypoints.json")), &format!("{doc}\n"))?;
+            outputs.text(&d.join(format!("{name}_keypoints.json")), &format!("{doc}\n"))?;
         }
         if let Some(d) = &a.draw {
             // The frame's last use: draw on it rather than on a copy.
@@ -162,8 +168,7 @@ pub fn run(a: Args) -> Result<()> {
                 deixis_vision::draw::skeleton(&mut img, s);
             }
             let path = d.join(format!("{name}.png"));
-            img.save(&path)
-                .with_context(|| format!("cannot write {}", path.display()))?;
+            outputs.stage(&path, |tmp| img.save(tmp).map_err(|e| anyhow::anyhow!("{e}")))?;
         }
         if let Some(c) = &cam {
             if (c.camera.width, c.camera.height) != (w, h) {
@@ -193,7 +198,7 @@ pub fn run(a: Args) -> Result<()> {
                 json!({"source": "deixis pose", "input": a.input.display().to_string(), "model": "blazepose-full", "backend": est.backend_name()}),
             ),
         };
-        write_atomic(
+        outputs.text(
             p,
             &write_log(&Log {
                 header,
@@ -201,13 +206,17 @@ pub fn run(a: Args) -> Result<()> {
             }),
         )?;
     }
+    // All or nothing: a frame that fails to decode fails the run.
+    if failure.is_none() {
+        outputs.commit()?;
+    }
     eprintln!(
         "deixis: {n} frames, {found} people found ({} detector runs, {})",
         est.detector_runs,
         est.backend_name()
     );
     if let Some(e) = failure {
-        bail!("{e} ({n} frames before it were processed and written)");
+        bail!("{e} ({n} frames before it were processed; no file was written)");
     }
     Ok(())
 }

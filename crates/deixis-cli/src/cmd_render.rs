@@ -1,7 +1,6 @@
 //! `deixis render`: the simulator's textured scene along the paper's flight,
 //! as images with exact ground truth, for trying `deixis slam`.
 
-use crate::io::write_atomic;
 use anyhow::{Context, Result};
 use deixis_core::camera::Camera;
 use deixis_sim::render::{expose, slide_and_hover_at, TexturedScene};
@@ -71,6 +70,10 @@ fn camera_yaml(c: &Camera) -> String {
     )
 }
 
+/// The most frames a render may ask for (slide and hover together): 11 min
+/// at 30 fps, about 5 GB of PNG.
+pub const MAX_FRAMES: usize = 20_000;
+
 pub fn run(a: Args) -> Result<()> {
     if !(0.0..=1.0).contains(&a.exposure) {
         anyhow::bail!(
@@ -78,8 +81,24 @@ pub fn run(a: Args) -> Result<()> {
             a.exposure
         );
     }
-    if !(a.noise.is_finite() && a.noise >= 0.0) {
-        anyhow::bail!("--noise {} is not a standard deviation (>= 0)", a.noise);
+    if !(a.noise.is_finite() && a.noise >= 0.0 && a.noise <= 255.0) {
+        anyhow::bail!(
+            "--noise {} is not a standard deviation in grey levels (0 to 255)",
+            a.noise
+        );
+    }
+    let n = a.slide_frames.saturating_add(a.hover_frames);
+    if n == 0 || n > MAX_FRAMES {
+        anyhow::bail!(
+            "--slide-frames {} and --hover-frames {}: together 1 to {MAX_FRAMES} frames",
+            a.slide_frames,
+            a.hover_frames
+        );
+    }
+    crate::io::in_range_f64("--slide-m", a.slide_m, -100.0, 100.0)?;
+    crate::io::in_range_f64("--drift-m", a.drift_m, 0.0, 10.0)?;
+    if !(100..=100_000).contains(&a.bitrate_kbps) {
+        anyhow::bail!("--bitrate-kbps {}: must be 100 to 100000", a.bitrate_kbps);
     }
     let cam = Camera::BEBOP2;
     let scene = TexturedScene {
@@ -87,11 +106,11 @@ pub fn run(a: Args) -> Result<()> {
         ..TexturedScene::default()
     };
     let at = |f: f64| slide_and_hover_at(a.slide_frames, a.slide_m, a.drift_m, 1.8, f);
-    let n = a.slide_frames + a.hover_frames;
     let images = a.out.join("images");
-    std::fs::create_dir_all(&images).with_context(|| format!("cannot create {}", images.display()))?;
+    let mut outputs = crate::io::Outputs::new();
+    outputs.folder(&images)?;
     let mut video = if a.video {
-        let path = a.out.join("flight.mp4");
+        let path = outputs.reserve(&a.out.join("flight.mp4"))?;
         Some(VideoWriter::create(
             &path,
             cam.width,
@@ -118,8 +137,7 @@ pub fn run(a: Args) -> Result<()> {
         let img = image::GrayImage::from_raw(r.width as u32, r.height as u32, r.gray)
             .context("rendered frame has the wrong size")?;
         let path = images.join(format!("{i:06}.png"));
-        img.save(&path)
-            .with_context(|| format!("cannot write {}", path.display()))?;
+        outputs.stage(&path, |tmp| img.save(tmp).map_err(|e| anyhow::anyhow!("{e}")))?;
         if let Some(v) = video.as_mut() {
             v.write(&image::DynamicImage::ImageLuma8(img).to_rgb8())?;
         }
@@ -133,8 +151,9 @@ pub fn run(a: Args) -> Result<()> {
     if let Some(v) = video {
         v.finish()?;
     }
-    write_atomic(&a.out.join("camera.yaml"), &camera_yaml(&cam))?;
-    write_atomic(&a.out.join("groundtruth.tum"), &write_tum(&truth))?;
+    outputs.text(&a.out.join("camera.yaml"), &camera_yaml(&cam))?;
+    outputs.text(&a.out.join("groundtruth.tum"), &write_tum(&truth))?;
+    outputs.commit()?;
     eprintln!("deixis: {n} frames in {}", a.out.display());
     Ok(())
 }

@@ -4,7 +4,7 @@ use crate::io::read;
 use anyhow::{bail, Context, Result};
 use deixis_core::calibration::Calibration;
 use deixis_core::engine::{Engine, FrameOut, SelectOptions};
-use deixis_core::log::{decision_to_json, decision_to_json_3d, read_log, Decision, Header, Line, StreamReader};
+use deixis_core::log::{decision_to_json, decision_to_json_3d, Decision, Header, Line, StreamReader};
 use deixis_core::select::Method;
 use serde_json::json;
 use std::io::Write;
@@ -85,9 +85,11 @@ fn frame_line(f: &FrameOut) -> String {
     json!({"trial": f.trial, "t": f.t, "window": f.window, "target_px": f.target_px}).to_string()
 }
 
-/// A live stream on standard input: decisions as trials end.
-fn stream(a: &Args, method: Method) -> Result<()> {
-    use std::io::BufRead;
+/// Replays a log line by line: standard input (`live`: each decision
+/// printed as its trial ends) or a file (everything computed before anything
+/// is printed, so an error half-way prints nothing). Either way one frame is
+/// held at a time: a file costs the memory a stream does.
+fn stream(a: &Args, method: Method, input: impl std::io::BufRead, name: &str, live: bool) -> Result<()> {
     let opts = SelectOptions {
         method,
         smooth: a.smooth,
@@ -96,94 +98,79 @@ fn stream(a: &Args, method: Method) -> Result<()> {
     let mut engine = Engine::new(opts);
     let mut reader = StreamReader::default();
     let mut calibration: Option<Calibration> = None;
-    let stdin = std::io::stdin();
     let mut out = std::io::stdout().lock();
     let per_frame = a.per_frame;
-    for line in stdin.lock().lines() {
-        let line = line.context("cannot read standard input")?;
-        match reader.line(&line).context("standard input")? {
+    let mut held = String::new();
+    for (i, line) in input.split(b'\n').enumerate() {
+        let n = i + 1;
+        let line = line.with_context(|| format!("cannot read {name}"))?;
+        let line = String::from_utf8(line).map_err(|e| {
+            anyhow::anyhow!(
+                "{name}: line {n}, byte {}: not valid UTF-8 text",
+                e.utf8_error().valid_up_to() + 1
+            )
+        })?;
+        match reader
+            .line(line.trim_end_matches('\r'))
+            .with_context(|| name.to_string())?
+        {
             Line::Blank => {}
             Line::Header(h) => calibration = Some(resolve_calibration(a, method, &h)?),
             Line::Frame(f) => {
                 let (Some(h), Some(cal)) = (reader.header(), calibration.as_ref()) else {
                     continue;
                 };
-                let mut frames = String::new();
                 let d = engine.push(h, cal, &f, &mut |fo: &FrameOut| {
                     if per_frame {
-                        frames.push_str(&frame_line(fo));
-                        frames.push('\n');
+                        held.push_str(&frame_line(fo));
+                        held.push('\n');
                     }
                 });
                 if let Some(d) = d.filter(|_| !per_frame) {
-                    frames.push_str(&decision_line(a, &d));
-                    frames.push('\n');
+                    held.push_str(&decision_line(a, &d));
+                    held.push('\n');
                 }
-                out.write_all(frames.as_bytes())
-                    .context("cannot write to standard output")?;
-                out.flush().context("cannot write to standard output")?;
+                if live && !held.is_empty() {
+                    out.write_all(held.as_bytes())
+                        .context("cannot write to standard output")?;
+                    out.flush().context("cannot write to standard output")?;
+                    held.clear();
+                }
             }
         }
     }
     let (Some(h), Some(cal)) = (reader.header(), calibration.as_ref()) else {
-        bail!("standard input: the log is empty: line 1 must be the header");
+        bail!("{name}: the log is empty: line 1 must be the header");
     };
     if let Some(d) = engine.flush(h, cal).filter(|_| !per_frame) {
-        writeln!(out, "{}", decision_line(a, &d)).context("cannot write to standard output")?;
+        held.push_str(&decision_line(a, &d));
+        held.push('\n');
     }
-    Ok(())
+    out.write_all(held.as_bytes())
+        .context("cannot write to standard output")?;
+    out.flush().context("cannot write to standard output")
 }
 
 pub fn run(a: Args) -> Result<()> {
     let method = Method::parse(&a.method)
         .with_context(|| format!("unknown method `{}` (fused-ray, paper-3d, paper-2d)", a.method))?;
-    if a.smooth == 0 {
-        bail!("--smooth must be at least 1");
-    }
-    if !(a.window_s.is_finite() && a.window_s > 0.0) {
-        bail!("--window-s must be a positive number of seconds");
-    }
-    if let Some(h) = a.height_m {
-        if !(h.is_finite() && (0.5..=2.8).contains(&h)) {
-            bail!("--height-m must be a person's height in metres (0.5 to 2.8)");
-        }
-    }
-    if a.log.as_os_str() == "-" {
-        return stream(&a, method);
-    }
-    let text = read(&a.log)?;
-    let log = read_log(&text).with_context(|| format!("{}", a.log.display()))?;
-    let calibration = resolve_calibration(&a, method, &log.header)?;
-    let opts = SelectOptions {
+    SelectOptions {
         method,
         smooth: a.smooth,
         window_s: a.window_s,
-    };
-    // Everything is computed before anything is printed.
-    let out = std::cell::RefCell::new(String::new());
-    let per_frame = a.per_frame;
-    Engine::new(opts).run(
-        &log.header,
-        &calibration,
-        &log.frames,
-        |f: &FrameOut| {
-            if per_frame {
-                let mut o = out.borrow_mut();
-                o.push_str(&frame_line(f));
-                o.push('\n');
-            }
-        },
-        |d| {
-            if !per_frame {
-                let mut o = out.borrow_mut();
-                o.push_str(&decision_line(&a, &d));
-                o.push('\n');
-            }
-        },
-    );
-    let mut stdout = std::io::stdout().lock();
-    stdout
-        .write_all(out.into_inner().as_bytes())
-        .context("cannot write to standard output")?;
-    Ok(())
+    }
+    .check()
+    .map_err(anyhow::Error::msg)?;
+    if let Some(h) = a.height_m {
+        deixis_core::calibration::check_range("height_m", h).map_err(|m| anyhow::anyhow!("--height-m: {m}"))?;
+    }
+    if a.log.as_os_str() == "-" {
+        return stream(&a, method, std::io::stdin().lock(), "standard input", true);
+    }
+    let name = a.log.display().to_string();
+    let file = std::fs::File::open(&a.log).with_context(|| format!("cannot read {name}"))?;
+    if file.metadata().is_ok_and(|m| m.is_dir()) {
+        bail!("cannot read {name}: it is a folder, not a file");
+    }
+    stream(&a, method, std::io::BufReader::new(file), &name, false)
 }

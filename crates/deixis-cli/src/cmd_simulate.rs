@@ -1,6 +1,6 @@
 //! `deixis simulate`: the paper's experiments in our simulator.
 
-use crate::io::write_atomic;
+use crate::io::Outputs;
 use crate::report::{fmt, metrics_json, table};
 use anyhow::{bail, Context, Result};
 use deixis_core::engine::SelectOptions;
@@ -80,6 +80,11 @@ pub struct Args {
     /// With --pixels: inference runtime of the pose models, tract or ort.
     #[arg(long, default_value = "tract")]
     backend: deixis_vision::infer::Runtime,
+    /// With --pixels: leave every rendered frame as a PNG in DIR/<log>/ (and
+    /// each user's calibration frames in DIR/<log>-calibration/), for `deixis
+    /// perceive` (about 0.6 MB a frame).
+    #[arg(long, value_name = "DIR")]
+    write_frames: Option<PathBuf>,
 }
 
 fn pixel_options(a: &Args) -> Result<deixis_pipeline::pixels::PixelOptions> {
@@ -246,6 +251,32 @@ fn scores(o: &Outcome, col: &Column) -> Vec<(Method, Confusion)> {
         .collect()
 }
 
+/// Each method's score without the pointing trials whose wrist the body
+/// hides (what a pose stage can see at all), beside all trials.
+fn in_sight(o: &Outcome, acc: &deixis_pipeline::pixels::StageAccount) -> String {
+    let hidden = |t: &deixis_core::log::Truth| acc.hidden_trials.contains(&t.trial);
+    let mut s = format!(
+        "With the pointing arm in sight ({} of {} trials; the others' wrist is hidden by the body in most frames):",
+        o.run.truth.iter().filter(|t| !hidden(t)).count(),
+        o.run.truth.len()
+    );
+    for (m, d) in &o.decisions {
+        let all = score(&o.run.truth, d, |_| true);
+        let seen = score(&o.run.truth, d, |t| !hidden(t));
+        s.push_str(&format!(
+            "\n  {:<10} F1 {} in sight (TP/TN/FP/FN {}/{}/{}/{}), {} over all",
+            m.name(),
+            fmt(seen.f1()),
+            seen.tp,
+            seen.tn,
+            seen.fp,
+            seen.fn_,
+            fmt(all.f1())
+        ));
+    }
+    s
+}
+
 fn print_tables(o: &Outcome, ours: Method) -> String {
     let cols = columns_for(&o.protocol);
     let title = match o.protocol.name.as_str() {
@@ -377,24 +408,24 @@ fn json(o: &Outcome) -> serde_json::Value {
     serde_json::json!({"protocol": o.protocol.name, "trials": o.run.truth.len(), "columns": cols})
 }
 
-fn write_dir(dir: &std::path::Path, o: &Outcome) -> Result<()> {
-    std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+/// Stages the logs, truth and decisions of `o` in `dir`.
+fn write_dir(outputs: &mut Outputs, dir: &std::path::Path, o: &Outcome) -> Result<()> {
     for (name, log) in &o.run.logs {
-        write_atomic(&dir.join(format!("{name}.jsonl")), &write_log(log))?;
+        outputs.text(&dir.join(format!("{name}.jsonl")), &write_log(log))?;
     }
     let mut t = String::new();
     for tr in &o.run.truth {
         t.push_str(&truth_to_json(tr));
         t.push('\n');
     }
-    write_atomic(&dir.join(format!("{}-truth.jsonl", o.protocol.name)), &t)?;
+    outputs.text(&dir.join(format!("{}-truth.jsonl", o.protocol.name)), &t)?;
     for (m, ds) in &o.decisions {
         let mut s = String::new();
         for d in ds {
             s.push_str(&decision_to_json(d));
             s.push('\n');
         }
-        write_atomic(
+        outputs.text(
             &dir.join(format!("{}-decisions-{}.jsonl", o.protocol.name, m.name())),
             &s,
         )?;
@@ -448,13 +479,15 @@ fn sweep(a: &Args, ms: &[Method]) -> Result<()> {
             crate::io::out(&format!("{}\n", table(&rows)))?;
         }
     }
-    let tmp = a.plot.with_extension("tmp.png");
-    crate::plot::sweeps_png(
-        &tmp,
-        &sweeps,
-        &format!("deixis: F1 of each method (seed {}, {} repeat(s))", a.seed, a.repeat),
-    )?;
-    std::fs::rename(&tmp, &a.plot).with_context(|| format!("cannot write {}", a.plot.display()))?;
+    let mut outputs = Outputs::new();
+    outputs.stage_as(&a.plot, Some("png"), |tmp| {
+        crate::plot::sweeps_png(
+            tmp,
+            &sweeps,
+            &format!("deixis: F1 of each method (seed {}, {} repeat(s))", a.seed, a.repeat),
+        )
+    })?;
+    outputs.commit()?;
     eprintln!("deixis: wrote {}", a.plot.display());
     Ok(())
 }
@@ -490,8 +523,22 @@ pub fn run(a: Args) -> Result<()> {
             other => bail!("unknown --protocol `{other}` (table2, table3, all)"),
         }
     };
+    SelectOptions {
+        method: ours,
+        smooth: a.smooth,
+        window_s: 4.0,
+    }
+    .check()
+    .map_err(anyhow::Error::msg)?;
+    let mut outputs = Outputs::new();
+    if let Some(dir) = &a.write {
+        outputs.folder(dir)?;
+    }
     let mut outs = Vec::new();
-    let pixels = if a.pixels { Some(pixel_options(&a)?) } else { None };
+    let mut pixels = if a.pixels { Some(pixel_options(&a)?) } else { None };
+    if let (Some(o), Some(dir)) = (pixels.as_mut(), &a.write_frames) {
+        o.frames_dir = Some(outputs.new_folder(dir)?);
+    }
     for p in protocols {
         outs.push(match &pixels {
             Some(o) => simulate_pixels(p, o, &ms, a.smooth)?,
@@ -500,9 +547,11 @@ pub fn run(a: Args) -> Result<()> {
     }
     if let Some(dir) = &a.write {
         for o in &outs {
-            write_dir(dir, o)?;
+            write_dir(&mut outputs, dir, o)?;
         }
     }
+    // All or nothing: every file of --write (and --write-frames) at once.
+    outputs.commit()?;
     if a.json {
         let v: Vec<serde_json::Value> = outs.iter().map(json).collect();
         crate::io::out(&format!(
@@ -519,6 +568,7 @@ pub fn run(a: Args) -> Result<()> {
                     if a.oracle.is_empty() { "none" } else { &a.oracle },
                     acc.summary()
                 ))?;
+                crate::io::out(&format!("{}\n", in_sight(o, acc)))?;
             }
         }
         crate::io::out(&format!(

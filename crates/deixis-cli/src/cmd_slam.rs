@@ -1,6 +1,6 @@
 //! `deixis slam`: monocular SLAM over a video or a folder of images.
 
-use crate::io::{out, write_atomic};
+use crate::io::out;
 use anyhow::{bail, Context, Result};
 use deixis_core::log::{write_log, Frame as LogFrame, Header, Log, MapPoint};
 use deixis_slam::orb::{Gray, OrbParams};
@@ -57,18 +57,27 @@ pub struct Args {
     features: usize,
 }
 
+/// ORB features a frame may ask for (`--features`): fewer than 100 cannot
+/// initialise a map; 20 000 is over ten times ORB-SLAM's usual 1000-2000.
+pub const MIN_FEATURES: usize = 100;
+/// See [`MIN_FEATURES`].
+pub const MAX_FEATURES: usize = 20_000;
+
 pub fn run(a: Args) -> Result<()> {
+    crate::io::check_fps(a.fps)?;
+    crate::io::in_range("--features", a.features, MIN_FEATURES, MAX_FEATURES)?;
     let cf = crate::io::camera_file(&a.camera)?;
     let params = SlamParams {
         orb: OrbParams {
-            features: a.features.max(100),
+            features: a.features,
             ..OrbParams::default()
         },
         ..SlamParams::default()
     };
     let mut slam = Slam::new(cf.camera, cf.distortion, params).with_context(|| format!("{}", a.camera.display()))?;
+    let mut outputs = crate::io::Outputs::new();
     if let Some(d) = &a.draw {
-        std::fs::create_dir_all(d).with_context(|| format!("cannot create {}", d.display()))?;
+        outputs.folder(d)?;
     }
     let frames = Frames::open(&a.input, a.fps)?;
     let mut log_frames = Vec::new();
@@ -123,8 +132,7 @@ pub fn run(a: Args) -> Result<()> {
             let mut img = f.image;
             deixis_pipeline::draw::map_points(&mut img, &cf, &r.map_points);
             let path = d.join(format!("{:06}.png", f.index));
-            img.save(&path)
-                .with_context(|| format!("cannot write {}", path.display()))?;
+            outputs.stage(&path, |tmp| img.save(tmp).map_err(|e| anyhow::anyhow!("{e}")))?;
         }
         if a.log.is_some() {
             log_frames.push(LogFrame {
@@ -148,7 +156,7 @@ pub fn run(a: Args) -> Result<()> {
                 json!({"source": "deixis slam", "input": a.input.display().to_string(), "map_unit": "median depth of the first keyframe"}),
             ),
         };
-        write_atomic(
+        outputs.text(
             p,
             &write_log(&Log {
                 header,
@@ -171,14 +179,18 @@ pub fn run(a: Args) -> Result<()> {
                 })
             })
             .collect();
-        write_atomic(p, &write_tum(&poses))?;
+        outputs.text(p, &write_tum(&poses))?;
+    }
+    // All or nothing: a frame that fails to decode fails the run.
+    if failure.is_none() {
+        outputs.commit()?;
     }
     eprintln!(
         "deixis: {n} frames, {tracked} with a pose, {keyframes} keyframes, {} map points",
         slam.map().good_points()
     );
     if let Some(e) = failure {
-        bail!("{e} ({n} frames before it were processed and written)");
+        bail!("{e} ({n} frames before it were processed; no file was written)");
     }
     Ok(())
 }

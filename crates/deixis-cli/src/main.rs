@@ -1,6 +1,6 @@
 //! `deixis`: which window is the person pointing at?
 
-use clap::{Parser, Subcommand};
+use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
 use std::process::ExitCode;
 
 mod cmd_ate;
@@ -56,7 +56,17 @@ enum Command {
 }
 
 fn main() -> ExitCode {
-    let cli = Cli::parse();
+    // Negative numbers are values (`--window-s -1` is refused by its range
+    // check, not taken for a flag).
+    let cmd = Cli::command().mut_subcommands(|s| {
+        let s = s.allow_negative_numbers(true);
+        s.mut_subcommands(|t| t.allow_negative_numbers(true))
+    });
+    let cli = match Cli::from_arg_matches(&cmd.get_matches()) {
+        Ok(c) => c,
+        Err(e) => e.exit(),
+    };
+    io::on_interrupt_clean_up();
     let r = match cli.command {
         Command::Simulate(a) => cmd_simulate::run(a),
         Command::Select(a) => cmd_select::run(a),

@@ -890,10 +890,12 @@ fn slam_bad_input() {
     ]);
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(
-        stderr(&o).contains("processed and written") || stderr(&o).contains("cut.mp4"),
+        stderr(&o).contains("no file was written") || stderr(&o).contains("cut.mp4"),
         "{}",
         stderr(&o)
     );
+    // All or nothing: no trajectory of the frames before the cut.
+    assert!(!tum.exists());
 }
 
 fn write_bytes(dir: &Path, name: &str, bytes: &[u8]) -> PathBuf {

@@ -137,5 +137,43 @@ fn trial(c: &mut Criterion) {
     }
 }
 
-criterion_group!(benches, per_frame, trial);
+/// Window association without ids: 10 000 and 100 000 boxes (a grid of
+/// 8×8 px boxes 400 wide, shifted a pixel a frame) in each of 3 frames.
+fn associate(c: &mut Criterion) {
+    use deixis_core::log::WindowBox;
+    use deixis_core::windows::{Names, WindowAssociator};
+    let mut group = c.benchmark_group("associate");
+    group.sample_size(10);
+    for n in [10_000u32, 100_000] {
+        let frames: Vec<Vec<WindowBox>> = (0..3)
+            .map(|k| {
+                (0..n)
+                    .map(|i| {
+                        let (x, y) = (f64::from(i % 400) * 10.0 + f64::from(k), f64::from(i / 400) * 10.0);
+                        WindowBox {
+                            x1: x,
+                            y1: y,
+                            x2: x + 8.0,
+                            y2: y + 8.0,
+                            score: None,
+                            id: None,
+                        }
+                    })
+                    .collect()
+            })
+            .collect();
+        group.bench_function(format!("{n}-boxes-3-frames"), |b| {
+            b.iter(|| {
+                let (mut a, mut names, mut ids) = (WindowAssociator::default(), Names::default(), Vec::new());
+                for f in &frames {
+                    a.assign(black_box(f), &mut names, &mut ids);
+                }
+                ids.len()
+            })
+        });
+    }
+    group.finish();
+}
+
+criterion_group!(benches, per_frame, trial, associate);
 criterion_main!(benches);

@@ -14,6 +14,25 @@ use serde_json::{json, Value};
 /// Distance of the calibration pose in the paper: the UAV 3 m from the user.
 pub const PAPER_CALIBRATION_DISTANCE_M: f64 = 3.0;
 
+/// The accepted range of each length of a calibration, metres: wherever it
+/// enters (a `calibrate` flag, a calibration file, a log's header) the same.
+pub const RANGES_M: [(&str, f64, f64); 3] = [
+    ("distance_m", 0.3, 100.0),
+    ("torso_m", 0.1, 1.5),
+    ("height_m", 0.5, 2.8),
+];
+
+/// Checks the calibration length `name` (`distance_m`, `torso_m`,
+/// `height_m`) against [`RANGES_M`].
+pub fn check_range(name: &str, x: f64) -> Result<(), String> {
+    match RANGES_M.iter().find(|r| r.0 == name) {
+        Some(&(_, lo, hi)) if !(x.is_finite() && (lo..=hi).contains(&x)) => {
+            Err(format!("expected {lo} to {hi} metres, found {x}"))
+        }
+        _ => Ok(()),
+    }
+}
+
 /// A calibration: T-pose keypoints F_n at distance D_f, torso and height.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Calibration {
@@ -35,13 +54,7 @@ impl Calibration {
         let torso_m = req_f64(o, "torso_m", line, prefix)?;
         let height_m = req_f64(o, "height_m", line, prefix)?;
         for (k, x) in [("distance_m", distance_m), ("torso_m", torso_m), ("height_m", height_m)] {
-            if x <= 0.0 {
-                return Err(FormatError::line(
-                    line,
-                    format!("{prefix}.{k}"),
-                    format!("must be positive, found {x}"),
-                ));
-            }
+            check_range(k, x).map_err(|m| FormatError::line(line, format!("{prefix}.{k}"), m))?;
         }
         let kf = format!("{prefix}.pose_keypoints_2d");
         let keypoints = parse_keypoints(req(o, "pose_keypoints_2d", line, prefix)?, line, &kf)?;

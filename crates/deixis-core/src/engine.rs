@@ -43,6 +43,29 @@ pub const SIGMA_FLOOR_BOX: f64 = 0.1;
 /// on the simulated Table 3 (4 repeats) against no cap.
 pub const MAX_SNAP_BOX: f64 = 1.0;
 
+/// The longest keypoint smoothing window, frames (about a minute at 16 fps;
+/// the paper uses 10).
+pub const MAX_SMOOTH: usize = 1000;
+
+/// The range of the decision window for frames without a trial, seconds.
+pub const WINDOW_S_RANGE: (f64, f64) = (0.05, 3600.0);
+
+impl SelectOptions {
+    /// Checks the options against their bounds: `smooth` 1 to
+    /// [`MAX_SMOOTH`], `window_s` within [`WINDOW_S_RANGE`]. The message
+    /// names the value and the bound as the CLI's flags do.
+    pub fn check(&self) -> Result<(), String> {
+        if !(1..=MAX_SMOOTH).contains(&self.smooth) {
+            return Err(format!("--smooth {}: must be 1 to {MAX_SMOOTH} frames", self.smooth));
+        }
+        let (lo, hi) = WINDOW_S_RANGE;
+        if !(self.window_s.is_finite() && (lo..=hi).contains(&self.window_s)) {
+            return Err(format!("--window-s {}: must be {lo} to {hi} seconds", self.window_s));
+        }
+        Ok(())
+    }
+}
+
 impl Default for SelectOptions {
     fn default() -> Self {
         SelectOptions {
@@ -160,7 +183,8 @@ impl Engine {
             } else {
                 UserTracker::paper()
             },
-            smoother: Smoother::new(opts.smooth),
+            // Bounded here too: a library caller may pass any size.
+            smoother: Smoother::new(opts.smooth.clamp(1, MAX_SMOOTH)),
             ws: Workspace::default(),
             ids: Vec::new(),
             votes: Votes::default(),

@@ -212,12 +212,23 @@ pub(crate) fn parse_keypoints(v: &Value, lineno: usize, field: &str) -> Result<S
     Skeleton::from_flat(&flat).map_err(|e| at.err(e.to_string()))
 }
 
+/// The largest |t| of a frame, seconds: Unix time (1.8e9 s in 2027) fits,
+/// and f64 still resolves microseconds there; at 1e20 s it resolves 16 384 s.
+pub const MAX_T_S: f64 = 1e10;
+
 /// Parses a frame line.
 pub fn parse_frame(line: &str, lineno: usize) -> Result<Frame, FormatError> {
     let v = parse_line(line, lineno)?;
     let o = line_object(&v, lineno)?;
     let trial = opt_str(o, "trial", lineno, "")?;
     let t = req_f64(o, "t", lineno, "")?;
+    if t.abs() > MAX_T_S {
+        return Err(FormatError::line(
+            lineno,
+            "t",
+            format!("expected seconds within ±{MAX_T_S:e} (the clock's resolution is lost beyond), found {t}"),
+        ));
+    }
     let mut frame = Frame {
         trial,
         t,
@@ -365,13 +376,18 @@ pub fn parse_frame(line: &str, lineno: usize) -> Result<Frame, FormatError> {
 }
 
 /// Reads a log line by line, as a live stream arrives, with the same checks
-/// as [`read_log`]: the first non-blank line must be the header, and time
-/// must not go backwards within a trial.
+/// as [`read_log`]: the first non-blank line must be the header (a UTF-8
+/// byte-order mark before it is skipped), time must not go backwards within
+/// a trial, and a trial's frames are consecutive (a trial that comes back
+/// after another would be decided twice).
 #[derive(Debug, Clone, Default)]
 pub struct StreamReader {
     lineno: usize,
     header: Option<Header>,
     last: Option<(Option<String>, f64)>,
+    /// Trials already ended, with the line of their last frame.
+    ended: std::collections::HashMap<String, usize>,
+    last_line: usize,
 }
 
 /// What a line of a log was.
@@ -399,7 +415,7 @@ impl StreamReader {
             return Ok(Line::Blank);
         }
         if self.header.is_none() {
-            let h = parse_header(text, n)?;
+            let h = parse_header(text.strip_prefix('\u{feff}').unwrap_or(text), n)?;
             self.header = Some(h.clone());
             return Ok(Line::Header(Box::new(h)));
         }
@@ -412,8 +428,25 @@ impl StreamReader {
                     format!("time goes backwards within a trial ({} after {t})", f.t),
                 ));
             }
+            if *trial != f.trial {
+                if let Some(name) = &f.trial {
+                    if let Some(&at) = self.ended.get(name) {
+                        return Err(FormatError::line(
+                            n,
+                            "trial",
+                            format!(
+                                "trial `{name}` comes back after other frames (it ended at line {at}): a trial's frames must be consecutive"
+                            ),
+                        ));
+                    }
+                }
+                if let Some(name) = trial {
+                    self.ended.insert(name.clone(), self.last_line);
+                }
+            }
         }
         self.last = Some((f.trial.clone(), f.t));
+        self.last_line = n;
         Ok(Line::Frame(f))
     }
 }

@@ -46,13 +46,61 @@ pub struct WindowAssociator {
     tracks: Vec<Track>,
     frame: usize,
     next: usize,
+    // Side of the grid's cells this frame, px.
+    cell: f64,
     // Scratch: (iou, box index, track index) candidates and claimed flags.
     cand: Vec<(f64, usize, usize)>,
     box_done: Vec<bool>,
     track_done: Vec<bool>,
+    // Scratch of the track grid: (cell key, track index) sorted, the tracks
+    // larger than a cell, and box sizes.
+    grid: Vec<(u64, usize)>,
+    big: Vec<usize>,
+    sizes: Vec<f64>,
+}
+
+/// Cell key of a grid position (both halves as unsigned 32-bit).
+fn cell_key(cx: i64, cy: i64) -> u64 {
+    ((cx as u32 as u64) << 32) | (cy as u32 as u64)
 }
 
 impl WindowAssociator {
+    /// Buckets the tracks by the grid cell of their centre; the cell is
+    /// twice the median track side, and tracks larger than a cell are kept
+    /// apart (checked against every box). Association stays near-linear in
+    /// the boxes and tracks instead of their product.
+    fn index_tracks(&mut self) {
+        self.sizes.clear();
+        self.sizes.extend(
+            self.tracks
+                .iter()
+                .map(|t| (t.last[2] - t.last[0]).max(t.last[3] - t.last[1])),
+        );
+        let mid = self.sizes.len() / 2;
+        let median = if self.sizes.is_empty() {
+            1.0
+        } else {
+            *self.sizes.select_nth_unstable_by(mid, f64::total_cmp).1
+        };
+        self.cell = (2.0 * median).max(1.0);
+        let cell = self.cell;
+        self.grid.clear();
+        self.big.clear();
+        for (ti, t) in self.tracks.iter().enumerate() {
+            let side = (t.last[2] - t.last[0]).max(t.last[3] - t.last[1]);
+            let (cx, cy) = (
+                0.5 * (t.last[0] + t.last[2]) / cell,
+                0.5 * (t.last[1] + t.last[3]) / cell,
+            );
+            if side > cell || !cx.is_finite() || !cy.is_finite() || cx.abs() > 1e9 || cy.abs() > 1e9 {
+                self.big.push(ti);
+            } else {
+                self.grid.push((cell_key(cx.floor() as i64, cy.floor() as i64), ti));
+            }
+        }
+        self.grid.sort_unstable();
+    }
+
     /// Writes into `ids` the id of each box of `boxes`.
     pub fn assign(&mut self, boxes: &[WindowBox], names: &mut Names, ids: &mut Vec<u32>) {
         ids.clear();
@@ -63,13 +111,16 @@ impl WindowAssociator {
         self.box_done.resize(boxes.len(), false);
         self.track_done.clear();
         self.track_done.resize(self.tracks.len(), false);
+        self.index_tracks();
+        let cell = self.cell;
         for (bi, b) in boxes.iter().enumerate() {
             if let Some(name) = &b.id {
                 ids[bi] = names.intern(name);
                 self.box_done[bi] = true;
                 continue;
             }
-            for (ti, t) in self.tracks.iter().enumerate() {
+            let consider = |ti: usize, cand: &mut Vec<(f64, usize, usize)>| {
+                let t = &self.tracks[ti];
                 let tb = WindowBox {
                     x1: t.last[0],
                     y1: t.last[1],
@@ -80,7 +131,41 @@ impl WindowAssociator {
                 };
                 let iou = b.iou(&tb);
                 if iou >= TRACK_IOU {
-                    self.cand.push((iou, bi, ti));
+                    cand.push((iou, bi, ti));
+                }
+            };
+            for &ti in &self.big {
+                consider(ti, &mut self.cand);
+            }
+            // A track of at most a cell a side that overlaps the box has its
+            // centre within half a cell of it.
+            let (gx0, gx1) = (
+                ((b.x1 - 0.5 * cell) / cell).floor(),
+                ((b.x2 + 0.5 * cell) / cell).floor(),
+            );
+            let (gy0, gy1) = (
+                ((b.y1 - 0.5 * cell) / cell).floor(),
+                ((b.y2 + 0.5 * cell) / cell).floor(),
+            );
+            if !(gx0.is_finite() && gx1.is_finite() && gy0.is_finite() && gy1.is_finite())
+                || (gx1 - gx0 + 1.0) * (gy1 - gy0 + 1.0) > self.grid.len() as f64
+            {
+                // Fewer tracks than cells to look in: look at them all.
+                for &(_, ti) in &self.grid {
+                    consider(ti, &mut self.cand);
+                }
+                continue;
+            }
+            for gx in gx0 as i64..=gx1 as i64 {
+                for gy in gy0 as i64..=gy1 as i64 {
+                    let k = cell_key(gx, gy);
+                    let start = self.grid.partition_point(|e| e.0 < k);
+                    for &(kk, ti) in &self.grid[start..] {
+                        if kk != k {
+                            break;
+                        }
+                        consider(ti, &mut self.cand);
+                    }
                 }
             }
         }

@@ -229,3 +229,82 @@ proptest! {
         prop_assert_eq!(est.window.is_some(), crosses);
     }
 }
+
+/// The associator as it was written first: every box against every track,
+/// greedy by overlap. The grid must give the same names.
+fn associate_brute(frames: &[Vec<WindowBox>]) -> Vec<Vec<String>> {
+    let mut tracks: Vec<(String, WindowBox)> = Vec::new();
+    let mut out = Vec::new();
+    for boxes in frames {
+        let mut cand = Vec::new();
+        for (bi, b) in boxes.iter().enumerate() {
+            for (ti, t) in tracks.iter().enumerate() {
+                let iou = b.iou(&t.1);
+                if iou >= deixis_core::windows::TRACK_IOU {
+                    cand.push((iou, bi, ti));
+                }
+            }
+        }
+        cand.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)).then(a.2.cmp(&b.2)));
+        let mut names: Vec<Option<String>> = vec![None; boxes.len()];
+        let mut used = vec![false; tracks.len()];
+        for (_, bi, ti) in cand {
+            if names[bi].is_none() && !used[ti] {
+                used[ti] = true;
+                names[bi] = Some(tracks[ti].0.clone());
+                tracks[ti].1 = boxes[bi].clone();
+            }
+        }
+        for (bi, b) in boxes.iter().enumerate() {
+            if names[bi].is_none() {
+                let n = format!("t{}", tracks.len() + 1);
+                tracks.push((n.clone(), b.clone()));
+                names[bi] = Some(n);
+            }
+        }
+        out.push(names.into_iter().flatten().collect());
+    }
+    out
+}
+
+fn sized_boxes() -> impl Strategy<Value = Vec<WindowBox>> {
+    proptest::collection::vec(
+        (
+            0.0..400.0f64,
+            0.0..300.0f64,
+            prop_oneof![4 => 2.0..30.0f64, 1 => 30.0..400.0f64],
+            2.0..40.0f64,
+        ),
+        0..150,
+    )
+    .prop_map(|v| {
+        v.into_iter()
+            .map(|(x, y, w, h)| WindowBox {
+                x1: x,
+                y1: y,
+                x2: x + w,
+                y2: y + h,
+                score: None,
+                id: None,
+            })
+            .collect()
+    })
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(400))]
+    /// The grid-indexed association names every box as the all-pairs
+    /// search does, over frames of boxes of mixed sizes.
+    #[test]
+    fn window_association_matches_all_pairs(frames in proptest::collection::vec(sized_boxes(), 1..5)) {
+        let mut a = deixis_core::windows::WindowAssociator::default();
+        let mut names = deixis_core::windows::Names::default();
+        let mut ids = Vec::new();
+        let want = associate_brute(&frames);
+        for (f, w) in frames.iter().zip(&want) {
+            a.assign(f, &mut names, &mut ids);
+            let got: Vec<String> = ids.iter().map(|&i| names.name(i).to_string()).collect();
+            prop_assert_eq!(&got, w);
+        }
+    }
+}

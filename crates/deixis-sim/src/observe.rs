@@ -61,6 +61,58 @@ pub struct Noise {
     pub aim_sigma_deg: f64,
 }
 
+impl Noise {
+    /// Checks every field against its meaning: probabilities 0 to 1,
+    /// standard deviations and rates finite and not negative, point counts
+    /// at most 100 000 a frame, the correlation below 1.
+    pub fn validate(&self) -> Result<(), String> {
+        let probs = [
+            ("keypoint_dropout", self.keypoint_dropout),
+            ("skeleton_miss", self.skeleton_miss),
+            ("box_miss", self.box_miss),
+            ("map_observe_prob", self.map_observe_prob),
+            ("bystander_prob", self.bystander_prob),
+        ];
+        for (k, x) in probs {
+            if !(x.is_finite() && (0.0..=1.0).contains(&x)) {
+                return Err(format!("noise.{k} = {x}: a probability must be 0 to 1"));
+            }
+        }
+        let sigmas = [
+            ("keypoint_sigma_px", self.keypoint_sigma_px, 1000.0),
+            ("keypoint_corr_sigma_px", self.keypoint_corr_sigma_px, 1000.0),
+            ("box_sigma_px", self.box_sigma_px, 1000.0),
+            ("false_box_rate", self.false_box_rate, 100.0),
+            ("map_depth_sigma", self.map_depth_sigma, 10.0),
+            ("map_px_sigma", self.map_px_sigma, 1000.0),
+            ("drift_sigma_m", self.drift_sigma_m, 1.0),
+            ("drift_yaw_sigma_deg", self.drift_yaw_sigma_deg, 10.0),
+            ("aim_sigma_deg", self.aim_sigma_deg, 90.0),
+        ];
+        for (k, x, hi) in sigmas {
+            if !(x.is_finite() && (0.0..=hi).contains(&x)) {
+                return Err(format!("noise.{k} = {x}: must be 0 to {hi}"));
+            }
+        }
+        if !(self.keypoint_corr_rho.is_finite() && (0.0..1.0).contains(&self.keypoint_corr_rho)) {
+            return Err(format!(
+                "noise.keypoint_corr_rho = {}: a correlation must be 0 to below 1",
+                self.keypoint_corr_rho
+            ));
+        }
+        for (k, n) in [
+            ("map_facade_points", self.map_facade_points),
+            ("map_ground_points", self.map_ground_points),
+            ("map_user_points", self.map_user_points),
+        ] {
+            if n > 100_000 {
+                return Err(format!("noise.{k} = {n}: at most 100000 points a frame"));
+            }
+        }
+        Ok(())
+    }
+}
+
 impl Default for Noise {
     fn default() -> Self {
         Noise {

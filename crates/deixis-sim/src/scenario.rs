@@ -152,6 +152,7 @@ fn default_uav() -> [f64; 3] {
 pub fn parse(text: &str) -> Result<Scenario, String> {
     let s: Scenario = toml::from_str(text).map_err(|e| e.to_string())?;
     s.building.validate()?;
+    s.noise.validate()?;
     if let Some(c) = &s.camera {
         c.validate()?;
     }

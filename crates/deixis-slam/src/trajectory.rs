@@ -15,6 +15,11 @@ pub struct Pose {
     pub rotation: [f64; 4],
 }
 
+/// The largest |coordinate| (m) and |timestamp| (s) of a TUM line: Earth's
+/// diameter is 1.3e7 m, Unix time 1.8e9 s; the alignment squares
+/// coordinates, which must stay far from overflow.
+pub const MAX_COORD_M: f64 = 1e10;
+
 /// Parses a TUM trajectory (`#` comments and blank lines allowed). `what`
 /// names the file in errors.
 pub fn parse_tum(text: &str, what: &str) -> Result<Vec<Pose>, FormatError> {
@@ -46,6 +51,21 @@ pub fn parse_tum(text: &str, what: &str) -> Result<Vec<Pose>, FormatError> {
             if !x[k].is_finite() {
                 return Err(err(names[k], "expected a finite number".into()));
             }
+        }
+        // Squares of the coordinates must stay finite in the alignment.
+        for k in 1..4 {
+            if x[k].abs() > MAX_COORD_M {
+                return Err(err(
+                    names[k],
+                    format!("expected a position within ±{MAX_COORD_M:e} m, found {}", x[k]),
+                ));
+            }
+        }
+        if x[0].abs() > MAX_COORD_M {
+            return Err(err(
+                "timestamp",
+                format!("expected seconds within ±{MAX_COORD_M:e}, found {}", x[0]),
+            ));
         }
         let qn = (x[4] * x[4] + x[5] * x[5] + x[6] * x[6] + x[7] * x[7]).sqrt();
         if (qn - 1.0).abs() > 1e-3 {

@@ -118,6 +118,15 @@ impl Tract {
         };
         r.map_err(|e| InferError(format!("{}: {}", path.display(), e.0)))
     }
+
+    /// Loads an ONNX model file, whatever its name ends with; a file that is
+    /// not ONNX says so.
+    pub fn load_onnx(path: &Path) -> Result<Self, InferError> {
+        let bytes =
+            std::fs::read(path).map_err(|e| InferError(format!("cannot read model {}: {e}", path.display())))?;
+        Self::from_onnx_bytes(&bytes)
+            .map_err(|e| InferError(format!("{}: not an ONNX model tract can run ({})", path.display(), e.0)))
+    }
 }
 
 impl Backend for Tract {

@@ -176,15 +176,20 @@ impl VideoReader {
             .map_or(4, |a| usize::from(a.avcc.length_size_minus_one & 3) + 1);
         let fps = t.frame_rate();
         let samples = t.sample_count();
-        let mut decoder = openh264::decoder::Decoder::new().map_err(|e| MediaError(format!("H.264 decoder: {e}")))?;
+        let mut decoder = openh264::decoder::Decoder::new()
+            .map_err(|e| MediaError(format!("the H.264 decoder does not start: {}", h264_said(&e))))?;
         let mut head = Vec::new();
         for nal in [&sps, &pps] {
             head.extend_from_slice(&[0, 0, 0, 1]);
             head.extend_from_slice(nal);
         }
-        decoder
-            .decode(&head)
-            .map_err(|e| MediaError(format!("{}: bad SPS/PPS: {e}", path.display())))?;
+        decoder.decode(&head).map_err(|e| {
+            MediaError(format!(
+                "{}: its H.264 parameter sets (SPS/PPS) do not decode: {}",
+                path.display(),
+                h264_said(&e)
+            ))
+        })?;
         Ok(VideoReader {
             name,
             mp4,
@@ -298,8 +303,9 @@ impl Iterator for VideoReader {
                 Err(e) => {
                     self.failed = true;
                     return Some(Err(MediaError(format!(
-                        "{}: H.264 frame {id} does not decode: {e}",
-                        self.name
+                        "{}: H.264 frame {id} does not decode: {}",
+                        self.name,
+                        h264_said(&e)
                     ))));
                 }
             }
@@ -393,7 +399,7 @@ impl VideoWriter {
             .rate_control_mode(RateControlMode::Bitrate)
             .skip_frames(true);
         let encoder = Encoder::with_api_config(openh264::OpenH264API::from_source(), config)
-            .map_err(|e| MediaError(format!("H.264 encoder: {e}")))?;
+            .map_err(|e| MediaError(format!("the H.264 encoder does not start: {}", h264_said(&e))))?;
         let file =
             std::fs::File::create(path).map_err(|e| MediaError(format!("cannot create {}: {e}", path.display())))?;
         let brand = |s: &str| {
@@ -440,7 +446,7 @@ impl VideoWriter {
         // A frame the rate control skips would be a frame lost (the frames'
         // times are their indices): it is encoded again as an intra frame.
         let (path, index) = (self.path.display().to_string(), self.index);
-        let fail = |e: openh264::Error| MediaError(format!("{path}: frame {index} does not encode: {e}"));
+        let fail = |e: openh264::Error| MediaError(format!("{path}: frame {index} does not encode: {}", h264_said(&e)));
         let mut coded = Coded::of(&self.encoder.encode(&yuv).map_err(fail)?);
         if coded.skipped {
             self.encoder.force_intra_frame();
@@ -514,4 +520,18 @@ impl VideoWriter {
             .flush()
             .map_err(|e| MediaError(format!("{path}: {e}")))
     }
+}
+
+/// OpenH264's error in words: its native codes and conversion messages mean
+/// little to a user, so say what they mean and keep the original after it.
+pub fn h264_said(e: &openh264::Error) -> String {
+    let raw = e.to_string();
+    let meaning = if raw.contains("Native") {
+        "the data is damaged or uses H.264 features OpenH264 does not read (it reads the Constrained Baseline profile best)"
+    } else if raw.contains("covert") || raw.contains("convert") {
+        "a size or setting is out of what OpenH264 accepts (frame sides must be even and at most 3840x2160 for the encoder)"
+    } else {
+        "OpenH264 failed"
+    };
+    format!("{meaning} (OpenH264: {raw})")
 }

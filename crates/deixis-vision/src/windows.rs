@@ -150,7 +150,7 @@ impl WindowDetector {
 
     /// Loads an ONNX model file with tract.
     pub fn load_onnx(path: &std::path::Path, options: DetectOptions) -> Result<Self, DetectError> {
-        let m = crate::infer::Tract::load(path)?;
+        let m = crate::infer::Tract::load_onnx(path)?;
         let shape = m
             .output_shape(0)
             .ok_or_else(|| DetectError(format!("{}: the output shape is not fixed", path.display())))?;
