@@ -19,7 +19,8 @@ use std::time::Instant;
   deixis simulate --protocol table3 --repeat 3 --json
   deixis simulate --write out/ && deixis select --log out/table2-gazebo.jsonl > d.jsonl")]
 pub struct Args {
-    /// Which protocol: table2, table3 or all.
+    /// Which protocol: table2, table3, all (both), or gestures (non-pointing
+    /// movements and facings on Table 3's ground: every truth is none).
     #[arg(long, default_value = "all")]
     protocol: String,
     /// Methods to run, comma-separated (paper-2d, paper-3d, fused-ray).
@@ -360,6 +361,21 @@ fn verdict(o: &Outcome, cols: &[Column], ours: Method) -> String {
     };
     let Some(col) = pooled else { return String::new() };
     let sc = scores(o, col);
+    if o.run.truth.iter().all(|t| t.window.is_none()) {
+        // Nobody points at a window: what counts is saying none.
+        let mut v = format!("Verdict ({}, {} trials, none meant):", col.label, o.run.truth.len());
+        for (m, c) in &sc {
+            v.push_str(&format!(
+                " {} decided none in {} ({:.1}%);",
+                m.name(),
+                c.tn,
+                100.0 * c.tn as f64 / c.total().max(1) as f64
+            ));
+        }
+        v.pop();
+        v.push_str(".\n");
+        return v;
+    }
     let get = |m: Method| sc.iter().find(|x| x.0 == m).and_then(|x| x.1.f1());
     let (Some(ourf), paper_run, paper_pub) = (get(ours), get(Method::Paper3d), col.paper.f1) else {
         return String::new();
@@ -520,7 +536,8 @@ pub fn run(a: Args) -> Result<()> {
             "table2" => vec![protocol::table2(a.repeat)],
             "table3" => vec![protocol::table3(a.repeat, a.seed)],
             "all" => vec![protocol::table2(a.repeat), protocol::table3(a.repeat, a.seed)],
-            other => bail!("unknown --protocol `{other}` (table2, table3, all)"),
+            "gestures" => vec![protocol::gestures(a.repeat, a.seed)],
+            other => bail!("unknown --protocol `{other}` (table2, table3, all, gestures)"),
         }
     };
     SelectOptions {

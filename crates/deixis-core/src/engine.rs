@@ -76,6 +76,11 @@ impl Default for SelectOptions {
     }
 }
 
+/// The most skeletons of the user a trial keeps for its trial-level ray and
+/// its gesture assessment (the first ones): 4096 frames are over four minutes
+/// at 16 fps, and a trial of a million frames must not hold a million.
+pub const MAX_TRIAL_SKELETONS: usize = 4096;
+
 /// The most map points a trial keeps for its trial-level ray: a long trial
 /// (a stream without trial names keeps its windows short) must not grow
 /// without bound; 20 000 is over two seconds of a 150-point SLAM at 60 fps.
@@ -148,6 +153,11 @@ pub struct Engine {
     frames_with_boxes: usize,
     // fused-ray: the trial's raw user skeletons and map points
     users: Vec<Skeleton>,
+    /// The user's smoothed skeletons of the group (gesture recognition).
+    smoothed: Vec<Skeleton>,
+    /// The group's gesture assessment (`fused-ray`).
+    assessment: Option<crate::gesture::Assessment>,
+    gesture_scratch: crate::gesture::Scratch,
     trial_points: Vec<MapPoint>,
     // paper-3d targets of the current trial
     targets_u: Vec<f64>,
@@ -194,6 +204,9 @@ impl Engine {
             boxes: Vec::new(),
             frames_with_boxes: 0,
             users: Vec::new(),
+            smoothed: Vec::new(),
+            assessment: None,
+            gesture_scratch: crate::gesture::Scratch::default(),
             trial_points: Vec::new(),
             targets_u: Vec::new(),
             targets_v: Vec::new(),
@@ -288,6 +301,8 @@ impl Engine {
         self.boxes.clear();
         self.frames_with_boxes = 0;
         self.users.clear();
+        self.smoothed.clear();
+        self.assessment = None;
         self.trial_points.clear();
         self.targets_u.clear();
         self.targets_v.clear();
@@ -308,7 +323,7 @@ impl Engine {
         }
         let picked = self.tracker.pick(&f.people);
         if self.opts.method == Method::FusedRay {
-            if let Some(i) = picked {
+            if let Some(i) = picked.filter(|_| self.users.len() < MAX_TRIAL_SKELETONS) {
                 self.users.push(f.people[i]);
             }
             if self.trial_points.len() + f.map_points.len() <= MAX_TRIAL_POINTS {
@@ -316,6 +331,11 @@ impl Engine {
             }
         }
         let user: Option<Skeleton> = picked.map(|i| self.smoother.push(&f.people[i]));
+        if self.opts.method == Method::FusedRay {
+            if let Some(u) = user.filter(|_| self.smoothed.len() < MAX_TRIAL_SKELETONS) {
+                self.smoothed.push(u);
+            }
+        }
         let (vote, target) = match user {
             None => (None, None),
             Some(user) => {
@@ -369,6 +389,18 @@ impl Engine {
     /// The fused decision of `fused-ray`: (window, fused point, the window's
     /// centre on the facade in metres).
     fn fused_decision(&mut self, header: &Header, calibration: &Calibration) -> FusedDecision {
+        // Not pointing (waving, signalling, both arms out, …) or pointing
+        // with the facade behind: no window.
+        let a = crate::gesture::assess_with(&self.smoothed, calibration, &mut self.gesture_scratch);
+        self.assessment = Some(a);
+        if !a.may_decide() {
+            return (None, None, None);
+        }
+        // No frame's ray met a window: the trial's ray may not find one
+        // (nor snap to one) on its own.
+        if self.votes.counts().all(|c| c.0.is_none()) {
+            return (None, None, None);
+        }
         let hits = self.hits_u.len();
         if hits == 0 || self.misses > hits {
             return (None, None, None);
@@ -532,6 +564,7 @@ impl Engine {
             votes,
             target_px,
             window_camera_m,
+            gesture: self.assessment.take(),
         })
     }
 }

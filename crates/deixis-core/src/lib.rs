@@ -25,6 +25,7 @@ pub mod camera;
 pub mod decide;
 pub mod engine;
 pub mod error;
+pub mod gesture;
 mod json;
 pub mod log;
 pub mod metrics;

@@ -643,6 +643,10 @@ pub struct Decision {
     /// where the drone should fly. Not a field of the spec's decision line;
     /// [`decision_to_json_3d`] writes it.
     pub window_camera_m: Option<[f64; 3]>,
+    /// What the user's skeletons showed (`fused-ray`): whether they pointed,
+    /// with which arm, and where they faced. Added to the decision line as
+    /// `pointing`, `arm` and `facing` (readers of the spec ignore them).
+    pub gesture: Option<crate::gesture::Assessment>,
 }
 
 /// A decision as a JSON line.
@@ -661,6 +665,17 @@ pub fn decision_to_json(d: &Decision) -> String {
         "target_px".into(),
         d.target_px.map_or(Value::Null, |p| json!([finite(p[0]), finite(p[1])])),
     );
+    if let Some(g) = &d.gesture {
+        o.insert("pointing".into(), json!(g.pointing));
+        o.insert(
+            "arm".into(),
+            json!(g.arm.map(|a| match a {
+                crate::skeleton::Arm::Right => "right",
+                crate::skeleton::Arm::Left => "left",
+            })),
+        );
+        o.insert("facing".into(), json!(g.facing.name()));
+    }
     Value::Object(o).to_string()
 }
 

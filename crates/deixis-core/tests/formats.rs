@@ -169,6 +169,7 @@ fn truth_and_decisions() {
     ));
     let d = log::Decision {
         window_camera_m: None,
+        gesture: None,
         trial: "a".into(),
         method: "paper-3d".into(),
         window: Some("w3".into()),

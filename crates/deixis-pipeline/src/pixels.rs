@@ -208,6 +208,10 @@ fn arms_for(body: &Body, h: &Human, facade_y: f64) -> (ArmsPose, Option<(V3, V3)
             },
             None,
         ),
+        Pose::Gesture(g) => {
+            let [right, left] = g.arms_at(0.0);
+            (ArmsPose { right, left }, None)
+        }
         Pose::Point { right, dir } => {
             // Where the protocol's ray goes, from the joint model's shoulder.
             let (o, _) = h.arm_ray().unwrap_or(([0.0; 3], dir));

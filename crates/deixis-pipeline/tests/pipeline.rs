@@ -168,8 +168,9 @@ fn reduced_pixel_level_table2() {
     let c = score(&r.run, deixis_core::select::Method::FusedRay);
     println!("oracles: fused-ray {c:?}\n{}", r.account.summary());
     assert_eq!(r.account.boxes_fp + r.account.boxes_fn, 0);
-    // Measured: 4 TP, 8 TN, 1 FP of 13 (seed 1).
-    assert!(c.tp + c.tn >= 12, "{c:?}");
+    // Measured: 4 TP, 9 TN of 13 (seed 1; 4 TP, 8 TN, 1 FP before the
+    // gesture rules).
+    assert_eq!((c.tp, c.tn), (4, 9), "{c:?}");
     // The rig's pointing wrist behind the body (measured: 32 of the 208
     // gesture frames; two trials hidden in every frame): no pose stage sees
     // where those arms end.
@@ -184,8 +185,9 @@ fn reduced_pixel_level_table2() {
     // joints 2-7 6.8 px from the rig (median), box recall 0.97 and
     // precision 0.57 (the detector also boxes single panes), every gesture
     // frame posed by the SLAM. The real chain's decisions here: fused-ray
-    // 2 TP, 3 TN, 6 FP, 2 FN (5 of 13 right) — the pose stage is where it
-    // loses most (with the pose oracle it gets 12 of 13; README).
+    // 2 TP, 9 TN, 0 FP, 2 FN (11 of 13 right; 2/3/6/2 before the gesture
+    // rules of deixis_core::gesture and the engine) — the pose stage loses
+    // the two (README).
     assert_eq!(a.user_found, a.frames);
     let mut e = a.joint_err_px.clone();
     e.sort_by(f64::total_cmp);
@@ -198,9 +200,10 @@ fn reduced_pixel_level_table2() {
         "{recall} {precision}"
     );
     assert_eq!(a.slam_posed, a.frames);
-    assert!(
-        c.tp + c.tn <= 5,
-        "the real chain got better: {c:?}; update the README and this bound"
+    assert_eq!(
+        (c.tp, c.tn, c.fp, c.fn_),
+        (2, 9, 0, 2),
+        "the real chain changed: {c:?}; update the README and this"
     );
 }
 

@@ -410,7 +410,18 @@ pub fn simulate_trial(spec: &TrialSpec, n: &Noise, seed: u64) -> (Vec<Frame>, Tr
             cam.yaw_rad = spec.camera.yaw_rad + dy.clamp(-2f64.to_radians(), 2f64.to_radians());
         }
         let mut people = Vec::with_capacity(2);
-        let user_obs = user_noise.observe(&mut rng, n, &cam, &user_joints);
+        let moving = match human.pose {
+            crate::human::Pose::Gesture(g) => g.moves(),
+            _ => false,
+        };
+        let now_joints;
+        let uj = if moving {
+            now_joints = human.joints_at(k as f64 / spec.fps.max(1e-3));
+            &now_joints
+        } else {
+            &user_joints
+        };
+        let user_obs = user_noise.observe(&mut rng, n, &cam, uj);
         let by_obs = by_joints.and_then(|j| by_noise.observe(&mut rng, n, &cam, &j));
         // The order of OpenPose's people carries no meaning.
         let user_first = rng.gen::<bool>();

@@ -232,6 +232,117 @@ pub fn table3_building() -> Building {
     }
 }
 
+/// A spot of Table 3 (column `col` 0–2, row `row` 0–3, the facade at
+/// `facade_y`): the UAV 2–5 m behind the user and 1.7–3 m high, up to 1 m to
+/// the side, facing the building turned half-way towards its centre, pitched
+/// so that the user's hips stay in view; and where the user stands.
+fn table3_spot(rng: &mut ChaCha8Rng, camera: Camera, col: usize, row: usize, facade_y: f64) -> (UavCamera, [f64; 2]) {
+    let x = (col as f64 - 1.0) * 6.0;
+    let y = facade_y - (10.0 + 5.0 * row as f64);
+    let back = 2.0 + 3.0 * rng.gen::<f64>();
+    let height = 1.7 + 1.3 * rng.gen::<f64>();
+    let lateral = (rng.gen::<f64>() - 0.5) * 2.0;
+    let cam_pos = [x + lateral, y - back, height];
+    let yaw = 0.5 * (-cam_pos[0]).atan2(facade_y - cam_pos[1]);
+    let pitch = ((height - 0.9).atan2(back) - 18f64.to_radians()).clamp(-10f64.to_radians(), 15f64.to_radians());
+    let uav = UavCamera {
+        intrinsics: camera,
+        position_m: cam_pos,
+        yaw_rad: yaw,
+        pitch_rad: pitch,
+    };
+    (uav, [x, y])
+}
+
+/// A trial of the paper's kind: 16 fps from t = 0.
+fn paper_spec(
+    name: String,
+    experiment: &str,
+    row: i64,
+    building: &Building,
+    camera: UavCamera,
+    human: Human,
+    frames: usize,
+) -> TrialSpec {
+    TrialSpec {
+        name,
+        experiment: experiment.into(),
+        row,
+        building: building.clone(),
+        camera,
+        human,
+        frames,
+        fps: PAPER_FPS,
+        t0: 0.0,
+    }
+}
+
+/// Where a user of the gesture protocol faces: (name, heading, row label).
+pub const FACINGS: [(&str, f64, i64); 3] = [
+    ("away", 0.0, 1),
+    ("camera", std::f64::consts::PI, 2),
+    ("side", std::f64::consts::FRAC_PI_2, 3),
+];
+
+/// Non-pointing trials on Table 3's ground (gesture recognition): at two
+/// spots per user of Table 3's six, every [`Gesture`](crate::human::Gesture),
+/// idle standing and the T-pose, each facing away from the UAV (towards the
+/// building), towards it and side on; and pointing while facing the UAV (the
+/// facade is then behind the user: no window is meant). Every trial's truth
+/// is none; row 1/2/3 is the facing. 5 s each, Table 3's noise.
+pub fn gestures(repeat: usize, seed: u64) -> Protocol {
+    let t3 = table3(1, seed);
+    let camera = t3.camera;
+    let facade_y = 30.0;
+    let building = Building {
+        distance_m: facade_y,
+        ..table3_building()
+    };
+    let windows = building.windows();
+    let frames = (5.0 * PAPER_FPS) as usize;
+    let mut trials = Vec::new();
+    for rep in 0..repeat.max(1) {
+        for (ui, u) in t3.users.iter().enumerate() {
+            for k in 0..2 {
+                let spot = (ui * 5 + k * 7) % 12;
+                let name0 = format!("g-{}-s{}-r{}", u.name, spot + 1, rep + 1);
+                let mut rng = ChaCha8Rng::seed_from_u64(trial_seed(seed, &name0));
+                let (uav, at) = table3_spot(&mut rng, camera, spot % 3, spot / 3, facade_y);
+                for &(fname, heading, row) in &FACINGS {
+                    let base = Human {
+                        heading_rad: heading,
+                        ..u.standing_at(at)
+                    };
+                    let mut poses: Vec<(String, Pose)> = crate::human::Gesture::ALL
+                        .iter()
+                        .map(|g| (g.name().to_string(), Pose::Gesture(*g)))
+                        .collect();
+                    poses.push(("idle".into(), Pose::Hanging));
+                    poses.push(("tpose".into(), Pose::TPose));
+                    if fname == "camera" {
+                        // Pointing at the UAV's side: forward and up a little.
+                        let w = &windows[rng.gen_range(0..windows.len())];
+                        let ahead = base.body_to_world([0.0, 10.0, w.centre(facade_y)[2]]);
+                        poses.push(("point".into(), point_at(&base, ahead, Some(true))));
+                    }
+                    for (label, pose) in poses {
+                        let name = format!("{name0}-{fname}-{label}");
+                        let human = Human { pose, ..base };
+                        trials.push((paper_spec(name, "gestures", row, &building, uav, human, frames), ui));
+                    }
+                }
+            }
+        }
+    }
+    Protocol {
+        name: "gestures".into(),
+        camera,
+        noise: t3.noise,
+        users: t3.users,
+        trials,
+    }
+}
+
 /// Table 3: 12 spots in 3 columns (left, centre, right of the building) and
 /// 4 rows 10, 15, 20, 25 m from it; the UAV 2–5 m behind the user and
 /// 1.7–3 m high, drifting; at each spot a T-pose negative then 10 windows,
@@ -265,24 +376,8 @@ pub fn table3(repeat: usize, seed: u64) -> Protocol {
                 let (col, row) = (spot % 3, spot / 3);
                 let name0 = format!("t3-{}-s{}{suffix}", u.name, spot + 1);
                 let mut rng = ChaCha8Rng::seed_from_u64(trial_seed(seed, &name0));
-                let x = (col as f64 - 1.0) * 6.0;
-                let y = facade_y - (10.0 + 5.0 * row as f64);
-                let back = 2.0 + 3.0 * rng.gen::<f64>();
-                let height = 1.7 + 1.3 * rng.gen::<f64>();
-                let lateral = (rng.gen::<f64>() - 0.5) * 2.0;
-                let cam_pos = [x + lateral, y - back, height];
-                // Faces the building, turned half-way towards its centre.
-                let yaw = 0.5 * (-cam_pos[0]).atan2(facade_y - cam_pos[1]);
-                // Pitched so that the user's hips stay in view.
-                let pitch =
-                    ((height - 0.9).atan2(back) - 18f64.to_radians()).clamp(-10f64.to_radians(), 15f64.to_radians());
-                let uav = UavCamera {
-                    intrinsics: camera,
-                    position_m: cam_pos,
-                    yaw_rad: yaw,
-                    pitch_rad: pitch,
-                };
-                let base = u.standing_at([x, y]);
+                let (uav, at) = table3_spot(&mut rng, camera, col, row, facade_y);
+                let base = u.standing_at(at);
                 let mut order: Vec<usize> = (0..windows.len()).collect();
                 for i in (1..order.len()).rev() {
                     order.swap(i, rng.gen_range(0..=i));
@@ -297,17 +392,15 @@ pub fn table3(repeat: usize, seed: u64) -> Protocol {
                 }
                 for (gi, (label, pose)) in gestures.into_iter().enumerate() {
                     trials.push((
-                        TrialSpec {
-                            name: format!("{name0}-g{}-{label}", gi + 1),
-                            experiment: "table3".into(),
-                            row: row as i64 + 1,
-                            building: building.clone(),
-                            camera: uav,
-                            human: Human { pose, ..base },
+                        paper_spec(
+                            format!("{name0}-g{}-{label}", gi + 1),
+                            "table3",
+                            row as i64 + 1,
+                            &building,
+                            uav,
+                            Human { pose, ..base },
                             frames,
-                            fps: PAPER_FPS,
-                            t0: 0.0,
-                        },
+                        ),
                         ui,
                     ));
                 }

@@ -435,3 +435,41 @@ fn paper_3d_needs_the_calibration_distance_and_the_centre() {
         assert_eq!(f1(Method::FusedRay, e), 1.0, "{e}");
     }
 }
+
+/// Gesture recognition (issue 13): on the non-pointing trials — every
+/// gesture, idle standing, the T-pose, each facing away, towards the UAV and
+/// side on, and pointing while facing the UAV — the default method decides
+/// none; the paper's protocols keep their F1.
+#[test]
+fn non_pointing_trials_decide_none_and_the_tables_keep_their_f1() {
+    let p = protocol::gestures(1, 1);
+    let run = protocol::run(&p, 1, CalibrationMode::True, |_, _| {});
+    let d = decide(&run, SelectOptions::default());
+    assert_eq!(d.len(), 624);
+    let named: Vec<&str> = d
+        .iter()
+        .filter(|x| x.window.is_some())
+        .map(|x| x.trial.as_str())
+        .collect();
+    // Measured (seed 1): 620 of 624 none (99.4%); the four left are side-on
+    // views (a wave seen edge-on looks like a raised still arm, and one
+    // T-pose side on). The issue's bar is 97%.
+    eprintln!("named a window: {named:?}");
+    assert!(named.len() <= 4 + 3, "{} of 624 named a window: {named:?}", named.len());
+    assert!(named.iter().all(|t| t.contains("-side-")), "{named:?}");
+    let f1 = |p: &Protocol, exps: &[&str]| {
+        let run = protocol::run(p, 1, CalibrationMode::True, |_, _| {});
+        let d = decide(&run, SelectOptions::default());
+        score(&run.truth, &d, |t| {
+            t.experiment.as_deref().is_some_and(|e| exps.contains(&e))
+        })
+        .f1()
+        .unwrap()
+    };
+    // Measured (seed 1): Table 2 Exp1-3 0.947 (45/30/5/0), Table 3 0.899.
+    let t2 = f1(&protocol::table2(1), &["exp1", "exp2", "exp3"]);
+    let t3 = f1(&protocol::table3(1, 1), &["table3"]);
+    eprintln!("Table 2 Exp1-3 F1 {t2:.3}, Table 3 F1 {t3:.3}");
+    assert!((t2 - 0.947).abs() < 0.015, "{t2}");
+    assert!((t3 - 0.899).abs() < 0.015, "{t3}");
+}
