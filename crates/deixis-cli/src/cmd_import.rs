@@ -2,7 +2,7 @@
 
 use crate::io::{read, write_atomic};
 use anyhow::{bail, Context, Result};
-use deixis_core::log::{write_log, Frame, Header, Log};
+use deixis_core::log::{Frame, Header, Log};
 use deixis_core::openpose::parse_people;
 use serde_json::json;
 use std::path::PathBuf;
@@ -118,7 +118,7 @@ fn yolo(a: YoloArgs) -> Result<()> {
             .collect();
         n += frame.windows.len();
     }
-    write_atomic(&a.output, &write_log(&log))?;
+    write_atomic(&a.output, &crate::io::log_text(&log)?)?;
     eprintln!(
         "deixis: wrote {n} window boxes into {} frames of {}",
         log.frames.len(),
@@ -153,7 +153,7 @@ fn openpose(a: OpenposeArgs) -> Result<()> {
         ),
     };
     let n = frames.len();
-    write_atomic(&a.output, &write_log(&Log { header, frames }))?;
+    write_atomic(&a.output, &crate::io::log_text(&Log { header, frames })?)?;
     eprintln!("deixis: wrote {n} frames to {}", a.output.display());
     Ok(())
 }

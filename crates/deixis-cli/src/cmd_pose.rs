@@ -2,7 +2,7 @@
 
 use crate::io::out;
 use anyhow::{bail, Context, Result};
-use deixis_core::log::{write_log, Frame as LogFrame, Header, Log};
+use deixis_core::log::{Frame as LogFrame, Header, Log};
 use deixis_core::skeleton::Skeleton;
 use deixis_vision::blazepose::{default_model_dir, Person, PoseEstimator, PoseOptions};
 use deixis_vision::infer::Runtime;
@@ -200,10 +200,10 @@ pub fn run(a: Args) -> Result<()> {
         };
         outputs.text(
             p,
-            &write_log(&Log {
+            &crate::io::log_text(&Log {
                 header,
                 frames: log_frames,
-            }),
+            })?,
         )?;
     }
     // All or nothing: a frame that fails to decode fails the run.

@@ -4,7 +4,7 @@
 use anyhow::{Context, Result};
 use deixis_core::camera::Camera;
 use deixis_sim::render::{expose, slide_and_hover_at, TexturedScene};
-use deixis_slam::trajectory::{write_tum, Pose};
+use deixis_slam::trajectory::Pose;
 use deixis_vision::media::VideoWriter;
 use std::path::PathBuf;
 
@@ -152,7 +152,7 @@ pub fn run(a: Args) -> Result<()> {
         v.finish()?;
     }
     outputs.text(&a.out.join("camera.yaml"), &camera_yaml(&cam))?;
-    outputs.text(&a.out.join("groundtruth.tum"), &write_tum(&truth))?;
+    outputs.text(&a.out.join("groundtruth.tum"), &crate::io::tum_text(&truth)?)?;
     outputs.commit()?;
     eprintln!("deixis: {n} frames in {}", a.out.display());
     Ok(())

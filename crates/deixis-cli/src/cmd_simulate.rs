@@ -4,7 +4,7 @@ use crate::io::Outputs;
 use crate::report::{fmt, metrics_json, table};
 use anyhow::{bail, Context, Result};
 use deixis_core::engine::SelectOptions;
-use deixis_core::log::{decision_to_json, truth_to_json, write_log, Decision};
+use deixis_core::log::{decision_to_json, truth_to_json, Decision};
 use deixis_core::metrics::Confusion;
 use deixis_core::select::Method;
 use deixis_sim::experiment::{decide, score, table2_columns, table3_columns, Column};
@@ -427,7 +427,7 @@ fn json(o: &Outcome) -> serde_json::Value {
 /// Stages the logs, truth and decisions of `o` in `dir`.
 fn write_dir(outputs: &mut Outputs, dir: &std::path::Path, o: &Outcome) -> Result<()> {
     for (name, log) in &o.run.logs {
-        outputs.text(&dir.join(format!("{name}.jsonl")), &write_log(log))?;
+        outputs.text(&dir.join(format!("{name}.jsonl")), &crate::io::log_text(log)?)?;
     }
     let mut t = String::new();
     for tr in &o.run.truth {

@@ -2,10 +2,10 @@
 
 use crate::io::out;
 use anyhow::{bail, Context, Result};
-use deixis_core::log::{write_log, Frame as LogFrame, Header, Log, MapPoint};
+use deixis_core::log::{Frame as LogFrame, Header, Log, MapPoint};
 use deixis_slam::orb::{Gray, OrbParams};
 use deixis_slam::system::{Slam, SlamParams};
-use deixis_slam::trajectory::{write_tum, Pose};
+use deixis_slam::trajectory::Pose;
 use deixis_vision::media::Frames;
 use serde_json::json;
 use std::path::PathBuf;
@@ -158,10 +158,10 @@ pub fn run(a: Args) -> Result<()> {
         };
         outputs.text(
             p,
-            &write_log(&Log {
+            &crate::io::log_text(&Log {
                 header,
                 frames: log_frames,
-            }),
+            })?,
         )?;
     }
     if let Some(p) = &a.trajectory {
@@ -179,7 +179,7 @@ pub fn run(a: Args) -> Result<()> {
                 })
             })
             .collect();
-        outputs.text(p, &write_tum(&poses))?;
+        outputs.text(p, &crate::io::tum_text(&poses)?)?;
     }
     // All or nothing: a frame that fails to decode fails the run.
     if failure.is_none() {

@@ -97,6 +97,22 @@ pub fn check_fps(fps: Option<f64>) -> Result<()> {
     }
 }
 
+/// An observation log as text, checked against our own reader first: a
+/// writer must not emit what the readers refuse (a `null` time, a NaN).
+pub fn log_text(log: &deixis_core::log::Log) -> Result<String> {
+    let text = deixis_core::log::write_log(log);
+    deixis_core::log::read_log(&text).context("the log to be written does not read back; nothing was written")?;
+    Ok(text)
+}
+
+/// A TUM trajectory as text, checked against our own reader first.
+pub fn tum_text(poses: &[deixis_slam::trajectory::Pose]) -> Result<String> {
+    let text = deixis_slam::trajectory::write_tum(poses);
+    deixis_slam::trajectory::parse_tum(&text, "the trajectory to be written")
+        .context("the trajectory does not read back; nothing was written")?;
+    Ok(text)
+}
+
 /// Temporary files of the process, removed on SIGINT/SIGTERM.
 static TEMPS: Mutex<Vec<PathBuf>> = Mutex::new(Vec::new());
 
@@ -504,6 +520,32 @@ mod tests {
         assert_eq!(reader.join().unwrap(), "through the pipe");
         assert!(std::fs::symlink_metadata(&fifo).unwrap().file_type().is_fifo());
         assert_eq!(std::fs::read_dir(d.path()).unwrap().count(), 1);
+    }
+
+    #[test]
+    fn writers_refuse_what_the_readers_refuse() {
+        use deixis_core::log::{Frame, Header, Log};
+        let mut log = Log {
+            header: Header {
+                camera: deixis_core::camera::Camera::BEBOP2,
+                calibration: None,
+                meta: None,
+            },
+            frames: vec![Frame {
+                t: 0.5,
+                ..Frame::default()
+            }],
+        };
+        assert!(log_text(&log).is_ok());
+        log.frames[0].t = f64::NAN;
+        let e = log_text(&log).unwrap_err();
+        assert!(format!("{e:#}").contains("does not read back"), "{e:#}");
+        let pose = deixis_slam::trajectory::Pose {
+            t: f64::INFINITY,
+            position: [0.0; 3],
+            rotation: [0.0, 0.0, 0.0, 1.0],
+        };
+        assert!(tum_text(&[pose]).is_err());
     }
 
     #[test]
