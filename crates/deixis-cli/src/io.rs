@@ -113,43 +113,62 @@ pub fn tum_text(poses: &[deixis_slam::trajectory::Pose]) -> Result<String> {
     Ok(text)
 }
 
-/// Temporary files of the process, removed on SIGINT/SIGTERM.
-static TEMPS: Mutex<Vec<PathBuf>> = Mutex::new(Vec::new());
+/// What the process has in flight, removed on SIGINT/SIGTERM: temporary
+/// files, folders made by runs not yet committed (removed when empty), and
+/// whole temporary folders (removed with their contents).
+#[derive(Default)]
+struct Pending {
+    files: Vec<PathBuf>,
+    dirs: Vec<PathBuf>,
+    trees: Vec<PathBuf>,
+}
 
-fn temps() -> std::sync::MutexGuard<'static, Vec<PathBuf>> {
-    TEMPS.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
+static PENDING: Mutex<Pending> = Mutex::new(Pending {
+    files: Vec::new(),
+    dirs: Vec::new(),
+    trees: Vec::new(),
+});
+
+fn pending() -> std::sync::MutexGuard<'static, Pending> {
+    PENDING.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
 }
 
 fn forget(tmp: &Path) {
-    temps().retain(|t| t != tmp);
+    pending().files.retain(|t| t != tmp);
 }
 
-/// Folders made by runs not yet committed, removed on SIGINT/SIGTERM when
-/// empty.
-static DIRS: Mutex<Vec<PathBuf>> = Mutex::new(Vec::new());
-
-fn dirs() -> std::sync::MutexGuard<'static, Vec<PathBuf>> {
-    DIRS.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
+/// The folder `p` is in (`.` for a bare name).
+fn parent_of(p: &Path) -> &Path {
+    p.parent()
+        .filter(|d| !d.as_os_str().is_empty())
+        .unwrap_or(Path::new("."))
 }
 
-/// Whole temporary folders of the process, removed with their contents on
-/// SIGINT/SIGTERM.
-static TREES: Mutex<Vec<PathBuf>> = Mutex::new(Vec::new());
-
-fn trees() -> std::sync::MutexGuard<'static, Vec<PathBuf>> {
-    TREES.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
+/// The folder `p` is in, which must exist; `shown` names the output in the
+/// error.
+fn existing_parent<'a>(p: &'a Path, shown: &Path) -> Result<&'a Path> {
+    let dir = parent_of(p);
+    if !dir.is_dir() {
+        bail!(
+            "cannot write {}: the folder {} does not exist",
+            shown.display(),
+            dir.display()
+        );
+    }
+    Ok(dir)
 }
 
 /// Removes every temporary file of the process, then the folders made for
 /// outputs not yet committed (the signal handler's work).
 pub fn remove_temps() {
-    for t in temps().drain(..) {
+    let mut p = pending();
+    for t in p.files.drain(..) {
         let _ = std::fs::remove_file(t);
     }
-    for t in trees().drain(..) {
+    for t in p.trees.drain(..) {
         let _ = std::fs::remove_dir_all(t);
     }
-    for d in dirs().drain(..).rev() {
+    for d in p.dirs.drain(..).rev() {
         let _ = std::fs::remove_dir(d);
     }
 }
@@ -189,17 +208,7 @@ fn target(path: &Path) -> Result<Target> {
             Ok(m) if m.is_file() => return Ok(Target::Replace(p)),
             Ok(_) => return Ok(Target::Direct(p)),
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
-                let dir = p
-                    .parent()
-                    .filter(|d| !d.as_os_str().is_empty())
-                    .unwrap_or(Path::new("."));
-                if !dir.is_dir() {
-                    bail!(
-                        "cannot write {}: the folder {} does not exist",
-                        path.display(),
-                        dir.display()
-                    );
-                }
+                existing_parent(&p, path)?;
                 return Ok(Target::Replace(p));
             }
             Err(e) => return Err(e).with_context(|| format!("cannot write {}", path.display())),
@@ -243,7 +252,7 @@ impl Outputs {
         }
         std::fs::create_dir_all(dir).with_context(|| format!("cannot create the folder {}", dir.display()))?;
         let missing: Vec<PathBuf> = missing.into_iter().rev().collect();
-        dirs().extend(missing.iter().cloned());
+        pending().dirs.extend(missing.iter().cloned());
         self.created.extend(missing);
         Ok(())
     }
@@ -255,24 +264,14 @@ impl Outputs {
         if dir.exists() {
             bail!("{} exists already; name a new folder", dir.display());
         }
-        let parent = dir
-            .parent()
-            .filter(|d| !d.as_os_str().is_empty())
-            .unwrap_or(Path::new("."));
-        if !parent.is_dir() {
-            bail!(
-                "cannot write {}: the folder {} does not exist",
-                dir.display(),
-                parent.display()
-            );
-        }
+        let parent = existing_parent(dir, dir)?;
         let name = dir
             .file_name()
             .map_or_else(|| "out".into(), |n| n.to_string_lossy().to_string());
         let tmp = parent.join(format!(".{name}.tmp-{}-{}", std::process::id(), self.seq));
         self.seq += 1;
         std::fs::create_dir(&tmp).with_context(|| format!("cannot create the folder {}", tmp.display()))?;
-        trees().push(tmp.clone());
+        pending().trees.push(tmp.clone());
         self.trees.push((tmp.clone(), dir.to_path_buf()));
         Ok(tmp)
     }
@@ -303,15 +302,11 @@ impl Outputs {
         let tmp_name = format!(".{name}.tmp-{}-{}{ext}", std::process::id(), self.seq);
         self.seq += 1;
         let dir = match &t {
-            Target::Replace(p) => p
-                .parent()
-                .filter(|d| !d.as_os_str().is_empty())
-                .unwrap_or(Path::new("."))
-                .to_path_buf(),
+            Target::Replace(p) => parent_of(p).to_path_buf(),
             Target::Direct(_) => std::env::temp_dir(),
         };
         let tmp = dir.join(tmp_name);
-        temps().push(tmp.clone());
+        pending().files.push(tmp.clone());
         if let Err(e) = write(&tmp) {
             let _ = std::fs::remove_file(&tmp);
             forget(&tmp);
@@ -378,7 +373,7 @@ impl Outputs {
             }
         }
         for (tmp, dir) in std::mem::take(&mut self.trees) {
-            trees().retain(|t| *t != tmp);
+            pending().trees.retain(|t| *t != tmp);
             if failed.is_some() {
                 let _ = std::fs::remove_dir_all(&tmp);
                 left.push(dir);
@@ -417,10 +412,10 @@ impl Drop for Outputs {
             forget(&s.tmp);
         }
         for (tmp, _) in self.trees.drain(..) {
-            trees().retain(|t| *t != tmp);
+            pending().trees.retain(|t| *t != tmp);
             let _ = std::fs::remove_dir_all(&tmp);
         }
-        dirs().retain(|d| !self.created.contains(d));
+        pending().dirs.retain(|d| !self.created.contains(d));
         if !self.committed {
             for d in self.created.iter().rev() {
                 let _ = std::fs::remove_dir(d);

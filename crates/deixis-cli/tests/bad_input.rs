@@ -4,19 +4,11 @@
 //! and leaves nothing behind.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
+mod common;
+
+use common::{deixis, stderr, write, HEADER};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
-
-fn deixis(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_deixis"))
-        .args(args)
-        .output()
-        .expect("the deixis binary runs")
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).to_string()
-}
 
 /// Runs `args`, expecting exit 2 and `msg` in the error.
 #[track_caller]
@@ -41,16 +33,17 @@ fn listing(dir: &Path) -> Vec<String> {
     v
 }
 
-const HEADER: &str = r#"{"format":"deixis-observations","version":1,"camera":{"width":856,"height":480,"fx":537.29,"fy":527.0,"cx":427.33,"cy":240.23}}"#;
-
-fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
-    let p = dir.join(name);
-    std::fs::write(&p, text).unwrap();
-    p
-}
-
 fn s(p: &Path) -> &str {
     p.to_str().unwrap()
+}
+
+/// The simulated Table 2 written into `dir/sim`: its log.
+fn simulated_log(dir: &Path) -> PathBuf {
+    let sim = dir.join("sim");
+    assert!(deixis(&["simulate", "--protocol", "table2", "--write", s(&sim)])
+        .status
+        .success());
+    sim.join("table2-gazebo.jsonl")
 }
 
 /// A log of three frames of trial `a`.
@@ -160,11 +153,7 @@ fn outputs_onto_a_fifo_a_symlink_or_a_folder_clobber_nothing() {
     use std::os::unix::fs::FileTypeExt;
     let d = tempfile::tempdir().unwrap();
     // Draw's input: a simulated log.
-    let sim = d.path().join("sim");
-    assert!(deixis(&["simulate", "--protocol", "table2", "--write", s(&sim)])
-        .status
-        .success());
-    let log = sim.join("table2-gazebo.jsonl");
+    let log = simulated_log(d.path());
     // A folder as -o: refused, nothing left beside it.
     let folder = d.path().join("folder");
     std::fs::create_dir(&folder).unwrap();
@@ -464,11 +453,7 @@ fn ate_refuses_coordinates_it_cannot_square() {
 #[test]
 fn select_on_a_file_and_on_stdin_agree() {
     let d = tempfile::tempdir().unwrap();
-    let sim = d.path().join("sim");
-    assert!(deixis(&["simulate", "--protocol", "table2", "--write", s(&sim)])
-        .status
-        .success());
-    let log = sim.join("table2-gazebo.jsonl");
+    let log = simulated_log(d.path());
     let file = deixis(&["select", "--log", s(&log)]);
     assert!(file.status.success());
     let piped = Command::new(env!("CARGO_BIN_EXE_deixis"))

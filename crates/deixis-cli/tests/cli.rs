@@ -3,33 +3,14 @@
 //! real files, and the round trip simulate --write → select → eval.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
+mod common;
+
+use common::{deixis, stderr, stdout, write, HEADER};
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-
-fn deixis(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_deixis"))
-        .args(args)
-        .output()
-        .expect("the deixis binary runs")
-}
-
-fn stdout(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stdout).to_string()
-}
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).to_string()
-}
+use std::process::Command;
 
 fn data(rel: &str) -> PathBuf {
     deixis_core::testdata::path(rel)
-}
-
-const HEADER: &str = r#"{"format":"deixis-observations","version":1,"camera":{"width":856,"height":480,"fx":537.29,"fy":527.0,"cx":427.33,"cy":240.23}}"#;
-
-fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
-    let p = dir.join(name);
-    std::fs::write(&p, text).unwrap();
-    p
 }
 
 #[test]

@@ -38,19 +38,23 @@ fn skeleton() -> impl Strategy<Value = Skeleton> {
 }
 
 fn boxes() -> impl Strategy<Value = Vec<WindowBox>> {
-    proptest::collection::vec((any_f64(), any_f64(), 0.001..500.0f64, 0.001..500.0f64), 0..6).prop_map(|v| {
-        v.into_iter()
-            .map(|(x, y, w, h)| WindowBox {
-                x1: x,
-                y1: y,
-                x2: x + w,
-                y2: y + h,
-                score: None,
-                id: None,
-            })
-            .filter(|b| b.x2 > b.x1 && b.y2 > b.y1)
-            .collect()
-    })
+    proptest::collection::vec((any_f64(), any_f64(), 0.001..500.0f64, 0.001..500.0f64), 0..6).prop_map(to_boxes)
+}
+
+/// Boxes from (x, y, width, height), those of no area (a width lost to a
+/// huge x) left out.
+fn to_boxes(v: Vec<(f64, f64, f64, f64)>) -> Vec<WindowBox> {
+    v.into_iter()
+        .map(|(x, y, w, h)| WindowBox {
+            x1: x,
+            y1: y,
+            x2: x + w,
+            y2: y + h,
+            score: None,
+            id: None,
+        })
+        .filter(|b| b.x2 > b.x1 && b.y2 > b.y1)
+        .collect()
 }
 
 fn points() -> impl Strategy<Value = Vec<MapPoint>> {
@@ -277,18 +281,7 @@ fn sized_boxes() -> impl Strategy<Value = Vec<WindowBox>> {
         ),
         0..150,
     )
-    .prop_map(|v| {
-        v.into_iter()
-            .map(|(x, y, w, h)| WindowBox {
-                x1: x,
-                y1: y,
-                x2: x + w,
-                y2: y + h,
-                score: None,
-                id: None,
-            })
-            .collect()
-    })
+    .prop_map(to_boxes)
 }
 
 proptest! {
