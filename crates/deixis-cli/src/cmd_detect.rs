@@ -63,7 +63,7 @@ pub fn run(a: Args) -> Result<()> {
         classes: crate::io::classes(&a.window_class, "--window-class")?,
         min_score: a.min_score.unwrap_or(match (&a.eval, &a.detector_model) {
             (Some(_), _) => 0.001,
-            (None, None) => 0.5,
+            (None, None) => deixis_vision::windows::BUILTIN_MIN_SCORE,
             (None, Some(_)) => 0.25,
         }),
         ..DetectOptions::default()

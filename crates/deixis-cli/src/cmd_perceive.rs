@@ -8,7 +8,7 @@ use crate::io::out;
 use anyhow::{bail, Result};
 use deixis_core::log::{frame_to_json, header_to_json};
 use deixis_pipeline::{FrameSource, Perception, PerceptionConfig};
-use deixis_vision::blazepose::{default_model_dir, PoseOptions};
+use deixis_vision::blazepose::{default_model_dir, LandmarkModel, PoseOptions};
 use deixis_vision::infer::Runtime;
 use deixis_vision::media::is_video;
 use deixis_vision::windows::DetectOptions;
@@ -51,6 +51,10 @@ pub struct Args {
     /// Inference runtime for the pose models: tract or ort.
     #[arg(long, default_value = "tract")]
     backend: Runtime,
+    /// BlazePose's landmark model: heavy (more accurate on a foreshortened
+    /// arm, about 3× the compute) or full (MediaPipe's default, faster).
+    #[arg(long, value_name = "MODEL", default_value = "heavy")]
+    pose_model: LandmarkModel,
     /// A YOLO window detector (ONNX) instead of the built-in one.
     #[arg(long, value_name = "FILE")]
     detector_model: Option<PathBuf>,
@@ -76,13 +80,16 @@ pub fn run(a: Args) -> Result<()> {
     cfg.backend = a.backend;
     cfg.pose = PoseOptions {
         tracking: video,
+        model: a.pose_model,
         ..PoseOptions::default()
     };
     cfg.detect = DetectOptions {
         classes: crate::io::classes(&a.window_class, "--window-class")?,
-        min_score: a
-            .min_score
-            .unwrap_or(if a.detector_model.is_some() { 0.25 } else { 0.5 }),
+        min_score: a.min_score.unwrap_or(if a.detector_model.is_some() {
+            DetectOptions::default().min_score
+        } else {
+            deixis_vision::windows::BUILTIN_MIN_SCORE
+        }),
         ..DetectOptions::default()
     };
     cfg.detector_model = a.detector_model.clone();

@@ -4,7 +4,7 @@ use crate::io::out;
 use anyhow::{bail, Context, Result};
 use deixis_core::log::{Frame as LogFrame, Header, Log};
 use deixis_core::skeleton::Skeleton;
-use deixis_vision::blazepose::{default_model_dir, Person, PoseEstimator, PoseOptions};
+use deixis_vision::blazepose::{default_model_dir, LandmarkModel, Person, PoseEstimator, PoseOptions};
 use deixis_vision::infer::Runtime;
 use deixis_vision::media::{is_video, Frames};
 use serde_json::{json, Value};
@@ -53,7 +53,7 @@ pub struct Args {
     /// default for images; video frames are tracked).
     #[arg(long)]
     no_tracking: bool,
-    /// Folder holding pose_detection.tflite and pose_landmark_full.tflite
+    /// Folder holding pose_detection.tflite and the landmark models
     /// [default: $DEIXIS_MODELS, else the project's models/].
     #[arg(long, value_name = "DIR")]
     models: Option<PathBuf>,
@@ -61,6 +61,10 @@ pub struct Args {
     /// `ort` build feature).
     #[arg(long, default_value = "tract")]
     backend: Runtime,
+    /// BlazePose's landmark model: heavy (more accurate on a foreshortened
+    /// arm, about 3× the compute) or full (MediaPipe's default, faster).
+    #[arg(long, value_name = "MODEL", default_value = "heavy")]
+    pose_model: LandmarkModel,
     /// Most people per frame.
     #[arg(long, default_value_t = 4)]
     max_people: usize,
@@ -93,6 +97,7 @@ pub fn run(a: Args) -> Result<()> {
     let options = PoseOptions {
         tracking: video && !a.no_tracking,
         max_people: a.max_people,
+        model: a.pose_model,
         ..PoseOptions::default()
     };
     let dir = a.models.clone().unwrap_or_else(default_model_dir);

@@ -81,6 +81,9 @@ pub struct Args {
     /// With --pixels: inference runtime of the pose models, tract or ort.
     #[arg(long, default_value = "tract")]
     backend: deixis_vision::infer::Runtime,
+    /// With --pixels: BlazePose's landmark model, heavy or full.
+    #[arg(long, value_name = "MODEL", default_value = "heavy")]
+    pose_model: deixis_vision::blazepose::LandmarkModel,
     /// With --pixels: leave every rendered frame as a PNG in DIR/<log>/ (and
     /// each user's calibration frames in DIR/<log>-calibration/), for `deixis
     /// perceive` (about 0.6 MB a frame).
@@ -112,6 +115,7 @@ fn pixel_options(a: &Args) -> Result<deixis_pipeline::pixels::PixelOptions> {
     o.gesture_frames = a.gesture_frames;
     o.slide_frames = a.slide_frames;
     o.backend = a.backend;
+    o.pose_model = a.pose_model;
     o.seed = a.seed;
     Ok(o)
 }

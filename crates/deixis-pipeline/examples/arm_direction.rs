@@ -8,7 +8,10 @@
 //! shoulder→index fingertip, (c) its per-landmark relative depth `z`; and
 //! the 2D direction error of shoulder→wrist in the image.
 //!
-//! `cargo run --release -p deixis-pipeline --example arm_direction -- [TRIALS] [SEED]`
+//! `cargo run --release -p deixis-pipeline --example arm_direction -- [TRIALS] [SEED] [full|heavy]`
+//! (heavy by default); with `ARM_BIAS=1` it also prints, per trial, where
+//! BlazePose puts the pointing arm's joints against the rig's (px and in
+//! torso lengths), and the median offset of the shoulder along the torso.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use deixis_core::camera::Camera;
@@ -17,7 +20,7 @@ use deixis_sim::geom::{dot, norm, sub, unit, UavCamera, V3};
 use deixis_sim::pixels::{render, Facade};
 use deixis_sim::render::value_hash;
 use deixis_sim::scene::Building;
-use deixis_vision::blazepose::{default_model_dir, PoseEstimator, PoseOptions};
+use deixis_vision::blazepose::{default_model_dir, LandmarkModel, PoseEstimator, PoseOptions};
 
 fn angle(a: V3, b: V3) -> f64 {
     dot(unit(a), unit(b)).clamp(-1.0, 1.0).acos().to_degrees()
@@ -35,11 +38,13 @@ fn main() {
     let a: Vec<String> = std::env::args().collect();
     let trials: u64 = a.get(1).map_or(40, |s| s.parse().unwrap());
     let seed: u64 = a.get(2).map_or(1, |s| s.parse().unwrap());
+    let model: LandmarkModel = a.get(3).map_or(LandmarkModel::Heavy, |s| s.parse().unwrap());
     let assets = BodyAssets::load(&default_dir()).unwrap();
     let mut pose = PoseEstimator::load_tract(
         &default_model_dir(),
         PoseOptions {
             tracking: false,
+            model,
             ..PoseOptions::default()
         },
     )
@@ -47,6 +52,7 @@ fn main() {
     let k = Camera::BEBOP2;
     let (mut e2d, mut elen, mut ewl, mut ewi, mut ez, mut found) = (vec![], vec![], vec![], vec![], vec![], 0);
     let (mut eel, mut emix) = (vec![], vec![]);
+    let mut drop_s = vec![];
     for t in 0..trials {
         let r = |i: i64| value_hash(seed, t as i64, i);
         let body = Body::new(&assets, &Look::seeded(&assets, seed ^ t), 1.6 + 0.25 * r(1)).unwrap();
@@ -96,6 +102,34 @@ fn main() {
             continue;
         };
         found += 1;
+        if std::env::var_os("ARM_BIAS").is_some() {
+            // BlazePose's right shoulder, elbow and wrist against the rig's,
+            // image px, with the arm's elevation and the torso's length.
+            let px = |i: usize| cam.project(j[i]).unwrap().0;
+            let tor = {
+                let (n, h) = (px(1), px(8));
+                (n[0] - h[0]).hypot(n[1] - h[1])
+            };
+            let el = (target[2] - s_world[2]).atan2((target[1] - s_world[1]).hypot(target[0] - s_world[0]));
+            let bp = p.body25();
+            let off = |i: usize| {
+                bp.joints[i]
+                    .map(|k| [k.x - px(i)[0], k.y - px(i)[1]])
+                    .unwrap_or([f64::NAN; 2])
+            };
+            let (os, oe, ow) = (off(2), off(3), off(4));
+            // The shoulder's offset along the torso (neck → mid-hip), in
+            // torso lengths: positive is below the rig's joint.
+            let (n, h) = (px(1), px(8));
+            let along = (os[0] * (h[0] - n[0]) + os[1] * (h[1] - n[1])) / (tor * tor);
+            if along.is_finite() {
+                drop_s.push(along);
+            }
+            println!(
+                "bias el {:5.1} torso {tor:5.1} px  shoulder {:5.1} {:5.1}  elbow {:5.1} {:5.1}  wrist {:5.1} {:5.1}  lshoulder {:5.1} {:5.1}",
+                el.to_degrees(), os[0], os[1], oe[0], oe[1], ow[0], ow[1], off(5)[0], off(5)[1]
+            );
+        }
         // (2D) the image direction of shoulder→wrist.
         let (ps, pw) = (cam.project(j[2]).unwrap().0, cam.project(j[4]).unwrap().0);
         let (ls, lw) = (&p.landmarks[12], &p.landmarks[16]);
@@ -144,6 +178,15 @@ fn main() {
             ewl[ewl.len() - 1],
             ewi[ewi.len() - 1],
             ez[ez.len() - 1]
+        );
+    }
+    if !drop_s.is_empty() {
+        let n = drop_s.len();
+        println!(
+            "pointing shoulder along the torso, torso lengths (+ below the rig's joint): median {:.3}, quartiles {:.3} {:.3}, {n} trials",
+            pct(&mut drop_s, 0.5),
+            pct(&mut drop_s, 0.25),
+            pct(&mut drop_s, 0.75)
         );
     }
     println!("{found} of {trials} found; median / 90th percentile of the direction error, degrees:");

@@ -68,7 +68,7 @@ impl PerceptionConfig {
             backend: Runtime::Tract,
             pose: PoseOptions::default(),
             detector_model: None,
-            detect: DetectOptions::default(),
+            detect: DetectOptions::builtin(),
             slam: SlamParams::default(),
             stages: Stages::default(),
         }

@@ -25,7 +25,7 @@ use deixis_sim::observe::trial_seed;
 use deixis_sim::pixels::{render, Facade};
 use deixis_sim::protocol::{Protocol, SimRun};
 use deixis_sim::scene::{ground_truth, window_box, Window, MIN_VISIBLE};
-use deixis_vision::blazepose::PoseOptions;
+use deixis_vision::blazepose::{LandmarkModel, PoseOptions};
 use deixis_vision::detect::iou;
 use deixis_vision::infer::Runtime;
 use serde_json::json;
@@ -49,6 +49,8 @@ pub struct PixelOptions {
     pub models: PathBuf,
     /// Runtime of the pose models.
     pub backend: Runtime,
+    /// BlazePose's landmark model.
+    pub pose_model: LandmarkModel,
     /// Stages replaced by truth.
     pub oracle: Oracle,
     /// Frames of the initial 1 m slide.
@@ -68,12 +70,13 @@ pub struct PixelOptions {
 }
 
 impl PixelOptions {
-    /// Defaults: the real stages, 30 slide frames, the protocol's gesture
-    /// length, every clip, σ = 2 sensor noise.
+    /// Defaults: the real stages, the heavy landmark model, 30 slide frames,
+    /// the protocol's gesture length, every clip, σ = 2 sensor noise.
     pub fn new(models: PathBuf) -> PixelOptions {
         PixelOptions {
             models,
             backend: Runtime::Tract,
+            pose_model: LandmarkModel::Heavy,
             oracle: Oracle::default(),
             slide_frames: 30,
             gesture_frames: None,
@@ -373,6 +376,7 @@ fn perception(cam: &UavCamera, opts: &PixelOptions, stages: Stages) -> Result<Pe
     cfg.backend = opts.backend;
     cfg.pose = PoseOptions {
         tracking: true,
+        model: opts.pose_model,
         ..PoseOptions::default()
     };
     cfg.stages = stages;

@@ -181,28 +181,25 @@ fn reduced_pixel_level_table2() {
     let c = score(&r.run, deixis_core::select::Method::FusedRay);
     println!("real chain: fused-ray {c:?}\n{}", r.account.summary());
     let a = &r.account;
-    // Measured (seed 1, 208 gesture frames): the user found in every frame,
-    // joints 2-7 6.8 px from the rig (median), box recall 0.97 and
-    // precision 0.57 (the detector also boxes single panes), every gesture
-    // frame posed by the SLAM. The real chain's decisions here: fused-ray
-    // 2 TP, 9 TN, 0 FP, 2 FN (11 of 13 right; 2/3/6/2 before the gesture
-    // rules of deixis_core::gesture and the engine) — the pose stage loses
-    // the two (README).
+    // Measured (seed 1, 208 gesture frames, BlazePose heavy, the built-in
+    // detector at its 0.5 threshold): the user found in every frame,
+    // joints 2-7 4.9 px from the rig (median; 6.8 with the full model), box
+    // recall 0.91 and precision 1.00 (0.97 and 0.57 at the 0.25 threshold
+    // this run used before), every gesture frame posed by the SLAM. The real
+    // chain's decisions here: fused-ray 3 TP, 7 TN, 2 FP, 1 FN (2/9/0/2
+    // with the full model and the 0.25 threshold; README).
     assert_eq!(a.user_found, a.frames);
     let mut e = a.joint_err_px.clone();
     e.sort_by(f64::total_cmp);
     let med = e[e.len() / 2];
-    assert!((med - 6.8).abs() < 1.5, "joint error median {med}");
+    assert!((med - 4.9).abs() < 0.5, "joint error median {med}");
     let recall = a.boxes_tp as f64 / (a.boxes_tp + a.boxes_fn) as f64;
     let precision = a.boxes_tp as f64 / (a.boxes_tp + a.boxes_fp) as f64;
-    assert!(
-        (recall - 0.97).abs() < 0.03 && (precision - 0.57).abs() < 0.06,
-        "{recall} {precision}"
-    );
+    assert!((recall - 0.91).abs() < 0.03 && precision > 0.98, "{recall} {precision}");
     assert_eq!(a.slam_posed, a.frames);
     assert_eq!(
         (c.tp, c.tn, c.fp, c.fn_),
-        (2, 9, 0, 2),
+        (3, 7, 2, 1),
         "the real chain changed: {c:?}; update the README and this"
     );
 }

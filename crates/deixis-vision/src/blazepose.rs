@@ -52,8 +52,51 @@ pub fn default_model_dir() -> PathBuf {
 
 /// File names of the two models in the model folder.
 pub const DETECTOR_FILE: &str = "pose_detection.tflite";
-/// See [`DETECTOR_FILE`].
+/// See [`DETECTOR_FILE`]: the full landmark model (MediaPipe's default).
 pub const LANDMARK_FILE: &str = "pose_landmark_full.tflite";
+/// The heavy landmark model (MediaPipe's `model_complexity=2`).
+pub const LANDMARK_HEAVY_FILE: &str = "pose_landmark_heavy.tflite";
+
+/// Which of BlazePose's landmark models runs. Both take 256×256 and give the
+/// same outputs; heavy is about 3× the compute and more accurate on a
+/// foreshortened arm (README, "Pixels to decision").
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum LandmarkModel {
+    /// `pose_landmark_full.tflite` (MediaPipe's default).
+    #[default]
+    Full,
+    /// `pose_landmark_heavy.tflite`.
+    Heavy,
+}
+
+impl LandmarkModel {
+    /// The model's file in the model folder.
+    pub fn file(self) -> &'static str {
+        match self {
+            LandmarkModel::Full => LANDMARK_FILE,
+            LandmarkModel::Heavy => LANDMARK_HEAVY_FILE,
+        }
+    }
+
+    /// Its name on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            LandmarkModel::Full => "full",
+            LandmarkModel::Heavy => "heavy",
+        }
+    }
+}
+
+impl std::str::FromStr for LandmarkModel {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "full" => Ok(LandmarkModel::Full),
+            "heavy" => Ok(LandmarkModel::Heavy),
+            _ => Err(format!("unknown landmark model {s:?}: full or heavy")),
+        }
+    }
+}
 
 /// Settings of the pipeline (MediaPipe's defaults).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -74,6 +117,8 @@ pub struct PoseOptions {
     /// When the whole frame shows nobody, look again in tiles (people far
     /// away); MediaPipe has no such pass.
     pub tiles: bool,
+    /// The landmark model.
+    pub model: LandmarkModel,
 }
 
 impl Default for PoseOptions {
@@ -86,6 +131,7 @@ impl Default for PoseOptions {
             redetect_every: 30,
             max_people: 4,
             tiles: true,
+            model: LandmarkModel::Full,
         }
     }
 }
@@ -246,14 +292,14 @@ pub fn roi_from_alignment(hip: (f64, f64), top: (f64, f64)) -> Roi {
 /// model's without the segmentation mask (output 2), whose decoder is then
 /// not computed at all.
 fn outputs_used(file: &str) -> Option<&'static [usize]> {
-    (file == LANDMARK_FILE).then_some(&[0, 1, 3, 4])
+    (file == LANDMARK_FILE || file == LANDMARK_HEAVY_FILE).then_some(&[0, 1, 3, 4])
 }
 
 /// Reads a model file, saying how to fetch it when it is missing.
 fn read_model(p: &Path) -> Result<Vec<u8>, PoseError> {
     if !p.exists() {
         return Err(PoseError(format!(
-            "model {} not found: run scripts/fetch-models.sh (or set DEIXIS_MODELS to the folder holding {DETECTOR_FILE} and {LANDMARK_FILE})",
+            "model {} not found: run scripts/fetch-models.sh (or set DEIXIS_MODELS to the folder holding {DETECTOR_FILE}, {LANDMARK_FILE} and {LANDMARK_HEAVY_FILE})",
             p.display()
         )));
     }
@@ -329,7 +375,7 @@ impl PoseEstimator {
                 .map_err(|e| PoseError(format!("{}: {}", p.display(), e.0)))?;
             Ok(Box::new(m))
         };
-        Self::new(load(DETECTOR_FILE)?, load(LANDMARK_FILE)?, options)
+        Self::new(load(DETECTOR_FILE)?, load(options.model.file())?, options)
     }
 
     /// Loads both models for ONNX Runtime (cargo feature `ort`).
@@ -346,7 +392,7 @@ impl PoseEstimator {
                     .map_err(|e| PoseError(format!("{}: {}", dir.join(f).display(), e.0)))?;
                 Ok(Box::new(m))
             };
-            Self::new(load(DETECTOR_FILE)?, load(LANDMARK_FILE)?, options)
+            Self::new(load(DETECTOR_FILE)?, load(options.model.file())?, options)
         }
         #[cfg(not(feature = "ort"))]
         {

@@ -42,6 +42,12 @@ pub struct Window {
 /// layout, one class).
 pub const BUILTIN_MODEL: &[u8] = include_bytes!("../weights/windows.onnx");
 
+/// The smallest score kept from the built-in model unless told otherwise
+/// (`detect`, `perceive`, the pipeline and `simulate --pixels` alike): its
+/// precision/recall trade-off on the held-out photos (README, "Windows from
+/// images"). A model you bring keeps [`DetectOptions::default`]'s 0.25.
+pub const BUILTIN_MIN_SCORE: f64 = 0.5;
+
 /// Settings of the detector.
 #[derive(Debug, Clone, PartialEq)]
 pub struct DetectOptions {
@@ -62,6 +68,16 @@ impl Default for DetectOptions {
             min_score: 0.25,
             nms_iou: 0.45,
             layout: None,
+        }
+    }
+}
+
+impl DetectOptions {
+    /// The defaults for the built-in model: [`BUILTIN_MIN_SCORE`].
+    pub fn builtin() -> Self {
+        DetectOptions {
+            min_score: BUILTIN_MIN_SCORE,
+            ..DetectOptions::default()
         }
     }
 }

@@ -5,13 +5,21 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use deixis_core::testdata;
-use deixis_vision::blazepose::{default_model_dir, PoseEstimator, PoseOptions};
+use deixis_vision::blazepose::{default_model_dir, LandmarkModel, PoseEstimator, PoseOptions};
 use deixis_vision::media::{read_image, Frames};
 use std::path::Path;
 
 fn estimator(options: PoseOptions) -> PoseEstimator {
     PoseEstimator::load_tract(&default_model_dir(), options)
         .unwrap_or_else(|e| panic!("{e} — the pose tests need the models: run scripts/fetch-models.sh"))
+}
+
+/// The heavy landmark model (the pixel-level default), on tract.
+fn heavy_estimator(options: PoseOptions) -> PoseEstimator {
+    estimator(PoseOptions {
+        model: LandmarkModel::Heavy,
+        ..options
+    })
 }
 
 #[cfg(feature = "ort")]
@@ -131,6 +139,25 @@ fn compare_with_openpose(
 #[test]
 fn agrees_with_openpose_on_a_photo_and_a_video() {
     openpose_check(estimator);
+}
+
+/// The heavy model keeps OpenPose's keypoint definition as the full one
+/// does (same bounds), so its BODY_25 reads the same downstream.
+#[test]
+fn heavy_agrees_with_openpose_on_a_photo_and_a_video() {
+    openpose_check(heavy_estimator);
+}
+
+#[test]
+fn landmark_models_by_name() {
+    assert_eq!("heavy".parse::<LandmarkModel>(), Ok(LandmarkModel::Heavy));
+    assert_eq!("full".parse::<LandmarkModel>(), Ok(LandmarkModel::Full));
+    assert!("lite".parse::<LandmarkModel>().unwrap_err().contains("full or heavy"));
+    assert_eq!(PoseOptions::default().model, LandmarkModel::Full);
+    for m in [LandmarkModel::Full, LandmarkModel::Heavy] {
+        assert_eq!(m.name().parse::<LandmarkModel>(), Ok(m));
+        assert!(default_model_dir().join(m.file()).exists(), "{}", m.file());
+    }
 }
 
 fn openpose_check(estimator: fn(PoseOptions) -> PoseEstimator) {
