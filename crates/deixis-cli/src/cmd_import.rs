@@ -148,6 +148,7 @@ fn openpose(a: OpenposeArgs) -> Result<()> {
     let header = Header {
         camera: cam.camera,
         calibration: None,
+        keypoints: None,
         meta: Some(
             json!({"source": "openpose", "dir": a.dir.display().to_string(), "frames": files.len(), "fps": a.fps}),
         ),

@@ -199,8 +199,9 @@ pub fn run(a: Args) -> Result<()> {
         let header = Header {
             camera: c.camera,
             calibration: None,
+            keypoints: Some(a.pose_model.keypoints()),
             meta: Some(
-                json!({"source": "deixis pose", "input": a.input.display().to_string(), "model": "blazepose-full", "backend": est.backend_name()}),
+                json!({"source": "deixis pose", "input": a.input.display().to_string(), "model": format!("blazepose-{}", a.pose_model.name()), "backend": est.backend_name()}),
             ),
         };
         outputs.text(

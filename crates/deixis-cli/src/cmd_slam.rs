@@ -152,6 +152,7 @@ pub fn run(a: Args) -> Result<()> {
         let header = Header {
             camera: cf.camera,
             calibration: None,
+            keypoints: None,
             meta: Some(
                 json!({"source": "deixis slam", "input": a.input.display().to_string(), "map_unit": "median depth of the first keyframe"}),
             ),

@@ -524,6 +524,7 @@ mod tests {
             header: Header {
                 camera: deixis_core::camera::Camera::BEBOP2,
                 calibration: None,
+                keypoints: None,
                 meta: None,
             },
             frames: vec![Frame {

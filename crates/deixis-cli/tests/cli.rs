@@ -185,6 +185,7 @@ fn calibrate_from_simulated_tpose() {
         header: deixis_core::log::Header {
             camera: cam,
             calibration: None,
+            keypoints: None,
             meta: None,
         },
         frames: vec![frame.clone(), deixis_core::log::Frame { t: 0.1, ..frame }],
@@ -574,6 +575,13 @@ fn pose_on_the_real_video() {
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
     assert_eq!(std::fs::read_to_string(&back).unwrap().lines().count(), 10);
+    // The log says which keypoints it holds: the heavy model's, whose arm
+    // pivots below the shoulder keypoint (fused-ray reads it).
+    let parsed = deixis_core::log::read_log(&std::fs::read_to_string(&log).unwrap()).unwrap();
+    let k = parsed.header.keypoints.unwrap();
+    assert_eq!(k.estimator.as_deref(), Some("blazepose-heavy"));
+    assert_eq!(k.shoulder_drop, deixis_vision::blazepose::SHOULDER_DROP_HEAVY);
+    assert_eq!(parsed.header.meta.unwrap()["model"], "blazepose-heavy");
     // The log replays.
     let o = deixis(&["select", "--log", log.to_str().unwrap(), "--method", "paper-2d"]);
     assert!(o.status.success(), "{}", stderr(&o));

@@ -120,6 +120,7 @@ fn trial(c: &mut Criterion) {
     let header = Header {
         camera: cam,
         calibration: None,
+        keypoints: None,
         meta: None,
     };
     for m in Method::ALL {

@@ -361,7 +361,13 @@ impl Engine {
                         }
                         None => (None, None),
                     },
-                    Method::FusedRay => match fused::select(&input, &mut self.ws) {
+                    Method::FusedRay => match fused::select(
+                        &FrameInput {
+                            user: &user.shoulders_lowered(header.shoulder_drop()),
+                            ..input
+                        },
+                        &mut self.ws,
+                    ) {
                         Some(Ray::Hit {
                             target_px,
                             weight,
@@ -517,6 +523,8 @@ impl Engine {
                 });
             }
         }
+        // The ray from the arm's pivot (the log's keypoint definition).
+        let median_user = median_user.shoulders_lowered(header.shoulder_drop());
         let input = FrameInput {
             camera: &header.camera,
             calibration,

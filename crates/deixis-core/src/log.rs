@@ -23,8 +23,41 @@ pub struct Header {
     pub camera: Camera,
     /// The user's calibration, when the log carries one.
     pub calibration: Option<Calibration>,
+    /// What the keypoints are, when their producer says (the pose stage
+    /// does): how its shoulder keypoint relates to the arm's pivot.
+    pub keypoints: Option<Keypoints>,
     /// Free-form metadata, kept as written.
     pub meta: Option<Value>,
+}
+
+/// The largest [`Keypoints::shoulder_drop`] a log may give: half a torso.
+pub const MAX_SHOULDER_DROP: f64 = 0.5;
+
+/// The header's optional `keypoints` object: the keypoint definition of the
+/// pose estimator that wrote the log.
+///
+/// OpenPose and BlazePose mark the shoulder at the top of the shoulder's
+/// outline; the arm turns about the humeral head, below it. Seen on rendered
+/// people whose joints are known, BlazePose's shoulder sits a fairly
+/// constant fraction of the torso above the joint (README, "From pixels to
+/// decision"). `fused-ray` casts its ray from the pivot: the shoulder moved
+/// down the torso (neck → mid-hip in the image) by `shoulder_drop` of its
+/// length. A log without the object (the simulator's skeletons are the
+/// joints themselves, an import does not know) means 0.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Keypoints {
+    /// The estimator, free text (`"blazepose-heavy"`).
+    pub estimator: Option<String>,
+    /// The arm's pivot below the shoulder keypoint, in torso lengths
+    /// (0 to [`MAX_SHOULDER_DROP`]).
+    pub shoulder_drop: f64,
+}
+
+impl Header {
+    /// The shoulder keypoint's drop to the arm's pivot (0 when not said).
+    pub fn shoulder_drop(&self) -> f64 {
+        self.keypoints.as_ref().map_or(0.0, |k| k.shoulder_drop)
+    }
 }
 
 /// A detected window box in pixels, `x1 < x2`, `y1 < y2`.
@@ -158,9 +191,37 @@ pub fn parse_header(line: &str, lineno: usize) -> Result<Header, FormatError> {
         None | Some(Value::Null) => None,
         Some(c) => Some(Calibration::from_json(c, lineno, "calibration")?),
     };
+    let keypoints = match o.get("keypoints") {
+        None | Some(Value::Null) => None,
+        Some(k) => {
+            let k = as_object(
+                k,
+                At {
+                    line: lineno,
+                    field: "keypoints",
+                },
+            )?;
+            let drop = match k.get("shoulder_drop") {
+                None | Some(Value::Null) => 0.0,
+                Some(_) => req_f64(k, "shoulder_drop", lineno, "keypoints")?,
+            };
+            if !(0.0..=MAX_SHOULDER_DROP).contains(&drop) {
+                return Err(FormatError::line(
+                    lineno,
+                    "keypoints.shoulder_drop",
+                    format!("expected 0 to {MAX_SHOULDER_DROP} torso lengths, found {drop}"),
+                ));
+            }
+            Some(Keypoints {
+                estimator: opt_str(k, "estimator", lineno, "keypoints")?,
+                shoulder_drop: drop,
+            })
+        }
+    };
     Ok(Header {
         camera,
         calibration,
+        keypoints,
         meta: o.get("meta").cloned(),
     })
 }
@@ -489,6 +550,14 @@ pub fn header_to_json(h: &Header) -> String {
     );
     if let Some(cal) = &h.calibration {
         o.insert("calibration".into(), cal.to_json());
+    }
+    if let Some(k) = &h.keypoints {
+        let mut ko = Map::new();
+        if let Some(e) = &k.estimator {
+            ko.insert("estimator".into(), json!(e));
+        }
+        ko.insert("shoulder_drop".into(), finite(k.shoulder_drop));
+        o.insert("keypoints".into(), Value::Object(ko));
     }
     if let Some(m) = &h.meta {
         o.insert("meta".into(), m.clone());

@@ -119,6 +119,28 @@ impl Skeleton {
         out
     }
 
+    /// Both shoulders moved down the torso (neck → mid-hip) by `drop` of its
+    /// image length: from the shoulder keypoints to the arm's pivots (see
+    /// [`crate::log::Keypoints`]). The neck stays. Unchanged without neck or
+    /// mid-hip, or when `drop` is 0.
+    pub fn shoulders_lowered(&self, drop: f64) -> Skeleton {
+        let mut s = *self;
+        if drop == 0.0 {
+            return s;
+        }
+        let (Some(n), Some(h)) = (self.get(joint::NECK), self.get(joint::MID_HIP)) else {
+            return s;
+        };
+        let (dx, dy) = (drop * (h.x - n.x), drop * (h.y - n.y));
+        for j in [joint::R_SHOULDER, joint::L_SHOULDER] {
+            if let Some(k) = &mut s.joints[j] {
+                k.x += dx;
+                k.y += dy;
+            }
+        }
+        s
+    }
+
     /// Joint j, if present.
     #[inline]
     pub fn get(&self, j: usize) -> Option<Keypoint> {

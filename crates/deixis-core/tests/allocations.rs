@@ -92,6 +92,7 @@ fn no_allocation_per_frame() {
     let header = Header {
         camera: Camera::BEBOP2,
         calibration: None,
+        keypoints: None,
         meta: None,
     };
     let cal = Calibration::general(&Camera::BEBOP2, None);

@@ -168,6 +168,7 @@ fn header() -> Header {
     Header {
         camera: Camera::BEBOP2,
         calibration: None,
+        keypoints: None,
         meta: None,
     }
 }

@@ -363,3 +363,67 @@ fn yolo_labels_of_real_facades() {
     }
     assert!(windows > 300, "{windows} windows in val");
 }
+
+/// The header's optional `keypoints` object: read, written back, bounded.
+#[test]
+fn keypoint_definition_in_the_header() {
+    let h = r#"{"format":"deixis-observations","version":1,"camera":{"width":856,"height":480,"fx":537.29,"fy":527.0,"cx":427.33,"cy":240.23},"keypoints":{"estimator":"blazepose-heavy","shoulder_drop":0.064}}"#;
+    let l = read_log(&format!("{h}\n")).unwrap();
+    let k = l.header.keypoints.clone().unwrap();
+    assert_eq!(
+        (k.estimator.as_deref(), k.shoulder_drop),
+        (Some("blazepose-heavy"), 0.064)
+    );
+    assert_eq!(l.header.shoulder_drop(), 0.064);
+    let back = read_log(&(log::header_to_json(&l.header) + "\n")).unwrap();
+    assert_eq!(back.header, l.header);
+    // Absent: 0; a drop without an estimator is fine.
+    assert_eq!(read_log(&format!("{HEADER}\n")).unwrap().header.shoulder_drop(), 0.0);
+    let only = h.replace(r#""estimator":"blazepose-heavy","#, "");
+    assert_eq!(
+        read_log(&format!("{only}\n"))
+            .unwrap()
+            .header
+            .keypoints
+            .unwrap()
+            .estimator,
+        None
+    );
+    for (bad, field) in [
+        (r#""shoulder_drop":-0.1"#, "keypoints.shoulder_drop"),
+        (r#""shoulder_drop":0.9"#, "keypoints.shoulder_drop"),
+        (r#""shoulder_drop":"high""#, "keypoints.shoulder_drop"),
+    ] {
+        let text = h.replace(r#""shoulder_drop":0.064"#, bad);
+        let (line, f, message) = err_of(&format!("{text}\n"));
+        assert_eq!((line, f.as_str()), (1, field), "{message}");
+    }
+    let (_, f, _) = err_of(&format!(
+        "{}\n",
+        h.replace(r#"{"estimator":"blazepose-heavy","shoulder_drop":0.064}"#, "[1]")
+    ));
+    assert_eq!(f, "keypoints");
+}
+
+/// The shoulders move down the torso by the drop; the neck stays; without a
+/// torso nothing moves.
+#[test]
+fn shoulders_lowered_to_the_pivots() {
+    let mut s = Skeleton::default();
+    for (j, x, y) in [
+        (1, 100.0, 100.0),
+        (8, 100.0, 200.0),
+        (2, 80.0, 100.0),
+        (5, 120.0, 102.0),
+    ] {
+        s.joints[j] = Some(Keypoint { x, y, c: 0.9 });
+    }
+    let l = s.shoulders_lowered(0.064);
+    assert_eq!(l.get(2).map(|k| (k.x, k.y)), Some((80.0, 106.4)));
+    assert!((l.get(5).unwrap().y - 108.4).abs() < 1e-12);
+    assert_eq!(l.get(1), s.get(1));
+    assert_eq!(s.shoulders_lowered(0.0), s);
+    let mut no_hip = s;
+    no_hip.joints[8] = None;
+    assert_eq!(no_hip.shoulders_lowered(0.064), no_hip);
+}

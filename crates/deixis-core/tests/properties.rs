@@ -112,7 +112,7 @@ proptest! {
     #[test]
     fn engine_never_panics(users in proptest::collection::vec(skeleton(), 1..4), windows in boxes(), map in points(), m in 0usize..3, smooth in 1usize..12) {
         let frames: Vec<log::Frame> = (0..6).map(|i| log::Frame { trial: Some(format!("t{}", i / 3)), t: i as f64, people: users.clone(), windows: windows.clone(), map_points: map.clone() }).collect();
-        let header = log::Header { camera: Camera::BEBOP2, calibration: None, meta: None };
+        let header = log::Header { camera: Camera::BEBOP2, calibration: None, keypoints: None, meta: None };
         let cal = Calibration::general(&Camera::BEBOP2, None);
         let mut n = 0;
         Engine::new(SelectOptions { method: Method::ALL[m], smooth, window_s: 4.0 }).run(&header, &cal, &frames, |_| {}, |d| { n += 1; assert_eq!(d.frames, 3); });

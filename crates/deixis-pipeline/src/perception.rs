@@ -5,7 +5,7 @@
 
 use crate::{undistort, PipelineError, SourceFrame};
 use deixis_core::camera::CameraFile;
-use deixis_core::log::{Frame as LogFrame, Header, MapPoint, WindowBox};
+use deixis_core::log::{Frame as LogFrame, Header, Keypoints, MapPoint, WindowBox};
 use deixis_core::skeleton::Skeleton;
 use deixis_slam::orb::Gray;
 use deixis_slam::system::{FrameResult, Slam, SlamError, SlamParams};
@@ -162,6 +162,7 @@ pub struct Perception {
     windows: Option<WindowDetector>,
     slam: Option<SlamThread>,
     describe: [String; 3],
+    keypoints: Option<Keypoints>,
     /// Frames perceived.
     pub frames: usize,
     /// People found, over all frames.
@@ -215,8 +216,9 @@ impl Perception {
         };
         let slam = track.map(SlamThread::start);
         let describe = [
-            pose.as_ref()
-                .map_or("off".into(), |p| format!("blazepose-full ({})", p.backend_name())),
+            pose.as_ref().map_or("off".into(), |p| {
+                format!("blazepose-{} ({})", cfg.pose.model.name(), p.backend_name())
+            }),
             match (&windows, &cfg.detector_model) {
                 (None, _) => "off".into(),
                 (Some(_), Some(p)) => p.display().to_string(),
@@ -234,6 +236,7 @@ impl Perception {
             windows,
             slam,
             describe,
+            keypoints: cfg.stages.pose.then(|| cfg.pose.model.keypoints()),
             frames: 0,
             people: 0,
             boxes: 0,
@@ -256,6 +259,7 @@ impl Perception {
         Header {
             camera: self.camera.camera,
             calibration: None,
+            keypoints: self.keypoints.clone(),
             meta: Some(serde_json::Value::Object(meta)),
         }
     }

@@ -513,6 +513,8 @@ pub fn run(
                     header: Header {
                         camera: p.camera,
                         calibration: Some(cal.clone()),
+                        // The rig's joints are the pivots themselves.
+                        keypoints: (!opts.oracle.pose).then(|| opts.pose_model.keypoints()),
                         meta: Some(json!({"source": "deixis-sim --pixels", "protocol": p.name,
                             "user": p.users[*ui].name, "height_m": p.users[*ui].height_m, "seed": opts.seed,
                             "oracle": {"pose": opts.oracle.pose, "windows": opts.oracle.windows, "map": opts.oracle.map}})),

@@ -186,8 +186,10 @@ fn reduced_pixel_level_table2() {
     // joints 2-7 4.9 px from the rig (median; 6.8 with the full model), box
     // recall 0.91 and precision 1.00 (0.97 and 0.57 at the 0.25 threshold
     // this run used before), every gesture frame posed by the SLAM. The real
-    // chain's decisions here: fused-ray 3 TP, 7 TN, 2 FP, 1 FN (2/9/0/2
-    // with the full model and the 0.25 threshold; README).
+    // chain's decisions here: fused-ray 3 TP, 9 TN, 0 FP, 1 FN with the ray
+    // from the arm's pivot (the log's keypoints.shoulder_drop); 3/7/2/1
+    // from the shoulder keypoint, 2/9/0/2 with the full model and the 0.25
+    // threshold (README).
     assert_eq!(a.user_found, a.frames);
     let mut e = a.joint_err_px.clone();
     e.sort_by(f64::total_cmp);
@@ -199,7 +201,7 @@ fn reduced_pixel_level_table2() {
     assert_eq!(a.slam_posed, a.frames);
     assert_eq!(
         (c.tp, c.tn, c.fp, c.fn_),
-        (3, 7, 2, 1),
+        (3, 9, 0, 1),
         "the real chain changed: {c:?}; update the README and this"
     );
 }

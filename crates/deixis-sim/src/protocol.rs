@@ -502,6 +502,7 @@ pub fn run(p: &Protocol, seed: u64, mode: CalibrationMode, mut progress: impl Fn
             let header = Header {
                 camera: p.camera,
                 calibration: Some(calibration),
+                keypoints: None,
                 meta: Some(json!({"source": "deixis-sim", "protocol": p.name, "user": u.name, "height_m": u.height_m, "seed": seed})),
             };
             (format!("{}-{}", p.name, u.name), Log { header, frames: Vec::new() })

@@ -473,3 +473,59 @@ fn non_pointing_trials_decide_none_and_the_tables_keep_their_f1() {
     assert!((t2 - 0.947).abs() < 0.015, "{t2}");
     assert!((t3 - 0.899).abs() < 0.015, "{t3}");
 }
+
+/// A log whose shoulder keypoints sit above the arm's pivots, as BlazePose's
+/// do (README, "From pixels to decision"), and which says so in its header
+/// (`keypoints.shoulder_drop`), decides as the joints themselves do; the
+/// same log without the field loses the windows.
+#[test]
+fn a_log_that_gives_its_shoulder_drop_decides_as_the_joints_do() {
+    use deixis_core::log::Keypoints;
+    use deixis_core::skeleton::joint;
+    let drop = BLAZEPOSE_HEAVY_DROP;
+    let p = protocol::table3(1, 1);
+    let run = protocol::run(&p, 1, CalibrationMode::True, |_, _| {});
+    let base = decide(&run, SelectOptions::default());
+    let mut raised = run.clone();
+    for (_, log) in &mut raised.logs {
+        for f in &mut log.frames {
+            for s in &mut f.people {
+                let (Some(n), Some(h)) = (s.get(joint::NECK), s.get(joint::MID_HIP)) else {
+                    continue;
+                };
+                for j in [joint::R_SHOULDER, joint::L_SHOULDER] {
+                    if let Some(k) = &mut s.joints[j] {
+                        k.x -= drop * (h.x - n.x);
+                        k.y -= drop * (h.y - n.y);
+                    }
+                }
+            }
+        }
+    }
+    let f1 = |run: &protocol::SimRun| {
+        let d = decide(run, SelectOptions::default());
+        (score(&run.truth, &d, |_| true).f1().unwrap(), d)
+    };
+    let f_base = score(&run.truth, &base, |_| true).f1().unwrap();
+    let (f_unsaid, _) = f1(&raised);
+    for (_, log) in &mut raised.logs {
+        log.header.keypoints = Some(Keypoints {
+            estimator: Some("test".into()),
+            shoulder_drop: drop,
+        });
+    }
+    let (f_said, said) = f1(&raised);
+    eprintln!("Table 3 F1: joints {f_base:.3}, shoulders raised {f_unsaid:.3}, raised and said {f_said:.3}");
+    let same = said.iter().zip(&base).filter(|(a, b)| a.window == b.window).count();
+    eprintln!("{same} of {} decisions as with the joints", base.len());
+    // Measured (seed 1, 396 trials): joints 0.899, raised 0.658, raised and
+    // said 0.894 with 388 of 396 decisions unchanged (the gesture rules
+    // judge the arm from the keypoints as given, and change 8).
+    assert!((f_said - f_base).abs() < 0.01, "{f_said} {f_base}");
+    assert!((f_unsaid - 0.658).abs() < 0.02, "{f_unsaid}");
+    assert!(same >= 385, "{same}");
+}
+
+/// BlazePose heavy's measured drop (`deixis_vision::blazepose::
+/// SHOULDER_DROP_HEAVY`; this crate does not depend on deixis-vision).
+const BLAZEPOSE_HEAVY_DROP: f64 = 0.064;

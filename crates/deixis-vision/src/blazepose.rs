@@ -26,6 +26,7 @@ use crate::pose::{
     body25_from_blazepose, decode_detections, detector_anchors, roi_from_detection, weighted_nms, Anchor, Landmark,
     PersonDetection, Roi,
 };
+use deixis_core::log::Keypoints;
 use deixis_core::skeleton::Skeleton;
 
 /// The detector's input side.
@@ -85,7 +86,31 @@ impl LandmarkModel {
             LandmarkModel::Heavy => "heavy",
         }
     }
+
+    /// The keypoint definition its BODY_25 carries, for a log's header:
+    /// where the arm's pivot lies below its shoulder keypoint
+    /// ([`SHOULDER_DROP_HEAVY`], [`SHOULDER_DROP_FULL`]).
+    pub fn keypoints(self) -> Keypoints {
+        let (estimator, shoulder_drop) = match self {
+            LandmarkModel::Full => ("blazepose-full", SHOULDER_DROP_FULL),
+            LandmarkModel::Heavy => ("blazepose-heavy", SHOULDER_DROP_HEAVY),
+        };
+        Keypoints {
+            estimator: Some(estimator.into()),
+            shoulder_drop,
+        }
+    }
 }
+
+/// How far below the heavy model's shoulder keypoint the arm's pivot (the
+/// rig's shoulder joint) lies, in torso lengths along the torso: the median
+/// over 60 rendered people pointing, seen from 2-5 m behind (quartiles
+/// 0.049-0.092; `ARM_BIAS=1 cargo run --release -p deixis-pipeline
+/// --example arm_direction -- 60 3 heavy`).
+pub const SHOULDER_DROP_HEAVY: f64 = 0.064;
+/// The same for the full model (58 people found of 60; quartiles
+/// 0.060-0.109).
+pub const SHOULDER_DROP_FULL: f64 = 0.071;
 
 impl std::str::FromStr for LandmarkModel {
     type Err = String;

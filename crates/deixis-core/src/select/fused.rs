@@ -4,7 +4,9 @@
 //! 1. Back-project the joints with the intrinsics (normalised rays).
 //! 2. Neck depth from the torso: the depth at which the neck→mid-hip segment
 //!    has the calibrated length t_real (both joints at one depth).
-//! 3. Shoulder at its closest approach to the neck's ray-point; wrist at the
+//! 3. Shoulder at its closest approach to the neck's ray-point (the engine
+//!    first moves the shoulder keypoints to the arm's pivots when the log says
+//!    where they lie, `keypoints.shoulder_drop`); wrist at the
 //!    depth that gives shoulder→wrist the calibrated arm length (the farther
 //!    root: the user points past themself, at the building).
 //! 4. SLAM scale from the map points on the user's torso (median), facade
