@@ -2,12 +2,13 @@
 //! video, resized to the Bebop 2's frame size), per backend: the person
 //! detector alone, the landmark model alone (warp, model, decoding), and the
 //! whole per-frame stage in tracking mode (the detector does not run while
-//! the person is followed). tools/mediapipe_bench.py times MediaPipe's own
+//! the person is followed), with the full landmark model and the heavy one.
+//! tools/mediapipe_bench.py times MediaPipe's own
 //! solution on the same frame for the ratio.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
-use deixis_vision::blazepose::{default_model_dir, PoseEstimator, PoseOptions};
+use deixis_vision::blazepose::{default_model_dir, LandmarkModel, PoseEstimator, PoseOptions};
 use deixis_vision::media::Frames;
 
 fn frame() -> image::RgbImage {
@@ -32,6 +33,18 @@ fn bench_backend(c: &mut Criterion, name: &str, load: fn(PoseOptions) -> PoseEst
     // Redetection every 30 frames is part of the stage: leave it on.
     c.bench_function(&format!("pose/{name}/stage-tracking-856x480"), |b| {
         b.iter(|| est.process(black_box(&img)).unwrap())
+    });
+    // The heavy landmark model (the pixel-level default), side by side.
+    let mut heavy = load(PoseOptions {
+        model: LandmarkModel::Heavy,
+        ..PoseOptions::default()
+    });
+    c.bench_function(&format!("pose/{name}/landmarks-heavy"), |b| {
+        b.iter(|| heavy.landmarks(black_box(&img), &roi).unwrap())
+    });
+    heavy.process(&img).unwrap();
+    c.bench_function(&format!("pose/{name}/stage-tracking-heavy-856x480"), |b| {
+        b.iter(|| heavy.process(black_box(&img)).unwrap())
     });
 }
 
