@@ -59,14 +59,13 @@ pub fn run(a: Args) -> Result<()> {
     if let Some(s) = a.min_score {
         crate::io::in_range_f64("--min-score", s, 0.0, 1.0)?;
     }
+    let defaults = DetectOptions::for_model(a.detector_model.is_none());
     let options = DetectOptions {
         classes: crate::io::classes(&a.window_class, "--window-class")?,
-        min_score: a.min_score.unwrap_or(match (&a.eval, &a.detector_model) {
-            (Some(_), _) => 0.001,
-            (None, None) => deixis_vision::windows::BUILTIN_MIN_SCORE,
-            (None, Some(_)) => 0.25,
-        }),
-        ..DetectOptions::default()
+        min_score: a
+            .min_score
+            .unwrap_or(if a.eval.is_some() { 0.001 } else { defaults.min_score }),
+        ..defaults
     };
     let mut det = match &a.detector_model {
         Some(p) => WindowDetector::load_onnx(p, options)?,

@@ -83,14 +83,11 @@ pub fn run(a: Args) -> Result<()> {
         model: a.pose_model,
         ..PoseOptions::default()
     };
+    let defaults = DetectOptions::for_model(a.detector_model.is_none());
     cfg.detect = DetectOptions {
         classes: crate::io::classes(&a.window_class, "--window-class")?,
-        min_score: a.min_score.unwrap_or(if a.detector_model.is_some() {
-            DetectOptions::default().min_score
-        } else {
-            deixis_vision::windows::BUILTIN_MIN_SCORE
-        }),
-        ..DetectOptions::default()
+        min_score: a.min_score.unwrap_or(defaults.min_score),
+        ..defaults
     };
     cfg.detector_model = a.detector_model.clone();
     let mut perception = Perception::new(cfg)?;

@@ -80,6 +80,15 @@ impl DetectOptions {
             ..DetectOptions::default()
         }
     }
+
+    /// The defaults for the built-in model or for a model you bring.
+    pub fn for_model(builtin: bool) -> Self {
+        if builtin {
+            DetectOptions::builtin()
+        } else {
+            DetectOptions::default()
+        }
+    }
 }
 
 /// The output layout from the output's shape `[1, A, B]`: YOLOv8 puts the
