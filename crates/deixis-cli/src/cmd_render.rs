@@ -60,6 +60,23 @@ pub struct Args {
     /// Bit rate of the video, kbit/s.
     #[arg(long, default_value_t = 4000)]
     bitrate_kbps: u32,
+    /// Render the live procedure instead: the pixel simulator's facade and a
+    /// rigged, clothed person 3 m ahead who holds a T-pose facing the drone,
+    /// turns, points at a ground-floor window, lowers the arm and raises the
+    /// other hand to confirm (OUT/images, OUT/camera.yaml, OUT/flight.json
+    /// with the window and the phases' times; for `deixis live`).
+    #[arg(long)]
+    person: bool,
+    /// Frames per second of --person.
+    #[arg(long, default_value_t = 15.0, requires = "person")]
+    person_fps: f64,
+    /// The ground-floor window --person points at, by column (0: leftmost of 4).
+    #[arg(long, default_value_t = 2, requires = "person")]
+    column: usize,
+    /// The phases of --person, NAME:SECONDS,… (slide, t-pose, stand, point,
+    /// confirm) [default: slide:1.5,t-pose:2.5,stand:1,point:3,stand:0.7,confirm:1.6,stand:1].
+    #[arg(long, requires = "person", value_name = "PHASES")]
+    acts: Option<String>,
 }
 
 /// The camera file of the rendered frames (no distortion).
@@ -74,7 +91,71 @@ fn camera_yaml(c: &Camera) -> String {
 /// at 30 fps, about 5 GB of PNG.
 pub const MAX_FRAMES: usize = 20_000;
 
+/// `--person`: the live procedure's flight.
+fn person(a: &Args) -> Result<()> {
+    use deixis_pipeline::flight::{Flight, Script};
+    let mut script = Script {
+        fps: a.person_fps,
+        column: a.column,
+        seed: a.seed,
+        ..Script::default()
+    };
+    if let Some(text) = &a.acts {
+        script.acts =
+            deixis_pipeline::flight::Act::parse_script(text).map_err(|e| anyhow::anyhow!("--acts: {e}"))?;
+    }
+    let flight = Flight::new(script)?;
+    let cam = flight.camera;
+    let images = a.out.join("images");
+    let mut outputs = crate::io::Outputs::new();
+    outputs.folder(&images)?;
+    let mut video = if a.video {
+        let path = outputs.reserve(&a.out.join("flight.mp4"))?;
+        Some(VideoWriter::create(
+            &path,
+            cam.width,
+            cam.height,
+            a.person_fps,
+            a.bitrate_kbps.saturating_mul(1000),
+        )?)
+    } else {
+        None
+    };
+    for k in 0..flight.len() {
+        let f = flight.frame(k)?;
+        let path = images.join(format!("{k:06}.png"));
+        outputs.stage(&path, |tmp| f.image.save(tmp).map_err(|e| anyhow::anyhow!("{e}")))?;
+        if let Some(v) = video.as_mut() {
+            v.write(&f.image)?;
+        }
+    }
+    if let Some(v) = video {
+        v.finish()?;
+    }
+    let phases: Vec<serde_json::Value> = flight
+        .phases()
+        .iter()
+        .map(|(act, t0, t1)| serde_json::json!({"act": act.name(), "t_start": t0, "t_end": t1}))
+        .collect();
+    let truth = serde_json::json!({"window": flight.window, "fps": a.person_fps, "frames": flight.len(),
+        "user": {"distance_m": flight.script.distance_m, "height_m": flight.script.height_m,
+                 "torso_m": flight.torso_m}, "phases": phases});
+    outputs.text(&a.out.join("camera.yaml"), &camera_yaml(&cam))?;
+    outputs.text(&a.out.join("flight.json"), &(serde_json::to_string_pretty(&truth)? + "\n"))?;
+    outputs.commit()?;
+    eprintln!(
+        "deixis: {} frames in {}; the user points at {}",
+        flight.len(),
+        a.out.display(),
+        flight.window
+    );
+    Ok(())
+}
+
 pub fn run(a: Args) -> Result<()> {
+    if a.person {
+        return person(&a);
+    }
     if !(0.0..=1.0).contains(&a.exposure) {
         anyhow::bail!(
             "--exposure {} is not a fraction of the frame interval (0-1)",

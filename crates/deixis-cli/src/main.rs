@@ -16,6 +16,7 @@ mod cmd_select;
 mod cmd_simulate;
 mod cmd_slam;
 mod io;
+mod live;
 mod plot;
 mod report;
 
@@ -31,6 +32,8 @@ struct Cli {
 enum Command {
     /// Reproduce the seed paper's Tables 2 and 3 in the simulator.
     Simulate(cmd_simulate::Args),
+    /// Run live on a video: decide the pointed window, confirm, command the drone.
+    Live(live::Args),
     /// Replay an observation log and print decisions as JSON Lines.
     Select(cmd_select::Args),
     /// Build a calibration file from the user's T-pose frames.
@@ -69,6 +72,7 @@ fn main() -> ExitCode {
     io::on_interrupt_clean_up();
     let r = match cli.command {
         Command::Simulate(a) => cmd_simulate::run(a),
+        Command::Live(a) => live::run(a),
         Command::Select(a) => cmd_select::run(a),
         Command::Calibrate(a) => cmd_calibrate::run(a),
         Command::Eval(a) => cmd_eval::run(a),

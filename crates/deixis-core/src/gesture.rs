@@ -222,6 +222,38 @@ fn arm_ratio(cal: &Calibration, arm: Arm) -> f64 {
     }
 }
 
+/// Whether `arm` is extended in one frame (straight and not hanging, by the
+/// rule above, with the calibration's arm-to-torso ratio); `None` when the
+/// frame does not show enough of the arm and torso to tell. A live stream
+/// uses it to find where a hold ends.
+pub fn arm_extended(s: &Skeleton, cal: &Calibration, arm: Arm) -> Option<bool> {
+    arm_state(s, arm, arm_ratio(cal, arm)).map(|(e, _)| e)
+}
+
+/// An arm raised above the head, straight up (within [`HANG_DEG`] of the
+/// torso's upward axis) and shown at least [`HANG_LENGTH`] of its expected
+/// length: a hand held up, not a point (an arm pointing ahead, even at a
+/// high window, is foreshortened in the image). `None` when the frame does
+/// not show enough to tell. A live stream takes it as the confirm gesture.
+pub fn arm_raised(s: &Skeleton, cal: &Calibration, arm: Arm) -> Option<bool> {
+    let [js, _, jw] = arm.joints();
+    let (ks, kw) = (s.get(js)?, s.get(jw)?);
+    let (n, h) = (s.get(joint::NECK)?, s.get(joint::MID_HIP)?);
+    let torso = n.dist(&h);
+    let len = arm_ratio(cal, arm) * torso;
+    if len <= 0.0 || !len.is_finite() {
+        return None;
+    }
+    let v = [kw.x - ks.x, kw.y - ks.y];
+    let vl = v[0].hypot(v[1]);
+    if vl <= 0.0 {
+        return Some(false);
+    }
+    let up = [(n.x - h.x) / torso, (n.y - h.y) / torso];
+    let cos = (v[0] * up[0] + v[1] * up[1]) / vl;
+    Some(cos >= HANG_DEG.to_radians().cos() && vl >= HANG_LENGTH * len)
+}
+
 /// Assesses the user's skeletons of one trial.
 pub fn assess(frames: &[Skeleton], cal: &Calibration) -> Assessment {
     assess_with(frames, cal, &mut Scratch::default())

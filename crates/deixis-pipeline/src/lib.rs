@@ -17,6 +17,8 @@
 #![deny(missing_docs)]
 
 pub mod draw;
+pub mod flight;
+pub mod live;
 pub mod perception;
 pub mod pixels;
 pub mod source;
