@@ -101,8 +101,7 @@ fn person(a: &Args) -> Result<()> {
         ..Script::default()
     };
     if let Some(text) = &a.acts {
-        script.acts =
-            deixis_pipeline::flight::Act::parse_script(text).map_err(|e| anyhow::anyhow!("--acts: {e}"))?;
+        script.acts = deixis_pipeline::flight::Act::parse_script(text).map_err(|e| anyhow::anyhow!("--acts: {e}"))?;
     }
     let flight = Flight::new(script)?;
     let cam = flight.camera;
@@ -141,7 +140,10 @@ fn person(a: &Args) -> Result<()> {
         "user": {"distance_m": flight.script.distance_m, "height_m": flight.script.height_m,
                  "torso_m": flight.torso_m}, "phases": phases});
     outputs.text(&a.out.join("camera.yaml"), &camera_yaml(&cam))?;
-    outputs.text(&a.out.join("flight.json"), &(serde_json::to_string_pretty(&truth)? + "\n"))?;
+    outputs.text(
+        &a.out.join("flight.json"),
+        &(serde_json::to_string_pretty(&truth)? + "\n"),
+    )?;
     outputs.commit()?;
     eprintln!(
         "deixis: {} frames in {}; the user points at {}",

@@ -167,8 +167,7 @@ impl Flight {
                 ))
             })?
             .clone();
-        let assets =
-            BodyAssets::load(&deixis_sim::body::default_dir()).map_err(|e| PipelineError(e.to_string()))?;
+        let assets = BodyAssets::load(&deixis_sim::body::default_dir()).map_err(|e| PipelineError(e.to_string()))?;
         let look = Look::seeded(&assets, trial_seed(script.seed, "live-look"));
         let body = Body::new(&assets, &look, script.height_m).map_err(|e| PipelineError(e.to_string()))?;
         let facade = Facade::new(&building, trial_seed(script.seed, "live-facade"));
@@ -300,7 +299,11 @@ impl Flight {
     /// Renders frame `k`.
     pub fn frame(&self, k: usize) -> Result<SourceFrame, PipelineError> {
         let Some(act) = self.act(k) else {
-            return Err(PipelineError(format!("the flight has {} frames, not {}", self.len(), k + 1)));
+            return Err(PipelineError(format!(
+                "the flight has {} frames, not {}",
+                self.len(),
+                k + 1
+            )));
         };
         let posed = match act {
             Act::Slide | Act::Stand => &self.poses[0],
@@ -309,7 +312,13 @@ impl Flight {
             Act::Confirm => &self.poses[3],
         };
         let cam = self.camera_at(k);
-        let f = render(&self.facade, &cam, &[(&self.body, posed)], 2.0, self.script.seed ^ k as u64);
+        let f = render(
+            &self.facade,
+            &cam,
+            &[(&self.body, posed)],
+            2.0,
+            self.script.seed ^ k as u64,
+        );
         let image = image::RgbImage::from_raw(f.width as u32, f.height as u32, f.rgb)
             .ok_or_else(|| PipelineError("a rendered frame of the wrong size".into()))?;
         Ok(SourceFrame {

@@ -77,7 +77,9 @@ impl State {
             State::Calibrating => "face the drone and hold both arms straight out to the sides (T-pose)",
             State::Ready => "turn to the building and point at a window with a straight arm",
             State::Pointing => "keep pointing",
-            State::Decided => "raise the other hand above your head (or press Confirm) to send the drone; Cancel to point again",
+            State::Decided => {
+                "raise the other hand above your head (or press Confirm) to send the drone; Cancel to point again"
+            }
             State::Confirmed => "sending the command",
             State::Cancelled => "cancelled: point again",
             State::CommandSent => "command sent",
@@ -89,7 +91,7 @@ impl State {
 #[derive(Debug, Clone)]
 pub enum CalibrationSource {
     /// A calibration file.
-    Given(Calibration),
+    Given(Box<Calibration>),
     /// The paper's general model for a user of this stature (1.70 m when none).
     General(Option<f64>),
     /// The user's T-pose, seen at `distance_m`, of a user of `height_m` with
@@ -139,7 +141,7 @@ impl LiveOptions {
             tpose_s: 2.0,
             hold_min_s: 1.0,
             hold_max_s: 4.0,
-            end_s: 0.15,
+            end_s: 0.1,
             confirm_s: 1.0,
             decided_timeout_s: 30.0,
         }
@@ -250,7 +252,7 @@ impl Controller {
     /// A controller in its first state, for frames of `camera`.
     pub fn new(opts: LiveOptions, camera: &Camera) -> Controller {
         let calibration = match &opts.calibration {
-            CalibrationSource::Given(c) => Some(c.clone()),
+            CalibrationSource::Given(c) => Some((**c).clone()),
             CalibrationSource::General(h) => Some(Calibration::general(camera, *h)),
             CalibrationSource::TPose { .. } => None,
         };
@@ -350,9 +352,10 @@ impl Controller {
         let t = f.t;
         self.last_t = t;
         // A button's or a command's state lasts one frame.
-        match self.state {
-            State::Cancelled | State::CommandSent => self.go(t, State::Ready, "ready for the next point", out),
-            _ => {}
+        if matches!(self.state, State::Cancelled | State::CommandSent) {
+            // A new hold is made of what the user does from now on.
+            self.recent.clear();
+            self.go(t, State::Ready, "ready for the next point", out);
         }
         let user = self.tracker.pick(&f.people).map(|i| f.people[i]);
         let keep = self.opts.hold_max_s + self.opts.hold_min_s + 1.0;
@@ -496,6 +499,12 @@ impl Controller {
     }
 
     fn decide(&mut self, header: &Header, cal: &Calibration, hold: Hold, t: f64, out: &mut Vec<Event>) {
+        self.decide_hold(header, cal, hold, t, out);
+        // A new hold is made of what the user does after this one.
+        self.recent.clear();
+    }
+
+    fn decide_hold(&mut self, header: &Header, cal: &Calibration, hold: Hold, t: f64, out: &mut Vec<Event>) {
         self.hold = None;
         self.holds += 1;
         let name = format!("hold-{}", self.holds);
@@ -579,7 +588,10 @@ impl Controller {
     /// it).
     fn world_of(header: &Header, f: &LogFrame, wfc: &Se3, c: [f64; 3]) -> Option<[f64; 3]> {
         let [u, v] = header.camera.project(c)?;
-        let boxed = f.windows.iter().find(|b| u >= b.x1 && u <= b.x2 && v >= b.y1 && v <= b.y2);
+        let boxed = f
+            .windows
+            .iter()
+            .find(|b| u >= b.x1 && u <= b.x2 && v >= b.y1 && v <= b.y2);
         let reach = 0.1 * f64::from(header.camera.width);
         let mut depths: Vec<f64> = f
             .map_points
@@ -611,7 +623,11 @@ impl Controller {
             self.go(t, State::Cancelled, "not confirmed in time", out);
             return;
         }
-        let arm = self.target.as_ref().and_then(|g| g.decision.gesture).and_then(|g| g.arm);
+        let arm = self
+            .target
+            .as_ref()
+            .and_then(|g| g.decision.gesture)
+            .and_then(|g| g.arm);
         let cal = self.cal();
         let raised = user.is_some_and(|u| match arm {
             Some(a) => gesture::arm_raised(&u, &cal, other(a)) == Some(true),
@@ -634,5 +650,274 @@ fn other(a: Arm) -> Arm {
     match a {
         Arm::Right => Arm::Left,
         Arm::Left => Arm::Right,
+    }
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used, clippy::expect_used)]
+mod tests {
+    use super::*;
+    use deixis_core::log::WindowBox;
+    use deixis_core::select::Method;
+    use deixis_core::skeleton::{joint, Keypoint};
+    use deixis_slam::system::{FrameResult, State as SlamState};
+
+    const FPS: f64 = 15.0;
+
+    fn kp(x: f64, y: f64) -> Option<Keypoint> {
+        Some(Keypoint { x, y, c: 0.9 })
+    }
+
+    /// A user seen from behind (or, `facing`, from the front), torso 100 px.
+    fn body(facing: bool) -> Skeleton {
+        let mut s = Skeleton::default();
+        let side = if facing { -1.0 } else { 1.0 };
+        s.joints[joint::NOSE] = kp(400.0, 170.0);
+        s.joints[joint::NECK] = kp(400.0, 200.0);
+        s.joints[joint::MID_HIP] = kp(400.0, 300.0);
+        s.joints[joint::R_HIP] = kp(400.0 + 15.0 * side, 300.0);
+        s.joints[joint::L_HIP] = kp(400.0 - 15.0 * side, 300.0);
+        s.joints[joint::R_SHOULDER] = kp(400.0 + 30.0 * side, 205.0);
+        s.joints[joint::L_SHOULDER] = kp(400.0 - 30.0 * side, 205.0);
+        // Arms hanging.
+        for (sh, el, wr) in [
+            (joint::R_SHOULDER, joint::R_ELBOW, joint::R_WRIST),
+            (joint::L_SHOULDER, joint::L_ELBOW, joint::L_WRIST),
+        ] {
+            let x = s.joints[sh].unwrap().x;
+            s.joints[el] = kp(x, 255.0);
+            s.joints[wr] = kp(x, 300.0);
+        }
+        s
+    }
+
+    fn tpose() -> Skeleton {
+        let mut s = body(true);
+        // Facing the camera: the right arm on the image's left.
+        s.joints[joint::R_ELBOW] = kp(320.0, 205.0);
+        s.joints[joint::R_WRIST] = kp(270.0, 205.0);
+        s.joints[joint::L_ELBOW] = kp(480.0, 205.0);
+        s.joints[joint::L_WRIST] = kp(530.0, 205.0);
+        s
+    }
+
+    /// The right arm straight, up and to the right, at the window box.
+    fn pointing(wobble: f64) -> Skeleton {
+        let mut s = body(false);
+        s.joints[joint::R_ELBOW] = kp(450.0 + wobble, 190.0);
+        s.joints[joint::R_WRIST] = kp(470.0 + wobble, 175.0);
+        s
+    }
+
+    fn raised(mut s: Skeleton) -> Skeleton {
+        s.joints[joint::L_ELBOW] = kp(370.0, 150.0);
+        s.joints[joint::L_WRIST] = kp(370.0, 95.0);
+        s
+    }
+
+    const BOX: [f64; 4] = [520.0, 80.0, 600.0, 150.0];
+
+    fn perceived(t: f64, s: Option<Skeleton>, slam: Option<SlamState>) -> Perceived {
+        Perceived {
+            frame: LogFrame {
+                trial: None,
+                t,
+                people: s.into_iter().collect(),
+                windows: vec![WindowBox {
+                    x1: BOX[0],
+                    y1: BOX[1],
+                    x2: BOX[2],
+                    y2: BOX[3],
+                    score: Some(0.9),
+                    id: Some("w9".into()),
+                }],
+                map_points: Vec::new(),
+            },
+            people: Vec::new(),
+            boxes: Vec::new(),
+            slam: slam.map(|state| FrameResult {
+                index: 0,
+                state,
+                pose: None,
+                map_points: Vec::new(),
+                keyframe: false,
+                features: 0,
+                resets: 0,
+                initialised_from: None,
+            }),
+        }
+    }
+
+    fn header() -> Header {
+        Header {
+            camera: Camera::BEBOP2,
+            calibration: None,
+            keypoints: None,
+            meta: None,
+        }
+    }
+
+    fn options(cal: CalibrationSource) -> LiveOptions {
+        LiveOptions::new(
+            SelectOptions {
+                method: Method::Paper2d,
+                ..SelectOptions::default()
+            },
+            cal,
+        )
+    }
+
+    /// Feeds `secs` of `s` from `*t`; returns the events.
+    fn feed(c: &mut Controller, t: &mut f64, secs: f64, mut s: impl FnMut(usize) -> Option<Skeleton>) -> Vec<Event> {
+        let h = header();
+        let mut out = Vec::new();
+        let n = (secs * FPS).round() as usize;
+        for k in 0..n {
+            c.push(&h, &perceived(*t, s(k), Some(SlamState::Tracking)), &mut out);
+            *t += 1.0 / FPS;
+        }
+        out
+    }
+
+    fn states(ev: &[Event]) -> Vec<State> {
+        ev.iter()
+            .filter_map(|e| match e {
+                Event::State { to, .. } => Some(*to),
+                _ => None,
+            })
+            .collect()
+    }
+
+    #[test]
+    fn the_procedure_runs_through_its_states() {
+        let tp = CalibrationSource::TPose {
+            distance_m: 3.0,
+            torso_m: 0.45,
+            height_m: 1.75,
+        };
+        let mut c = Controller::new(options(tp), &Camera::BEBOP2);
+        let h = header();
+        let mut out = Vec::new();
+        // No map yet: the SLAM says not initialised.
+        c.push(
+            &h,
+            &perceived(0.0, Some(body(false)), Some(SlamState::NotInitialised)),
+            &mut out,
+        );
+        assert_eq!(c.state(), State::WaitingForSlam);
+        let mut t = 1.0 / FPS;
+        let mut ev = feed(&mut c, &mut t, 0.5, |_| Some(body(false)));
+        assert_eq!(c.state(), State::Calibrating);
+        // The T-pose, held 2.2 s, calibrates.
+        ev.extend(feed(&mut c, &mut t, 2.2, |_| Some(tpose())));
+        assert_eq!(c.state(), State::Ready);
+        assert!(ev
+            .iter()
+            .any(|e| matches!(e, Event::Calibrated { frames, .. } if *frames >= 30)));
+        assert!(c.calibration().is_some());
+        ev.extend(feed(&mut c, &mut t, 1.0, |_| Some(body(false))));
+        assert_eq!(c.state(), State::Ready);
+        let point_from = t;
+        ev.extend(feed(&mut c, &mut t, 2.0, |_| Some(pointing(0.0))));
+        assert_eq!(c.state(), State::Pointing);
+        let point_to = t - 1.0 / FPS;
+        // Arm down: the hold ends within end_s and is decided.
+        ev.extend(feed(&mut c, &mut t, 0.2, |_| Some(body(false))));
+        assert_eq!(c.state(), State::Decided);
+        let g = c.target().expect("a target").clone();
+        assert_eq!(g.window, "w9");
+        assert!(
+            (g.t_start - point_from).abs() < 1e-9 && (g.t_end - point_to).abs() < 1e-9,
+            "{g:?}"
+        );
+        assert!(g.agreement > 0.95, "{}", g.agreement);
+        // The other hand raised for 1 s confirms.
+        ev.extend(feed(&mut c, &mut t, 1.2, |_| Some(raised(body(false)))));
+        assert_eq!(c.state(), State::Confirmed);
+        c.command_sent(&mut out);
+        assert_eq!(c.state(), State::CommandSent);
+        ev.append(&mut out);
+        // The hand still up is not a new point.
+        ev.extend(feed(&mut c, &mut t, 2.0, |_| Some(raised(body(false)))));
+        assert_eq!(c.state(), State::Ready);
+        assert_eq!(
+            states(&ev),
+            [
+                State::Calibrating,
+                State::Ready,
+                State::Pointing,
+                State::Decided,
+                State::Confirmed,
+                State::CommandSent,
+                State::Ready
+            ]
+        );
+    }
+
+    #[test]
+    fn a_waving_arm_or_a_raised_hand_is_no_hold() {
+        let mut o = options(CalibrationSource::General(Some(1.75)));
+        o.wait_for_slam = false;
+        let mut c = Controller::new(o, &Camera::BEBOP2);
+        assert_eq!(c.state(), State::Ready);
+        let mut t = 0.0;
+        // The wrist sweeps ±40 px at 1.5 Hz.
+        let ev = feed(&mut c, &mut t, 4.0, |k| {
+            Some(pointing(40.0 * (k as f64 / FPS * 1.5 * std::f64::consts::TAU).sin()))
+        });
+        assert!(states(&ev).is_empty(), "{:?}", states(&ev));
+        let ev = feed(&mut c, &mut t, 3.0, |_| Some(raised(body(false))));
+        assert!(states(&ev).is_empty(), "{:?}", states(&ev));
+        // Nobody seen: nothing either.
+        let ev = feed(&mut c, &mut t, 2.0, |_| None);
+        assert!(states(&ev).is_empty());
+    }
+
+    #[test]
+    fn a_long_hold_is_decided_at_the_papers_window() {
+        let mut o = options(CalibrationSource::General(Some(1.75)));
+        o.wait_for_slam = false;
+        let mut c = Controller::new(o, &Camera::BEBOP2);
+        let mut t = 0.0;
+        let ev = feed(&mut c, &mut t, 6.0, |_| Some(pointing(0.0)));
+        assert_eq!(c.state(), State::Decided);
+        let g = c.target().unwrap();
+        let len = g.t_end - g.t_start;
+        assert!((len - 4.0).abs() <= 1.0 / FPS + 1e-9, "{len}");
+        assert!(ev.iter().any(|e| matches!(e, Event::Decided(_))));
+    }
+
+    #[test]
+    fn buttons_and_the_timeout() {
+        let mut o = options(CalibrationSource::General(Some(1.75)));
+        o.wait_for_slam = false;
+        o.decided_timeout_s = 5.0;
+        let mut c = Controller::new(o, &Camera::BEBOP2);
+        let mut out = Vec::new();
+        // Nothing to confirm or cancel yet.
+        assert!(!c.confirm("test", &mut out) && !c.cancel("test", &mut out));
+        let mut t = 0.0;
+        feed(&mut c, &mut t, 2.0, |_| Some(pointing(0.0)));
+        feed(&mut c, &mut t, 0.3, |_| Some(body(false)));
+        assert_eq!(c.state(), State::Decided);
+        assert!(c.cancel("test", &mut out));
+        assert_eq!(c.state(), State::Cancelled);
+        assert!(c.target().is_none());
+        feed(&mut c, &mut t, 0.1, |_| Some(body(false)));
+        assert_eq!(c.state(), State::Ready);
+        // Decided again, then left alone past the timeout.
+        feed(&mut c, &mut t, 2.0, |_| Some(pointing(0.0)));
+        feed(&mut c, &mut t, 0.3, |_| Some(body(false)));
+        assert_eq!(c.state(), State::Decided);
+        let ev = feed(&mut c, &mut t, 5.5, |_| Some(body(false)));
+        assert!(ev
+            .iter()
+            .any(|e| matches!(e, Event::State { to: State::Cancelled, why, .. } if why.contains("in time"))));
+        // Confirmed by the button.
+        feed(&mut c, &mut t, 2.0, |_| Some(pointing(0.0)));
+        feed(&mut c, &mut t, 0.3, |_| Some(body(false)));
+        assert!(c.confirm("test", &mut out));
+        assert_eq!(c.state(), State::Confirmed);
+        assert!(!c.confirm("test", &mut out), "once");
     }
 }

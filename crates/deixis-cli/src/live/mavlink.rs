@@ -50,7 +50,12 @@ type Conn = Arc<::mavlink::Connection<MavMessage>>;
 pub fn check_address(a: &str) -> Result<(), String> {
     let ok = ["udpout:", "udpin:", "udpbcast:", "tcpout:", "tcpin:", "serial:"]
         .iter()
-        .any(|p| a.strip_prefix(p).is_some_and(|rest| rest.rsplit_once(':').is_some_and(|(h, p)| !h.is_empty() && p.parse::<u32>().is_ok())));
+        .any(|p| {
+            a.strip_prefix(p).is_some_and(|rest| {
+                rest.rsplit_once(':')
+                    .is_some_and(|(h, p)| !h.is_empty() && p.parse::<u32>().is_ok())
+            })
+        });
     if ok {
         Ok(())
     } else {
@@ -201,8 +206,10 @@ fn listen(c: &Conn, events: &Events, target: &Arc<AtomicU8>) {
                 }
             }
             Ok((h, MavMessage::COMMAND_ACK(a))) => {
-                events.emit(json!({"event": "ack", "system": h.system_id, "command": format!("{:?}", a.command),
-                    "result": format!("{:?}", a.result), "accepted": a.result == MavResult::MAV_RESULT_ACCEPTED}));
+                events.emit(
+                    json!({"event": "ack", "system": h.system_id, "command": format!("{:?}", a.command),
+                    "result": format!("{:?}", a.result), "accepted": a.result == MavResult::MAV_RESULT_ACCEPTED}),
+                );
             }
             Ok(_) => {}
             Err(::mavlink::error::MessageReadError::Io(e))
@@ -259,8 +266,10 @@ fn run(address: &str, rx: &mpsc::Receiver<Order>, events: &Events, stop: &Atomic
                 sent &= c.send(&header(seq), &m).is_ok();
             }
             if sent {
-                events.emit(json!({"event": "command", "hold": o.hold, "status": "sent", "target_system": tg,
-                    "roi_body_m": o.roi, "setpoint_body_m": o.setpoint, "frame": "MAV_FRAME_BODY_OFFSET_NED"}));
+                events.emit(
+                    json!({"event": "command", "hold": o.hold, "status": "sent", "target_system": tg,
+                    "roi_body_m": o.roi, "setpoint_body_m": o.setpoint, "frame": "MAV_FRAME_BODY_OFFSET_NED"}),
+                );
                 pending.pop_front();
             } else {
                 broken = true;

@@ -159,7 +159,10 @@ impl Events {
     pub fn emit(&self, mut v: Value) {
         let Ok(mut g) = self.inner.lock() else { return };
         if let Value::Object(o) = &mut v {
-            o.insert("wall_s".into(), json!((g.start.elapsed().as_secs_f64() * 1e3).round() / 1e3));
+            o.insert(
+                "wall_s".into(),
+                json!((g.start.elapsed().as_secs_f64() * 1e3).round() / 1e3),
+            );
         }
         let line = v.to_string();
         eprintln!("deixis: {line}");
@@ -288,16 +291,15 @@ fn calibration_source(a: &Args) -> Result<CalibrationSource> {
         deixis_core::calibration::check_range("height_m", h).map_err(|m| anyhow::anyhow!("--height-m: {m}"))?;
     }
     Ok(match (&a.calibration, a.tpose_distance_m) {
-        (Some(p), _) => CalibrationSource::Given(
+        (Some(p), _) => CalibrationSource::Given(Box::new(
             Calibration::from_json_str(&read(p)?).with_context(|| format!("{}", p.display()))?,
-        ),
+        )),
         (None, Some(d)) => {
             deixis_core::calibration::check_range("distance_m", d)
                 .map_err(|m| anyhow::anyhow!("--tpose-distance-m: {m}"))?;
             let height_m = a.height_m.unwrap_or(deixis_core::anthropometry::DEFAULT_HEIGHT_M);
             let torso_m = a.torso_m.unwrap_or(deixis_core::anthropometry::TORSO * height_m);
-            deixis_core::calibration::check_range("torso_m", torso_m)
-                .map_err(|m| anyhow::anyhow!("--torso-m: {m}"))?;
+            deixis_core::calibration::check_range("torso_m", torso_m).map_err(|m| anyhow::anyhow!("--torso-m: {m}"))?;
             CalibrationSource::TPose {
                 distance_m: d,
                 torso_m,
@@ -399,8 +401,10 @@ pub fn run(a: Args) -> Result<()> {
     };
     let autopilot = a.mavlink.clone().map(|m| mavlink::Autopilot::start(m, events.clone()));
     let capture = Capture::start(path, a.fps);
-    events.emit(json!({"event": "start", "source": a.source, "state": controller.state().name(),
-        "advice": controller.state().advice()}));
+    events.emit(
+        json!({"event": "start", "source": a.source, "state": controller.state().name(),
+        "advice": controller.state().advice()}),
+    );
     let mut stats = Stats {
         started: Instant::now(),
         processed: 0,
@@ -412,30 +416,37 @@ pub fn run(a: Args) -> Result<()> {
     let mut body_target: Option<([f64; 3], [f64; 3])> = None;
     // One turn of the procedure's bookkeeping: buttons, events, commands.
     let turn = |controller: &mut Controller,
-                    out: &mut Vec<Event>,
-                    captured_at: &std::collections::VecDeque<(f64, Instant)>,
-                    body_target: &mut Option<([f64; 3], [f64; 3])>,
-                    stats: &mut Stats| {
+                out: &mut Vec<Event>,
+                captured_at: &std::collections::VecDeque<(f64, Instant)>,
+                body_target: &mut Option<([f64; 3], [f64; 3])>,
+                stats: &mut Stats| {
         while let Ok(cmd) = ui_rx.try_recv() {
             let done = match cmd {
                 Ui::Confirm => controller.confirm("the live view", out),
                 Ui::Cancel => controller.cancel("the live view", out),
             };
             if !done {
-                events.emit(json!({"event": "button-ignored", "button": format!("{cmd:?}").to_lowercase(),
-                    "state": controller.state().name()}));
+                events.emit(
+                    json!({"event": "button-ignored", "button": format!("{cmd:?}").to_lowercase(),
+                    "state": controller.state().name()}),
+                );
             }
         }
         for e in out.drain(..) {
             match e {
                 Event::State { t, to, why } => {
-                    events.emit(json!({"event": "state", "t": t, "state": to.name(), "why": why, "advice": to.advice()}));
+                    events
+                        .emit(json!({"event": "state", "t": t, "state": to.name(), "why": why, "advice": to.advice()}));
                 }
-                Event::Calibrated { t, frames } => events.emit(json!({"event": "calibrated", "t": t, "frames": frames})),
+                Event::Calibrated { t, frames } => {
+                    events.emit(json!({"event": "calibrated", "t": t, "frames": frames}))
+                }
                 Event::HoldStarted { t, arm } => {
                     events.emit(json!({"event": "hold", "t": t, "arm": format!("{arm:?}").to_lowercase()}))
                 }
-                Event::NoWindow { t, hold, why } => events.emit(json!({"event": "no-window", "t": t, "hold": hold, "why": why})),
+                Event::NoWindow { t, hold, why } => {
+                    events.emit(json!({"event": "no-window", "t": t, "hold": hold, "why": why}))
+                }
                 Event::Decided(g) => {
                     // Latency: from the first frame after the hold's last
                     // extended frame (when the arm came down) to now.
@@ -448,7 +459,7 @@ pub fn run(a: Args) -> Result<()> {
                         stats.decision_ms.push(ms);
                     }
                     *body_target = g.camera_m.map(|c| {
-                        let b = mount.to_body(c);
+                        let b = mount.in_body(c);
                         (b, mount::standoff(b, a.standoff_m))
                     });
                     events.emit(json!({"event": "decided", "hold": g.hold, "window": g.window, "agreement": g.agreement,
@@ -477,7 +488,9 @@ pub fn run(a: Args) -> Result<()> {
         }
     };
     let state_json = |c: &Controller, stats: &Stats, dropped: u64, bt: Option<([f64; 3], [f64; 3])>| {
-        let g = c.target().filter(|_| matches!(c.state(), State::Decided | State::Confirmed | State::CommandSent));
+        let g = c
+            .target()
+            .filter(|_| matches!(c.state(), State::Decided | State::Confirmed | State::CommandSent));
         let secs = stats.started.elapsed().as_secs_f64();
         json!({"state": c.state().name(), "advice": c.state().advice(),
             "window": g.map(|g| g.window.clone()), "agreement": g.map(|g| g.agreement),

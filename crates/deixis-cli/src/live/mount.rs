@@ -89,7 +89,7 @@ impl Mount {
     }
 
     /// A camera point (m) in the body frame (FRD, m).
-    pub fn to_body(&self, c: [f64; 3]) -> [f64; 3] {
+    pub fn in_body(&self, c: [f64; 3]) -> [f64; 3] {
         let mut b = self.t;
         for (i, bi) in b.iter_mut().enumerate() {
             *bi += self.r[i][0] * c[0] + self.r[i][1] * c[1] + self.r[i][2] * c[2];
@@ -119,7 +119,7 @@ mod tests {
     fn the_default_mount_looks_ahead() {
         let m = Mount::default();
         // 10 m ahead, 1 m right, 0.5 m below the camera.
-        assert_eq!(m.to_body([1.0, 0.5, 10.0]), [10.0, 1.0, 0.5]);
+        assert_eq!(m.in_body([1.0, 0.5, 10.0]), [10.0, 1.0, 0.5]);
         assert_eq!(Mount::parse("rotation: [0,0,1, 1,0,0, 0,1,0]\n").ok(), Some(m));
     }
 
@@ -130,7 +130,10 @@ mod tests {
             ("rotation: [1,0,0, 0,1,0, 0,0,2]\n", "not a rotation"),
             ("rotation: [1,0,0, 0,1,0, 0,0,-1]\n", "reflection"),
             ("rotation: [1,0,0, 0,1,0, 0,0,1]\ntranslation_m: [0, 0]\n", "3 numbers"),
-            ("rotation: [1,0,0, 0,1,0, 0,0,1]\ntranslation_m: [0, 0, 99]\n", "within 10 m"),
+            (
+                "rotation: [1,0,0, 0,1,0, 0,0,1]\ntranslation_m: [0, 0, 99]\n",
+                "within 10 m",
+            ),
             ("rotation: [1,0,0, 0,1,0, 0,0,1]\nextra: 1\n", "unknown field"),
             ("rotation: .nan\n", "invalid type"),
         ] {

@@ -1,0 +1,261 @@
+//! `deixis live` end to end, with real peers on 127.0.0.1 started and
+//! stopped by the test: a rendered person goes through the procedure in a
+//! paced folder of frames; the MAVLink autopilot stand-in
+//! (`scripts/autopilot.py`, pymavlink, installed by `scripts/test-deps.sh`)
+//! records what it gets; the test is the person at the live view, over HTTP.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+mod common;
+
+use serde_json::Value;
+use std::io::{Read, Write};
+use std::net::{TcpListener, TcpStream, UdpSocket};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+/// Kills the child when the test ends, however it ends.
+struct Peer(Child);
+
+impl Drop for Peer {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+fn repo() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+/// One HTTP/1.1 request; (status, body).
+fn http(method: &str, addr: &str, path: &str) -> Option<(u16, Vec<u8>)> {
+    let mut s = TcpStream::connect(addr).ok()?;
+    s.set_read_timeout(Some(Duration::from_secs(5))).ok()?;
+    write!(
+        s,
+        "{method} {path} HTTP/1.1\r\nHost: {addr}\r\nContent-Length: 0\r\nConnection: close\r\n\r\n"
+    )
+    .ok()?;
+    let mut buf = Vec::new();
+    s.read_to_end(&mut buf).ok()?;
+    let split = buf.windows(4).position(|w| w == b"\r\n\r\n")?;
+    let head = String::from_utf8_lossy(&buf[..split]).to_string();
+    let status = head.split_whitespace().nth(1)?.parse().ok()?;
+    let mut body = buf[split + 4..].to_vec();
+    if head.to_ascii_lowercase().contains("transfer-encoding: chunked") {
+        body = dechunk(&body);
+    }
+    Some((status, body))
+}
+
+fn dechunk(mut b: &[u8]) -> Vec<u8> {
+    let mut out = Vec::new();
+    while let Some(i) = b.windows(2).position(|w| w == b"\r\n") {
+        let n = usize::from_str_radix(String::from_utf8_lossy(&b[..i]).trim(), 16).unwrap_or(0);
+        if n == 0 || b.len() < i + 2 + n {
+            break;
+        }
+        out.extend_from_slice(&b[i + 2..i + 2 + n]);
+        b = &b[(i + 4 + n).min(b.len())..];
+    }
+    out
+}
+
+fn lines(p: &Path) -> Vec<Value> {
+    std::fs::read_to_string(p)
+        .unwrap_or_default()
+        .lines()
+        .filter_map(|l| serde_json::from_str(l).ok())
+        .collect()
+}
+
+fn wait_for(what: &str, limit: Duration, mut ok: impl FnMut() -> bool) {
+    let t0 = Instant::now();
+    while !ok() {
+        assert!(t0.elapsed() < limit, "gave up waiting for {what} after {limit:?}");
+        std::thread::sleep(Duration::from_millis(100));
+    }
+}
+
+/// The truth: the window pointed at, w3 (centre x = 1.5 m, 10 m ahead, 1.7 m
+/// high), from the camera 2.5 m high and pitched 8° down: x 1.5 m, depth
+/// 10.0 m. Measured (tract, full model, seed 1): x 1.38 m, depth 9.31 m.
+const TRUE_X_M: f64 = 1.5;
+const TRUE_DEPTH_M: f64 = 10.0;
+/// Tolerances just wider than the measured errors (0.12 m and 0.69 m).
+const X_TOL_M: f64 = 0.25;
+const DEPTH_TOL_M: f64 = 1.0;
+
+#[test]
+fn a_rendered_user_points_the_live_view_confirms_and_the_autopilot_gets_the_command() {
+    let deps = Command::new(repo().join("scripts/test-deps.sh")).status();
+    assert!(
+        deps.is_ok_and(|s| s.success()),
+        "scripts/test-deps.sh could not install the test peers (pymavlink)"
+    );
+    let dir = tempfile::tempdir().unwrap();
+    let flight = dir.path().join("flight");
+    // No confirm gesture in this flight: the confirmation is the button's.
+    let o = common::deixis(&[
+        "render",
+        "--person",
+        "--out",
+        flight.to_str().unwrap(),
+        "--acts",
+        "slide:1.5,t-pose:2.5,stand:1,point:3,stand:2",
+    ]);
+    assert!(o.status.success(), "{}", common::stderr(&o));
+    let truth: Value = serde_json::from_str(&std::fs::read_to_string(flight.join("flight.json")).unwrap()).unwrap();
+    assert_eq!(truth["window"], "w3");
+
+    let ap_port = UdpSocket::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
+    let http_addr = {
+        let l = TcpListener::bind("127.0.0.1:0").unwrap();
+        l.local_addr().unwrap().to_string()
+    };
+    let rec = dir.path().join("autopilot.jsonl");
+    let _autopilot = Peer(
+        Command::new("python3")
+            .arg(repo().join("scripts/autopilot.py"))
+            .args([
+                "--port",
+                &ap_port.to_string(),
+                "--record",
+                rec.to_str().unwrap(),
+                "--timeout-s",
+                "150",
+            ])
+            .stdout(Stdio::null())
+            .spawn()
+            .expect("python3 runs the autopilot stand-in"),
+    );
+    wait_for("the autopilot stand-in", Duration::from_secs(20), || {
+        lines(&rec).iter().any(|l| l["type"] == "START")
+    });
+    let events = dir.path().join("events.jsonl");
+    let log = dir.path().join("session.jsonl");
+    let mut live = Peer(
+        Command::new(env!("CARGO_BIN_EXE_deixis"))
+            .args(["live", "--source"])
+            .arg(flight.join("images"))
+            .args(["--fps", "15", "--camera"])
+            .arg(flight.join("camera.yaml"))
+            .args(["--tpose-distance-m", "3", "--height-m", "1.75", "--http", &http_addr])
+            .args(["--mavlink", &format!("udpout:127.0.0.1:{ap_port}"), "--linger-s", "30"])
+            .arg("--events")
+            .arg(&events)
+            .arg("--log")
+            .arg(&log)
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap(),
+    );
+    // The person at the live view: the page, a frame, the state.
+    wait_for("the live view", Duration::from_secs(30), || {
+        http("GET", &http_addr, "/frame.jpg").is_some_and(|(s, b)| s == 200 && b.starts_with(&[0xFF, 0xD8]))
+    });
+    let (s, page) = http("GET", &http_addr, "/").unwrap();
+    let page = String::from_utf8_lossy(&page);
+    assert!(s == 200 && page.contains("id=\"confirm\"") && page.contains("/stream.mjpg"));
+    // A button pressed too early is ignored.
+    let (s, _) = http("POST", &http_addr, "/confirm").unwrap();
+    assert_eq!(s, 200);
+    assert_eq!(http("GET", &http_addr, "/confirm").map(|r| r.0), Some(405));
+    let mut state = Value::Null;
+    wait_for("a decision", Duration::from_secs(60), || {
+        state = http("GET", &http_addr, "/state")
+            .and_then(|(_, b)| serde_json::from_slice(&b).ok())
+            .unwrap_or(Value::Null);
+        state["state"] == "decided"
+    });
+    let target = state["target_body_m"].as_array().expect("a 3D target").clone();
+    // Nothing but heartbeats before the confirmation.
+    let got = lines(&rec);
+    assert!(
+        got.iter().any(|l| l["type"] == "FIRST_HEARTBEAT" && l["mavtype"] == 18),
+        "{got:?}"
+    );
+    assert!(
+        !got.iter()
+            .any(|l| l["mavpackettype"] == "COMMAND_INT" || l["mavpackettype"] == "SET_POSITION_TARGET_LOCAL_NED"),
+        "a command before the confirmation: {got:?}"
+    );
+    let (s, b) = http("POST", &http_addr, "/confirm").unwrap();
+    assert_eq!(
+        (s, String::from_utf8_lossy(&b).to_string()),
+        (200, "{\"ok\":true}".to_string())
+    );
+    wait_for("deixis live to end", Duration::from_secs(60), || {
+        live.0.try_wait().unwrap().is_some()
+    });
+    assert!(live.0.wait().unwrap().success());
+    wait_for("the command at the autopilot", Duration::from_secs(10), || {
+        lines(&rec)
+            .iter()
+            .any(|l| l["mavpackettype"] == "SET_POSITION_TARGET_LOCAL_NED")
+    });
+    let got = lines(&rec);
+    let roi = got
+        .iter()
+        .find(|l| l["mavpackettype"] == "COMMAND_INT")
+        .expect("the ROI");
+    assert_eq!(roi["command"], 195, "MAV_CMD_DO_SET_ROI_LOCATION");
+    assert_eq!(roi["frame"], 9, "MAV_FRAME_BODY_OFFSET_NED");
+    assert_eq!(
+        (roi["system"].clone(), roi["component"].clone()),
+        (1.into(), 191.into())
+    );
+    let fwd = target[0].as_f64().unwrap();
+    let right = target[1].as_f64().unwrap();
+    assert!((roi["x"].as_f64().unwrap() / 1e4 - fwd).abs() < 1e-3, "{roi}");
+    assert!((roi["y"].as_f64().unwrap() / 1e4 - right).abs() < 1e-3, "{roi}");
+    assert!((right - TRUE_X_M).abs() < X_TOL_M, "right {right} m, truth {TRUE_X_M}");
+    assert!(
+        (fwd - TRUE_DEPTH_M).abs() < DEPTH_TOL_M,
+        "ahead {fwd} m, truth {TRUE_DEPTH_M}"
+    );
+    let sp = got
+        .iter()
+        .find(|l| l["mavpackettype"] == "SET_POSITION_TARGET_LOCAL_NED")
+        .unwrap();
+    assert_eq!(sp["coordinate_frame"], 9);
+    assert_eq!(sp["type_mask"], 3576, "position only");
+    // 3 m short of the window on the level line, at its height.
+    let (x, y) = (sp["x"].as_f64().unwrap(), sp["y"].as_f64().unwrap());
+    assert!((fwd.hypot(right) - x.hypot(y) - 3.0).abs() < 1e-3, "{sp}");
+    assert!((sp["z"].as_f64().unwrap() - target[2].as_f64().unwrap()).abs() < 1e-3);
+    // The procedure as events, in order, and the autopilot's acknowledgement.
+    let ev = lines(&events);
+    let states: Vec<&str> = ev
+        .iter()
+        .filter(|e| e["event"] == "state")
+        .filter_map(|e| e["state"].as_str())
+        .collect();
+    let want = [
+        "calibrating",
+        "ready",
+        "pointing",
+        "decided",
+        "confirmed",
+        "command-sent",
+    ];
+    let mut at = 0;
+    for s in &states {
+        if at < want.len() && *s == want[at] {
+            at += 1;
+        }
+    }
+    assert_eq!(at, want.len(), "states {states:?}");
+    assert!(ev.iter().any(|e| e["event"] == "button-ignored"), "the early press");
+    assert!(
+        ev.iter().any(|e| e["event"] == "ack" && e["accepted"] == true),
+        "{ev:?}"
+    );
+    assert!(ev.iter().any(|e| e["event"] == "command" && e["status"] == "sent"));
+    let summary = ev.iter().find(|e| e["event"] == "summary").unwrap();
+    assert_eq!(summary["frames_captured"], truth["frames"]);
+    // The session log replays with `deixis select`.
+    let o = common::deixis(&["select", "--log", log.to_str().unwrap(), "--height-m", "1.75"]);
+    assert!(o.status.success(), "{}", common::stderr(&o));
+}
