@@ -1,8 +1,11 @@
 //! `deixis live` end to end, with real peers on 127.0.0.1 started and
-//! stopped by the test: a rendered person goes through the procedure in a
-//! paced folder of frames; the MAVLink autopilot stand-in
-//! (`scripts/autopilot.py`, pymavlink, installed by `scripts/test-deps.sh`)
-//! records what it gets; the test is the person at the live view, over HTTP.
+//! stopped by the tests (installed by `scripts/test-deps.sh`): a rendered
+//! person goes through the procedure in an H.264 video served by
+//! GStreamer, over RTSP (gst-rtsp-server, `scripts/rtsp_server.py`) or as
+//! RTP over UDP (`gst-launch-1.0 … udpsink`); the MAVLink autopilot stand-in
+//! (`scripts/autopilot.py`, pymavlink) records what it gets; the test is the
+//! person at the live view, over HTTP. The tests run one at a time: each
+//! runs in real time, and two at once would share the cores.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 mod common;
@@ -87,60 +90,162 @@ const TRUE_DEPTH_M: f64 = 10.0;
 const X_TOL_M: f64 = 0.25;
 const DEPTH_TOL_M: f64 = 1.0;
 
-#[test]
-fn a_rendered_user_points_the_live_view_confirms_and_the_autopilot_gets_the_command() {
-    let deps = Command::new(repo().join("scripts/test-deps.sh")).status();
+/// One live test at a time.
+static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn deps() {
+    let o = Command::new(repo().join("scripts/test-deps.sh")).output();
+    let ok = o.as_ref().is_ok_and(|o| o.status.success());
     assert!(
-        deps.is_ok_and(|s| s.success()),
-        "scripts/test-deps.sh could not install the test peers (pymavlink)"
+        ok,
+        "scripts/test-deps.sh could not install the test peers (pymavlink, GStreamer): {}",
+        o.map(|o| String::from_utf8_lossy(&o.stderr).to_string())
+            .unwrap_or_default()
     );
-    let dir = tempfile::tempdir().unwrap();
-    let flight = dir.path().join("flight");
-    // No confirm gesture in this flight: the confirmation is the button's.
-    let o = common::deixis(&[
-        "render",
-        "--person",
-        "--out",
-        flight.to_str().unwrap(),
-        "--acts",
-        "slide:1.5,t-pose:2.5,stand:1,point:3,stand:2",
-    ]);
+}
+
+/// Renders the procedure's flight as frames and an MP4; its truth.
+fn render(dir: &Path, acts: Option<&str>) -> (PathBuf, Value) {
+    let flight = dir.join("flight");
+    let mut args = vec!["render", "--person", "--video", "--out", flight.to_str().unwrap()];
+    if let Some(a) = acts {
+        args.extend(["--acts", a]);
+    }
+    let o = common::deixis(&args);
     assert!(o.status.success(), "{}", common::stderr(&o));
     let truth: Value = serde_json::from_str(&std::fs::read_to_string(flight.join("flight.json")).unwrap()).unwrap();
     assert_eq!(truth["window"], "w3");
+    (flight, truth)
+}
 
-    let ap_port = UdpSocket::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
-    let http_addr = {
-        let l = TcpListener::bind("127.0.0.1:0").unwrap();
-        l.local_addr().unwrap().to_string()
-    };
-    let rec = dir.path().join("autopilot.jsonl");
-    let _autopilot = Peer(
-        Command::new("python3")
-            .arg(repo().join("scripts/autopilot.py"))
-            .args([
-                "--port",
-                &ap_port.to_string(),
-                "--record",
-                rec.to_str().unwrap(),
-                "--timeout-s",
-                "150",
-            ])
-            .stdout(Stdio::null())
+fn free_tcp() -> u16 {
+    TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
+}
+
+fn free_udp() -> u16 {
+    UdpSocket::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
+}
+
+/// The autopilot stand-in on a free port (UDP, or TCP); it and its record.
+fn autopilot(dir: &Path, tcp: bool) -> (Peer, u16, PathBuf) {
+    let port = if tcp { free_tcp() } else { free_udp() };
+    let rec = dir.join("autopilot.jsonl");
+    let mut cmd = Command::new("python3");
+    cmd.arg(repo().join("scripts/autopilot.py")).args([
+        "--port",
+        &port.to_string(),
+        "--record",
+        rec.to_str().unwrap(),
+        "--timeout-s",
+        "150",
+    ]);
+    if tcp {
+        cmd.arg("--tcp");
+    }
+    let p = Peer(
+        cmd.stdout(Stdio::null())
             .spawn()
             .expect("python3 runs the autopilot stand-in"),
     );
     wait_for("the autopilot stand-in", Duration::from_secs(20), || {
         lines(&rec).iter().any(|l| l["type"] == "START")
     });
+    (p, port, rec)
+}
+
+fn commands(got: &[Value]) -> usize {
+    got.iter()
+        .filter(|l| l["mavpackettype"] == "COMMAND_INT" || l["mavpackettype"] == "SET_POSITION_TARGET_LOCAL_NED")
+        .count()
+}
+
+/// The ROI and the set-point as the autopilot got them, against the target.
+fn check_command(got: &[Value], target: &[f64; 3]) {
+    let roi = got
+        .iter()
+        .find(|l| l["mavpackettype"] == "COMMAND_INT")
+        .expect("the ROI");
+    assert_eq!(roi["command"], 195, "MAV_CMD_DO_SET_ROI_LOCATION");
+    assert_eq!(roi["frame"], 9, "MAV_FRAME_BODY_OFFSET_NED");
+    assert_eq!(
+        (roi["system"].clone(), roi["component"].clone()),
+        (1.into(), 191.into())
+    );
+    let [fwd, right, down] = *target;
+    assert!((roi["x"].as_f64().unwrap() / 1e4 - fwd).abs() < 1e-3, "{roi}");
+    assert!((roi["y"].as_f64().unwrap() / 1e4 - right).abs() < 1e-3, "{roi}");
+    assert!((right - TRUE_X_M).abs() < X_TOL_M, "right {right} m, truth {TRUE_X_M}");
+    assert!(
+        (fwd - TRUE_DEPTH_M).abs() < DEPTH_TOL_M,
+        "ahead {fwd} m, truth {TRUE_DEPTH_M}"
+    );
+    let sp = got
+        .iter()
+        .find(|l| l["mavpackettype"] == "SET_POSITION_TARGET_LOCAL_NED")
+        .expect("the set-point");
+    assert_eq!(sp["coordinate_frame"], 9);
+    assert_eq!(sp["type_mask"], 3576, "position only");
+    // 3 m short of the window on the level line, at its height.
+    let (x, y) = (sp["x"].as_f64().unwrap(), sp["y"].as_f64().unwrap());
+    assert!((fwd.hypot(right) - x.hypot(y) - 3.0).abs() < 1e-3, "{sp}");
+    assert!((sp["z"].as_f64().unwrap() - down).abs() < 1e-3);
+}
+
+/// The states went in this order (others between them allowed).
+fn check_states(ev: &[Value], want: &[&str]) {
+    let states: Vec<&str> = ev
+        .iter()
+        .filter(|e| e["event"] == "state")
+        .filter_map(|e| e["state"].as_str())
+        .collect();
+    let mut at = 0;
+    for s in &states {
+        if at < want.len() && *s == want[at] {
+            at += 1;
+        }
+    }
+    assert_eq!(at, want.len(), "states {states:?}");
+}
+
+fn target_of(v: &Value) -> [f64; 3] {
+    let t = v.as_array().expect("a 3D target");
+    [t[0].as_f64().unwrap(), t[1].as_f64().unwrap(), t[2].as_f64().unwrap()]
+}
+
+#[test]
+fn over_rtsp_the_user_points_the_live_view_confirms_and_the_autopilot_gets_the_command() {
+    let _one = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    deps();
+    let dir = tempfile::tempdir().unwrap();
+    // No confirm gesture in this flight: the confirmation is the button's.
+    let (flight, truth) = render(dir.path(), Some("slide:1.5,t-pose:2.5,stand:1,point:3,stand:2"));
+    let (_autopilot, ap_port, rec) = autopilot(dir.path(), false);
+    let rtsp_port = free_tcp();
+    let _server = Peer(
+        Command::new("/usr/bin/python3")
+            .arg(repo().join("scripts/rtsp_server.py"))
+            .args(["--port", &rtsp_port.to_string(), "--timeout-s", "150", "--video"])
+            .arg(flight.join("flight.mp4"))
+            .stdout(Stdio::null())
+            .spawn()
+            .expect("Debian's python3 runs the RTSP server"),
+    );
+    wait_for("the RTSP server", Duration::from_secs(20), || {
+        TcpStream::connect(("127.0.0.1", rtsp_port)).is_ok()
+    });
+    let http_addr = format!("127.0.0.1:{}", free_tcp());
     let events = dir.path().join("events.jsonl");
     let log = dir.path().join("session.jsonl");
     let mut live = Peer(
         Command::new(env!("CARGO_BIN_EXE_deixis"))
-            .args(["live", "--source"])
-            .arg(flight.join("images"))
-            .args(["--fps", "15", "--camera"])
+            .args([
+                "live",
+                "--source",
+                &format!("rtsp://127.0.0.1:{rtsp_port}/flight"),
+                "--camera",
+            ])
             .arg(flight.join("camera.yaml"))
+            .args(["--stream-timeout-s", "1"])
             .args(["--tpose-distance-m", "3", "--height-m", "1.75", "--http", &http_addr])
             .args(["--mavlink", &format!("udpout:127.0.0.1:{ap_port}"), "--linger-s", "30"])
             .arg("--events")
@@ -169,18 +274,14 @@ fn a_rendered_user_points_the_live_view_confirms_and_the_autopilot_gets_the_comm
             .unwrap_or(Value::Null);
         state["state"] == "decided"
     });
-    let target = state["target_body_m"].as_array().expect("a 3D target").clone();
+    let target = target_of(&state["target_body_m"]);
     // Nothing but heartbeats before the confirmation.
     let got = lines(&rec);
     assert!(
         got.iter().any(|l| l["type"] == "FIRST_HEARTBEAT" && l["mavtype"] == 18),
         "{got:?}"
     );
-    assert!(
-        !got.iter()
-            .any(|l| l["mavpackettype"] == "COMMAND_INT" || l["mavpackettype"] == "SET_POSITION_TARGET_LOCAL_NED"),
-        "a command before the confirmation: {got:?}"
-    );
+    assert_eq!(commands(&got), 0, "a command before the confirmation: {got:?}");
     let (s, b) = http("POST", &http_addr, "/confirm").unwrap();
     assert_eq!(
         (s, String::from_utf8_lossy(&b).to_string()),
@@ -191,71 +292,131 @@ fn a_rendered_user_points_the_live_view_confirms_and_the_autopilot_gets_the_comm
     });
     assert!(live.0.wait().unwrap().success());
     wait_for("the command at the autopilot", Duration::from_secs(10), || {
-        lines(&rec)
-            .iter()
-            .any(|l| l["mavpackettype"] == "SET_POSITION_TARGET_LOCAL_NED")
+        commands(&lines(&rec)) == 2
     });
-    let got = lines(&rec);
-    let roi = got
-        .iter()
-        .find(|l| l["mavpackettype"] == "COMMAND_INT")
-        .expect("the ROI");
-    assert_eq!(roi["command"], 195, "MAV_CMD_DO_SET_ROI_LOCATION");
-    assert_eq!(roi["frame"], 9, "MAV_FRAME_BODY_OFFSET_NED");
-    assert_eq!(
-        (roi["system"].clone(), roi["component"].clone()),
-        (1.into(), 191.into())
-    );
-    let fwd = target[0].as_f64().unwrap();
-    let right = target[1].as_f64().unwrap();
-    assert!((roi["x"].as_f64().unwrap() / 1e4 - fwd).abs() < 1e-3, "{roi}");
-    assert!((roi["y"].as_f64().unwrap() / 1e4 - right).abs() < 1e-3, "{roi}");
-    assert!((right - TRUE_X_M).abs() < X_TOL_M, "right {right} m, truth {TRUE_X_M}");
-    assert!(
-        (fwd - TRUE_DEPTH_M).abs() < DEPTH_TOL_M,
-        "ahead {fwd} m, truth {TRUE_DEPTH_M}"
-    );
-    let sp = got
-        .iter()
-        .find(|l| l["mavpackettype"] == "SET_POSITION_TARGET_LOCAL_NED")
-        .unwrap();
-    assert_eq!(sp["coordinate_frame"], 9);
-    assert_eq!(sp["type_mask"], 3576, "position only");
-    // 3 m short of the window on the level line, at its height.
-    let (x, y) = (sp["x"].as_f64().unwrap(), sp["y"].as_f64().unwrap());
-    assert!((fwd.hypot(right) - x.hypot(y) - 3.0).abs() < 1e-3, "{sp}");
-    assert!((sp["z"].as_f64().unwrap() - target[2].as_f64().unwrap()).abs() < 1e-3);
+    check_command(&lines(&rec), &target);
     // The procedure as events, in order, and the autopilot's acknowledgement.
     let ev = lines(&events);
-    let states: Vec<&str> = ev
-        .iter()
-        .filter(|e| e["event"] == "state")
-        .filter_map(|e| e["state"].as_str())
-        .collect();
-    let want = [
-        "calibrating",
-        "ready",
-        "pointing",
-        "decided",
-        "confirmed",
-        "command-sent",
-    ];
-    let mut at = 0;
-    for s in &states {
-        if at < want.len() && *s == want[at] {
-            at += 1;
-        }
-    }
-    assert_eq!(at, want.len(), "states {states:?}");
+    check_states(
+        &ev,
+        &[
+            "waiting-for-slam",
+            "calibrating",
+            "ready",
+            "pointing",
+            "decided",
+            "confirmed",
+            "command-sent",
+        ][1..],
+    );
     assert!(ev.iter().any(|e| e["event"] == "button-ignored"), "the early press");
     assert!(
         ev.iter().any(|e| e["event"] == "ack" && e["accepted"] == true),
         "{ev:?}"
     );
     assert!(ev.iter().any(|e| e["event"] == "command" && e["status"] == "sent"));
+    assert!(ev.iter().any(|e| e["event"] == "stream" && e["status"] == "ended"));
     let summary = ev.iter().find(|e| e["event"] == "summary").unwrap();
-    assert_eq!(summary["frames_captured"], truth["frames"]);
+    let captured = summary["frames_captured"].as_u64().unwrap();
+    assert!(
+        captured + 2 >= truth["frames"].as_u64().unwrap(),
+        "{captured} of {} frames came over RTSP",
+        truth["frames"]
+    );
     // The session log replays with `deixis select`.
     let o = common::deixis(&["select", "--log", log.to_str().unwrap(), "--height-m", "1.75"]);
     assert!(o.status.success(), "{}", common::stderr(&o));
+}
+
+#[test]
+fn over_udp_the_raised_hand_confirms_and_the_command_goes_over_tcp() {
+    let _one = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    deps();
+    let dir = tempfile::tempdir().unwrap();
+    // The default flight: the user confirms with the other hand raised.
+    let (flight, _) = render(dir.path(), None);
+    let (_autopilot, ap_port, rec) = autopilot(dir.path(), true);
+    let video_port = free_udp();
+    let events = dir.path().join("events.jsonl");
+    let mut live = Peer(
+        Command::new(env!("CARGO_BIN_EXE_deixis"))
+            .args(["live", "--source", &format!("udp://127.0.0.1:{video_port}"), "--camera"])
+            .arg(flight.join("camera.yaml"))
+            .args([
+                "--tpose-distance-m",
+                "3",
+                "--height-m",
+                "1.75",
+                "--stream-timeout-s",
+                "1",
+            ])
+            .args(["--mavlink", &format!("tcpout:127.0.0.1:{ap_port}"), "--linger-s", "5"])
+            .arg("--events")
+            .arg(&events)
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap(),
+    );
+    wait_for("deixis live to start", Duration::from_secs(30), || {
+        lines(&events).iter().any(|e| e["event"] == "start")
+    });
+    // The drone's video link: RTP/H.264 on UDP, paced by GStreamer's clock.
+    std::thread::sleep(Duration::from_millis(500));
+    let mut sender = Peer(
+        Command::new("gst-launch-1.0")
+            .args(["-q", "filesrc"])
+            .arg(format!("location={}", flight.join("flight.mp4").display()))
+            .args([
+                "!",
+                "qtdemux",
+                "!",
+                "h264parse",
+                "!",
+                "rtph264pay",
+                "pt=96",
+                "config-interval=1",
+                "!",
+            ])
+            .args(["udpsink", "host=127.0.0.1", &format!("port={video_port}"), "sync=true"])
+            .stdout(Stdio::null())
+            .spawn()
+            .expect("gst-launch-1.0 runs"),
+    );
+    wait_for("the sender to end", Duration::from_secs(60), || {
+        sender.0.try_wait().unwrap().is_some()
+    });
+    wait_for("deixis live to end", Duration::from_secs(30), || {
+        live.0.try_wait().unwrap().is_some()
+    });
+    assert!(live.0.wait().unwrap().success());
+    let ev = lines(&events);
+    check_states(
+        &ev,
+        &[
+            "calibrating",
+            "ready",
+            "pointing",
+            "decided",
+            "confirmed",
+            "command-sent",
+        ],
+    );
+    assert!(
+        ev.iter()
+            .any(|e| e["event"] == "state" && e["why"] == "confirmed by the raised hand"),
+        "{ev:?}"
+    );
+    let decided = ev.iter().find(|e| e["event"] == "decided").unwrap();
+    wait_for("the command at the autopilot", Duration::from_secs(10), || {
+        commands(&lines(&rec)) == 2
+    });
+    let got = lines(&rec);
+    check_command(&got, &target_of(&decided["target_body_m"]));
+    // Sent after the decision, never before.
+    let first = got.iter().position(|l| l["mavpackettype"] == "COMMAND_INT").unwrap();
+    assert!(got[first]["heartbeats_before"].as_u64().unwrap() > 0);
+    assert!(
+        ev.iter().any(|e| e["event"] == "ack" && e["accepted"] == true),
+        "{ev:?}"
+    );
 }

@@ -24,5 +24,6 @@ pub mod infer;
 pub mod media;
 pub mod onnx;
 pub mod pose;
+pub mod stream;
 pub mod tflite;
 pub mod windows;

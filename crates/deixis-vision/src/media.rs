@@ -212,14 +212,8 @@ impl VideoReader {
         self.fps
     }
 
-    /// The decoded picture as an image of its own (each frame is handed out
-    /// owned, so it is written straight into its buffer, no copy).
     fn to_rgb(yuv: &openh264::decoder::DecodedYUV<'_>) -> Option<RgbImage> {
-        use openh264::formats::YUVSource;
-        let (w, h) = yuv.dimensions();
-        let mut rgb = vec![0; w * h * 3];
-        yuv.write_rgb8(&mut rgb);
-        RgbImage::from_raw(w as u32, h as u32, rgb)
+        yuv_to_rgb(yuv)
     }
 
     fn frame(&mut self, image: RgbImage) -> Frame {
@@ -378,7 +372,7 @@ impl VideoWriter {
     /// A new video of `width` × `height` frames (both even) at `fps`,
     /// encoded at `bitrate_bps`.
     pub fn create(path: &Path, width: u32, height: u32, fps: f64, bitrate_bps: u32) -> Result<VideoWriter, MediaError> {
-        use openh264::encoder::{BitRate, Encoder, EncoderConfig, FrameRate, RateControlMode};
+        use openh264::encoder::{BitRate, Encoder, EncoderConfig, FrameRate, IntraFramePeriod, RateControlMode};
         if width == 0 || height == 0 || width % 2 != 0 || height % 2 != 0 || width > 4096 || height > 4096 {
             return Err(MediaError(format!(
                 "{}: H.264 frames must have even sides up to 4096 px, not {width}x{height}",
@@ -397,7 +391,10 @@ impl VideoWriter {
             // The bit rate held by the encoder's rate control, which may
             // skip a frame to do so (`write` encodes it again).
             .rate_control_mode(RateControlMode::Bitrate)
-            .skip_frames(true);
+            .skip_frames(true)
+            // A key frame each second: a stream served from the file can be
+            // joined mid-way (RTSP, RTP over UDP), and seeking is quick.
+            .intra_frame_period(IntraFramePeriod::from_num_frames((fps.round() as u32).max(1)));
         let encoder = Encoder::with_api_config(openh264::OpenH264API::from_source(), config)
             .map_err(|e| MediaError(format!("the H.264 encoder does not start: {}", h264_said(&e))))?;
         let file =
@@ -520,6 +517,16 @@ impl VideoWriter {
             .flush()
             .map_err(|e| MediaError(format!("{path}: {e}")))
     }
+}
+
+/// A decoded picture as an image of its own (each frame is handed out
+/// owned, so it is written straight into its buffer, no copy).
+pub(crate) fn yuv_to_rgb(yuv: &openh264::decoder::DecodedYUV<'_>) -> Option<RgbImage> {
+    use openh264::formats::YUVSource;
+    let (w, h) = yuv.dimensions();
+    let mut rgb = vec![0; w * h * 3];
+    yuv.write_rgb8(&mut rgb);
+    RgbImage::from_raw(w as u32, h as u32, rgb)
 }
 
 /// OpenH264's error in words: its native codes and conversion messages mean

@@ -23,7 +23,7 @@ use deixis_core::engine::SelectOptions;
 use deixis_core::log::{decision_to_json_3d, frame_to_json, header_to_json};
 use deixis_core::select::Method;
 use deixis_pipeline::live::{CalibrationSource, Controller, Event, LiveOptions, State};
-use deixis_pipeline::{FrameSource, Perception, PerceptionConfig, SourceFrame};
+use deixis_pipeline::{Perception, PerceptionConfig, SourceFrame};
 use deixis_vision::blazepose::{default_model_dir, LandmarkModel, PoseOptions};
 use deixis_vision::infer::Runtime;
 use deixis_vision::windows::DetectOptions;
@@ -47,19 +47,26 @@ use std::time::{Duration, Instant};
   command-sent      MAVLink: the window as ROI, a stand-off point in front of it
 Nothing goes to the autopilot before a confirmation.
 
-Sources: a folder of images (paced at --fps), an MP4/MOV H.264 file (paced at
-its own frame rate). Frames that arrive while the pipeline is busy are
+Sources: udp://:5600 (RTP/H.264, the usual drone video link), rtsp://HOST/PATH
+(RTP over the RTSP connection), an MP4/MOV H.264 file (paced at its own frame
+rate), a folder of images (paced at --fps). A stream that is cut is opened
+again each second (--stream-timeout-s). Frames that arrive while the pipeline is busy are
 dropped and counted; the newest frame is always the one processed.
 
 Examples:
   deixis render --person --out flight/
   deixis live --source flight/images --fps 15 --camera flight/camera.yaml --http 127.0.0.1:8080
-  deixis live --source flight.mp4 --camera bebop2.yaml --tpose-distance-m 3 --height-m 1.80 \\
+  deixis live --source rtsp://192.168.42.1/live --camera bebop2.yaml --tpose-distance-m 3 --height-m 1.80 \\
       --mavlink udpout:127.0.0.1:14550 --http 0.0.0.0:8080 --events events.jsonl --log session.jsonl")]
 pub struct Args {
-    /// The video: a folder of images or an MP4/MOV (H.264) file.
+    /// The video: udp://[HOST]:PORT (RTP/H.264, e.g. udp://:5600),
+    /// rtsp://HOST[:PORT]/PATH, an MP4/MOV (H.264) file or a folder of images.
     #[arg(long, value_name = "SOURCE")]
     source: String,
+    /// A live stream that gives no video this long has ended, s (it is
+    /// opened again each second until then).
+    #[arg(long, default_value_t = 30.0, value_name = "S")]
+    stream_timeout_s: f64,
     /// Camera file (ROS camera_info or ORB-SLAM settings YAML).
     #[arg(long, value_name = "FILE")]
     camera: PathBuf,
@@ -193,8 +200,10 @@ struct Capture {
 }
 
 impl Capture {
-    /// Reads `path` in a thread, paced at the frames' own times.
-    fn start(path: PathBuf, fps: Option<f64>) -> Capture {
+    /// Reads `spec` in a thread: a file or folder paced at the frames' own
+    /// times; a live stream as it comes, opened again each second after it
+    /// fails until `--stream-timeout-s` passes without video.
+    fn start(spec: String, fps: Option<f64>, events: Events, give_up: Duration) -> Capture {
         let slot: Arc<(Mutex<Slot>, Condvar)> = Arc::default();
         let stop = Arc::new(std::sync::atomic::AtomicBool::new(false));
         let (s, st) = (slot.clone(), stop.clone());
@@ -205,34 +214,83 @@ impl Capture {
                 }
                 s.1.notify_all();
             };
-            let mut src = match deixis_pipeline::source::open(&path, fps) {
-                Ok(x) => x,
-                Err(e) => return put_end(Some(e.to_string())),
-            };
-            let start = Instant::now();
-            let mut first: Option<f64> = None;
-            while let Some(f) = src.next_frame() {
-                if st.load(std::sync::atomic::Ordering::SeqCst) {
-                    break;
-                }
-                let f = match f {
-                    Ok(f) => f,
+            let live = deixis_pipeline::source::is_live(&spec);
+            let stopped = || st.load(std::sync::atomic::Ordering::SeqCst);
+            let mut last_video = Instant::now();
+            let mut got_video = false;
+            let mut lost = false;
+            // Times of a live stream that came back go on from the last one.
+            let mut offset = 0.0;
+            let mut last_t = f64::NEG_INFINITY;
+            'open: loop {
+                let mut src = match deixis_pipeline::source::open_any(&spec, fps) {
+                    Ok(x) => x,
+                    Err(e) if live && got_video && last_video.elapsed() >= give_up => {
+                        events.emit(json!({"event": "stream", "status": "ended", "error": e.to_string()}));
+                        return put_end(None);
+                    }
+                    Err(e) if live && !stopped() && last_video.elapsed() < give_up => {
+                        if !lost {
+                            events.emit(json!({"event": "stream", "status": "lost", "error": e.to_string()}));
+                            lost = true;
+                        }
+                        std::thread::sleep(Duration::from_secs(1));
+                        continue 'open;
+                    }
                     Err(e) => return put_end(Some(e.to_string())),
                 };
-                let t0 = *first.get_or_insert(f.t);
-                let due = start + Duration::from_secs_f64((f.t - t0).clamp(0.0, 1e6));
-                let now = Instant::now();
-                if due > now {
-                    std::thread::sleep(due - now);
-                }
-                if let Ok(mut g) = s.0.lock() {
-                    g.captured += 1;
-                    if g.frame.is_some() {
-                        g.dropped += 1;
+                let start = Instant::now();
+                let mut first: Option<f64> = None;
+                while let Some(f) = src.next_frame() {
+                    if stopped() {
+                        break 'open;
                     }
-                    g.frame = Some((f, Instant::now()));
+                    let mut f = match f {
+                        Ok(f) => f,
+                        Err(e) if live && last_video.elapsed() < give_up => {
+                            events.emit(json!({"event": "stream", "status": "lost", "error": e.to_string()}));
+                            lost = true;
+                            continue 'open;
+                        }
+                        Err(e) if live && got_video => {
+                            // The end of a live session: no video for the timeout.
+                            events.emit(json!({"event": "stream", "status": "ended", "error": e.to_string()}));
+                            return put_end(None);
+                        }
+                        Err(e) => return put_end(Some(e.to_string())),
+                    };
+                    if live {
+                        if lost {
+                            events.emit(json!({"event": "stream", "status": "back"}));
+                            lost = false;
+                        }
+                        last_video = Instant::now();
+                        got_video = true;
+                        if f.t + offset <= last_t {
+                            offset = last_t - f.t + 1.0 / 30.0;
+                        }
+                        f.t += offset;
+                        last_t = f.t;
+                    } else {
+                        let t0 = *first.get_or_insert(f.t);
+                        let due = start + Duration::from_secs_f64((f.t - t0).clamp(0.0, 1e6));
+                        let now = Instant::now();
+                        if due > now {
+                            std::thread::sleep(due - now);
+                        }
+                    }
+                    if let Ok(mut g) = s.0.lock() {
+                        g.captured += 1;
+                        if g.frame.is_some() {
+                            g.dropped += 1;
+                        }
+                        g.frame = Some((f, Instant::now()));
+                    }
+                    s.1.notify_all();
                 }
-                s.1.notify_all();
+                if !live || stopped() {
+                    break;
+                }
             }
             put_end(None);
         });
@@ -333,6 +391,9 @@ fn annotate(img: &mut image::RgbImage, p: &deixis_pipeline::Perceived, c: &Contr
 
 struct Stats {
     started: Instant,
+    /// The first and the last processed frame's end.
+    first: Option<Instant>,
+    last: Option<Instant>,
     processed: u64,
     latency_ms: Vec<f64>,
     decision_ms: Vec<f64>,
@@ -345,16 +406,17 @@ pub fn run(a: Args) -> Result<()> {
     if let Some(m) = &a.mavlink {
         mavlink::check_address(m).map_err(|e| anyhow::anyhow!(e))?;
     }
-    let path = PathBuf::from(&a.source);
-    if a.source.contains("://") {
+    let live = deixis_pipeline::source::is_live(&a.source);
+    if a.source.contains("://") && !live {
         bail!(
-            "--source {}: network streams are not read yet; give a folder of images or an MP4/MOV file",
+            "--source {}: not a source (udp://[HOST]:PORT, rtsp://HOST[:PORT]/PATH, a folder of images or an MP4/MOV file)",
             a.source
         );
     }
-    if !path.exists() {
+    if !live && !Path::new(&a.source).exists() {
         bail!("--source {}: no such file or folder", a.source);
     }
+    crate::io::in_range_f64("--stream-timeout-s", a.stream_timeout_s, 1.0, 86_400.0)?;
     let method = Method::parse(&a.method)
         .with_context(|| format!("unknown method `{}` (fused-ray, paper-3d, paper-2d)", a.method))?;
     let mount = match &a.mount {
@@ -400,13 +462,20 @@ pub fn run(a: Args) -> Result<()> {
         None => None,
     };
     let autopilot = a.mavlink.clone().map(|m| mavlink::Autopilot::start(m, events.clone()));
-    let capture = Capture::start(path, a.fps);
+    let capture = Capture::start(
+        a.source.clone(),
+        a.fps,
+        events.clone(),
+        Duration::from_secs_f64(a.stream_timeout_s),
+    );
     events.emit(
         json!({"event": "start", "source": a.source, "state": controller.state().name(),
         "advice": controller.state().advice()}),
     );
     let mut stats = Stats {
         started: Instant::now(),
+        first: None,
+        last: None,
         processed: 0,
         latency_ms: Vec::new(),
         decision_ms: Vec::new(),
@@ -531,6 +600,9 @@ pub fn run(a: Args) -> Result<()> {
             view.publish(jpeg, state_json(&controller, &stats, dropped, body_target));
         }
         stats.latency_ms.push(at.elapsed().as_secs_f64() * 1e3);
+        let now = Instant::now();
+        stats.first.get_or_insert(now);
+        stats.last = Some(now);
     };
     // A finite source ended: a decision still waiting may be confirmed.
     let linger = Instant::now();
@@ -550,9 +622,13 @@ pub fn run(a: Args) -> Result<()> {
         l.flush()?;
     }
     let (captured, dropped) = capture.counts();
-    let secs = stats.started.elapsed().as_secs_f64() - linger.elapsed().as_secs_f64();
+    // Frames per second over the processed stretch (n - 1 intervals).
+    let fps = match (stats.first, stats.last) {
+        (Some(a), Some(b)) if b > a => (stats.processed.saturating_sub(1)) as f64 / (b - a).as_secs_f64(),
+        _ => 0.0,
+    };
     let summary = json!({"event": "summary", "frames_captured": captured, "frames_processed": stats.processed,
-        "frames_dropped": dropped, "fps": if secs > 0.0 { stats.processed as f64 / secs } else { 0.0 },
+        "frames_dropped": dropped, "fps": fps,
         "latency_ms_median": median(&mut stats.latency_ms), "latency_ms_max": stats.latency_ms.iter().copied().fold(None, |m: Option<f64>, x| Some(m.map_or(x, |m| m.max(x)))),
         "decision_latency_ms": stats.decision_ms, "state": controller.state().name()});
     events.emit(summary);
