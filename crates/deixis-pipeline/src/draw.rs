@@ -43,3 +43,42 @@ pub fn perceived(img: &mut image::RgbImage, c: &CameraFile, p: &Perceived) {
         deixis_vision::draw::skeleton(img, &s);
     }
 }
+
+/// The image at half its size, each pixel the mean of a 2 × 2 block (an odd
+/// last row or column is dropped): the live view's frame, a quarter of the
+/// pixels to encode.
+pub fn halved(img: &image::RgbImage) -> image::RgbImage {
+    let (w, h) = (img.width() / 2, img.height() / 2);
+    let src = img.as_raw();
+    let stride = img.width() as usize * 3;
+    let mut out = vec![0u8; w as usize * h as usize * 3];
+    for y in 0..h as usize {
+        let (r0, r1) = (2 * y * stride, (2 * y + 1) * stride);
+        let row = &mut out[y * w as usize * 3..(y + 1) * w as usize * 3];
+        for x in 0..w as usize {
+            for c in 0..3 {
+                let i = 6 * x + c;
+                let s = u16::from(src[r0 + i])
+                    + u16::from(src[r0 + i + 3])
+                    + u16::from(src[r1 + i])
+                    + u16::from(src[r1 + i + 3]);
+                row[3 * x + c] = ((s + 2) / 4) as u8;
+            }
+        }
+    }
+    image::RgbImage::from_raw(w, h, out).unwrap_or_default()
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn halving_averages_blocks() {
+        let img = image::RgbImage::from_fn(5, 3, |x, y| image::Rgb([(10 * x) as u8, (100 * y) as u8, 7]));
+        let h = super::halved(&img);
+        assert_eq!(h.dimensions(), (2, 1));
+        // (0,0),(10,0),(0,100),(10,100) → 5, 50, 7.
+        assert_eq!(h.get_pixel(0, 0).0, [5, 50, 7]);
+        assert_eq!(h.get_pixel(1, 0).0, [25, 50, 7]);
+        assert_eq!(super::halved(&image::RgbImage::new(1, 1)).dimensions(), (0, 0));
+    }
+}

@@ -57,6 +57,12 @@ pub struct PerceptionConfig {
     pub slam: SlamParams,
     /// Stages to run.
     pub stages: Stages,
+    /// Run the window detector on every Nth frame only (the frame index
+    /// modulo N is 0), the boxes of the last detection standing for the
+    /// frames between: a hovering drone's windows hardly move, and the
+    /// detector is a third of a frame's time. 1 (every frame) by default;
+    /// `deixis live` uses 3.
+    pub windows_every: usize,
 }
 
 impl PerceptionConfig {
@@ -71,6 +77,7 @@ impl PerceptionConfig {
             detect: DetectOptions::builtin(),
             slam: SlamParams::default(),
             stages: Stages::default(),
+            windows_every: 1,
         }
     }
 }
@@ -163,6 +170,8 @@ pub struct Perception {
     slam: Option<SlamThread>,
     describe: [String; 3],
     keypoints: Option<Keypoints>,
+    windows_every: usize,
+    last_boxes: Vec<Window>,
     /// Frames perceived.
     pub frames: usize,
     /// People found, over all frames.
@@ -237,6 +246,8 @@ impl Perception {
             slam,
             describe,
             keypoints: cfg.stages.pose.then(|| cfg.pose.model.keypoints()),
+            windows_every: cfg.windows_every.max(1),
+            last_boxes: Vec::new(),
             frames: 0,
             people: 0,
             boxes: 0,
@@ -287,9 +298,16 @@ impl Perception {
             None => Vec::new(),
         };
         let boxes = match &mut self.windows {
-            Some(d) => d
-                .detect(&f.image)
-                .map_err(|e| PipelineError(e.to_string()).context(at()))?,
+            Some(d) if self.frames % self.windows_every == 0 => {
+                let b = d
+                    .detect(&f.image)
+                    .map_err(|e| PipelineError(e.to_string()).context(at()))?;
+                if self.windows_every > 1 {
+                    self.last_boxes.clone_from(&b);
+                }
+                b
+            }
+            Some(_) => self.last_boxes.clone(),
             None => Vec::new(),
         };
         let slam = match &mut self.slam {

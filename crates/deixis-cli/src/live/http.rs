@@ -32,6 +32,10 @@ struct Inner {
     seq: u64,
     state: String,
     closed: bool,
+    /// MJPEG clients connected.
+    viewers: usize,
+    /// When `/frame.jpg` was last asked for.
+    asked: Option<std::time::Instant>,
 }
 
 impl View {
@@ -43,6 +47,21 @@ impl View {
             g.state = state;
         }
         self.cv.notify_all();
+    }
+
+    /// Whether anybody looks at the frames (a video client, or a still
+    /// asked for in the last 2 s): if not, no frame need be encoded.
+    pub fn watched(&self) -> bool {
+        self.inner
+            .lock()
+            .map(|g| g.viewers > 0 || g.seq == 0 || g.asked.is_some_and(|t| t.elapsed() < Duration::from_secs(2)))
+            .unwrap_or(false)
+    }
+
+    fn viewer(&self, delta: isize) {
+        if let Ok(mut g) = self.inner.lock() {
+            g.viewers = g.viewers.saturating_add_signed(delta);
+        }
     }
 
     /// The state alone (no new frame).
@@ -65,7 +84,9 @@ impl View {
     }
 
     fn latest(&self) -> Option<Arc<Vec<u8>>> {
-        self.inner.lock().ok().filter(|g| g.seq > 0).map(|g| g.jpeg.clone())
+        let mut g = self.inner.lock().ok()?;
+        g.asked = Some(std::time::Instant::now());
+        (g.seq > 0).then(|| g.jpeg.clone())
     }
 
     /// The next frame after `seq` (waiting up to 2 s), or `None` once closed.
@@ -95,6 +116,24 @@ struct Mjpeg {
     seq: u64,
     buf: Vec<u8>,
     at: usize,
+}
+
+impl Mjpeg {
+    fn new(view: Arc<View>) -> Mjpeg {
+        view.viewer(1);
+        Mjpeg {
+            view,
+            seq: 0,
+            buf: Vec::new(),
+            at: 0,
+        }
+    }
+}
+
+impl Drop for Mjpeg {
+    fn drop(&mut self) {
+        self.view.viewer(-1);
+    }
 }
 
 impl Read for Mjpeg {
@@ -199,12 +238,7 @@ fn handle(r: Request, view: &Arc<View>, ui: &mpsc::Sender<Ui>, events: &Events) 
             let view = view.clone();
             // Each viewer in a thread of its own, until it leaves.
             std::thread::spawn(move || {
-                let reader = Mjpeg {
-                    view,
-                    seq: 0,
-                    buf: Vec::new(),
-                    at: 0,
-                };
+                let reader = Mjpeg::new(view);
                 let mut headers = Vec::new();
                 headers.extend(header("Content-Type", "multipart/x-mixed-replace; boundary=frame"));
                 headers.extend(header("Cache-Control", "no-store"));

@@ -85,6 +85,10 @@ pub struct Args {
     /// The selector: fused-ray (ours, default), paper-3d or paper-2d.
     #[arg(long, default_value = "fused-ray")]
     method: String,
+    /// Run the window detector on every Nth frame, the last boxes standing
+    /// between (a hovering drone's windows hardly move).
+    #[arg(long, default_value_t = 3, value_name = "N")]
+    windows_every: usize,
     /// A calibration file (JSON) from `deixis calibrate`.
     #[arg(long, value_name = "FILE", conflicts_with = "tpose_distance_m")]
     calibration: Option<PathBuf>,
@@ -389,6 +393,23 @@ fn annotate(img: &mut image::RgbImage, p: &deixis_pipeline::Perceived, c: &Contr
     deixis_vision::draw::disc(img, u, v, 1.5 * w, [255, 40, 200]);
 }
 
+/// The live view's picture: frames wider than 640 px at half size (a
+/// quarter of the pixels to encode; a phone shows no more), JPEG.
+fn view_jpeg(img: &image::RgbImage) -> Result<Vec<u8>> {
+    let half;
+    let img = if img.width() > 640 {
+        half = deixis_pipeline::draw::halved(img);
+        &half
+    } else {
+        img
+    };
+    let mut jpeg = Vec::new();
+    image::codecs::jpeg::JpegEncoder::new_with_quality(&mut jpeg, 75)
+        .encode_image(img)
+        .context("cannot encode the live view's frame")?;
+    Ok(jpeg)
+}
+
 struct Stats {
     started: Instant,
     /// The first and the last processed frame's end.
@@ -401,6 +422,9 @@ struct Stats {
 
 pub fn run(a: Args) -> Result<()> {
     crate::io::check_fps(a.fps)?;
+    if !(1..=100).contains(&a.windows_every) {
+        bail!("--windows-every {}: 1 to 100 frames", a.windows_every);
+    }
     crate::io::in_range_f64("--standoff-m", a.standoff_m, 0.0, 100.0)?;
     crate::io::in_range_f64("--linger-s", a.linger_s, 0.0, 86_400.0)?;
     if let Some(m) = &a.mavlink {
@@ -433,6 +457,7 @@ pub fn run(a: Args) -> Result<()> {
         ..PoseOptions::default()
     };
     cfg.detect = DetectOptions::builtin();
+    cfg.windows_every = a.windows_every;
     let mut perception = Perception::new(cfg)?;
     let header = perception.header(Some(&a.source));
     let mut opts = LiveOptions::new(
@@ -590,14 +615,15 @@ pub fn run(a: Args) -> Result<()> {
         }
         let (_, dropped) = capture.counts();
         if server.is_some() {
-            let mut img = f.image;
-            deixis_pipeline::draw::perceived(&mut img, &cf, &p);
-            annotate(&mut img, &p, &controller);
-            let mut jpeg = Vec::new();
-            image::codecs::jpeg::JpegEncoder::new_with_quality(&mut jpeg, 75)
-                .encode_image(&img)
-                .context("cannot encode the live view's frame")?;
-            view.publish(jpeg, state_json(&controller, &stats, dropped, body_target));
+            let state = state_json(&controller, &stats, dropped, body_target);
+            if view.watched() {
+                let mut img = f.image;
+                deixis_pipeline::draw::perceived(&mut img, &cf, &p);
+                annotate(&mut img, &p, &controller);
+                view.publish(view_jpeg(&img)?, state);
+            } else {
+                view.set_state(state);
+            }
         }
         stats.latency_ms.push(at.elapsed().as_secs_f64() * 1e3);
         let now = Instant::now();
