@@ -381,13 +381,21 @@ fn annotate(img: &mut image::RgbImage, p: &deixis_pipeline::Perceived, c: &Contr
     }
     let Some([u, v]) = g.target_px else { return };
     let w = (f64::from(img.width()) / 200.0).max(3.0);
-    let inside = p
+    // The box the selector snapped the point to: the nearest one, within a
+    // tenth of the image's width.
+    let gap = |b: &deixis_core::log::WindowBox| {
+        let dx = (b.x1 - u).max(u - b.x2).max(0.0);
+        let dy = (b.y1 - v).max(v - b.y2).max(0.0);
+        dx.hypot(dy)
+    };
+    let near = p
         .frame
         .windows
         .iter()
-        .find(|b| u >= b.x1 && u <= b.x2 && v >= b.y1 && v <= b.y2)
+        .filter(|b| gap(b) <= 0.1 * f64::from(img.width()))
+        .min_by(|a, b| gap(a).total_cmp(&gap(b)))
         .map(|b| [b.x1, b.y1, b.x2, b.y2]);
-    if let Some(b) = inside {
+    if let Some(b) = near {
         deixis_vision::draw::rect(img, b, w, [40, 220, 80]);
     }
     deixis_vision::draw::disc(img, u, v, 1.5 * w, [255, 40, 200]);
