@@ -91,6 +91,22 @@ fn camera_yaml(c: &Camera) -> String {
 /// at 30 fps, about 5 GB of PNG.
 pub const MAX_FRAMES: usize = 20_000;
 
+/// With `--video`, OUT/flight.mp4's writer (a temporary, put in place by
+/// the commit).
+fn video(a: &Args, outputs: &mut crate::io::Outputs, cam: &Camera, fps: f64) -> Result<Option<VideoWriter>> {
+    if !a.video {
+        return Ok(None);
+    }
+    let path = outputs.reserve(&a.out.join("flight.mp4"))?;
+    Ok(Some(VideoWriter::create(
+        &path,
+        cam.width,
+        cam.height,
+        fps,
+        a.bitrate_kbps.saturating_mul(1000),
+    )?))
+}
+
 /// `--person`: the live procedure's flight.
 fn person(a: &Args) -> Result<()> {
     use deixis_pipeline::flight::{Flight, Script};
@@ -104,22 +120,18 @@ fn person(a: &Args) -> Result<()> {
         script.acts = deixis_pipeline::flight::Act::parse_script(text).map_err(|e| anyhow::anyhow!("--acts: {e}"))?;
     }
     let flight = Flight::new(script)?;
+    if flight.len() > MAX_FRAMES {
+        anyhow::bail!(
+            "--acts at --person-fps {}: {} frames, more than {MAX_FRAMES}",
+            a.person_fps,
+            flight.len()
+        );
+    }
     let cam = flight.camera;
     let images = a.out.join("images");
     let mut outputs = crate::io::Outputs::new();
     outputs.folder(&images)?;
-    let mut video = if a.video {
-        let path = outputs.reserve(&a.out.join("flight.mp4"))?;
-        Some(VideoWriter::create(
-            &path,
-            cam.width,
-            cam.height,
-            a.person_fps,
-            a.bitrate_kbps.saturating_mul(1000),
-        )?)
-    } else {
-        None
-    };
+    let mut video = video(a, &mut outputs, &cam, a.person_fps)?;
     for k in 0..flight.len() {
         let f = flight.frame(k)?;
         let path = images.join(format!("{k:06}.png"));
@@ -155,6 +167,9 @@ fn person(a: &Args) -> Result<()> {
 }
 
 pub fn run(a: Args) -> Result<()> {
+    if !(100..=100_000).contains(&a.bitrate_kbps) {
+        anyhow::bail!("--bitrate-kbps {}: must be 100 to 100000", a.bitrate_kbps);
+    }
     if a.person {
         return person(&a);
     }
@@ -180,9 +195,6 @@ pub fn run(a: Args) -> Result<()> {
     }
     crate::io::in_range_f64("--slide-m", a.slide_m, -100.0, 100.0)?;
     crate::io::in_range_f64("--drift-m", a.drift_m, 0.0, 10.0)?;
-    if !(100..=100_000).contains(&a.bitrate_kbps) {
-        anyhow::bail!("--bitrate-kbps {}: must be 100 to 100000", a.bitrate_kbps);
-    }
     let cam = Camera::BEBOP2;
     let scene = TexturedScene {
         seed: a.seed,
@@ -192,18 +204,7 @@ pub fn run(a: Args) -> Result<()> {
     let images = a.out.join("images");
     let mut outputs = crate::io::Outputs::new();
     outputs.folder(&images)?;
-    let mut video = if a.video {
-        let path = outputs.reserve(&a.out.join("flight.mp4"))?;
-        Some(VideoWriter::create(
-            &path,
-            cam.width,
-            cam.height,
-            30.0,
-            a.bitrate_kbps.saturating_mul(1000),
-        )?)
-    } else {
-        None
-    };
+    let mut video = video(&a, &mut outputs, &cam, 30.0)?;
     let mut truth = Vec::with_capacity(n);
     for i in 0..n {
         // Five renders spread over the open shutter, centred on the frame.

@@ -173,9 +173,22 @@ pub fn remove_temps() {
     }
 }
 
-/// Installs the SIGINT/SIGTERM handler: temporaries removed, exit 130.
+/// Set by a command that ends by itself on SIGINT/SIGTERM (`deixis live`):
+/// the first signal then only sets [`STOP`].
+pub static GRACEFUL: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+/// A graceful command's signal to end: finish, commit its outputs, exit.
+pub static STOP: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+/// Installs the SIGINT/SIGTERM handler: temporaries removed, exit 130 (for
+/// a [`GRACEFUL`] command, the first signal sets [`STOP`] and the second
+/// does that).
 pub fn on_interrupt_clean_up() {
+    use std::sync::atomic::Ordering;
     let _ = ctrlc::set_handler(|| {
+        if GRACEFUL.load(Ordering::SeqCst) && !STOP.swap(true, Ordering::SeqCst) {
+            eprintln!("deixis: stopping at the next frame (again to abort: nothing of this run is then written)");
+            return;
+        }
         remove_temps();
         eprintln!("deixis: interrupted; nothing of this run was written");
         std::process::exit(130);

@@ -338,6 +338,7 @@ fn over_udp_the_raised_hand_confirms_and_the_command_goes_over_tcp() {
     let (_autopilot, ap_port, rec) = autopilot(dir.path(), true);
     let video_port = free_udp();
     let events = dir.path().join("events.jsonl");
+    let said = dir.path().join("stderr.txt");
     let mut live = Peer(
         Command::new(env!("CARGO_BIN_EXE_deixis"))
             .args(["live", "--source", &format!("udp://127.0.0.1:{video_port}"), "--camera"])
@@ -353,13 +354,15 @@ fn over_udp_the_raised_hand_confirms_and_the_command_goes_over_tcp() {
             .args(["--mavlink", &format!("tcpout:127.0.0.1:{ap_port}"), "--linger-s", "5"])
             .arg("--events")
             .arg(&events)
-            .stderr(Stdio::null())
+            .stderr(std::fs::File::create(&said).unwrap())
             .spawn()
             .unwrap(),
     );
+    // The events file is put in place at the end; stderr has them live.
     wait_for("deixis live to start", Duration::from_secs(30), || {
-        lines(&events).iter().any(|e| e["event"] == "start")
+        std::fs::read_to_string(&said).is_ok_and(|t| t.contains("\"event\":\"start\""))
     });
+    assert!(!events.exists(), "the events file appears whole, at the end");
     // The drone's video link: RTP/H.264 on UDP, paced by GStreamer's clock.
     std::thread::sleep(Duration::from_millis(500));
     let mut sender = Peer(

@@ -217,6 +217,9 @@ pub enum Event {
     },
 }
 
+/// The most frames a hold keeps (4 s at 120 frames/s, and its lead-in).
+pub const MAX_HOLD_FRAMES: usize = 720;
+
 /// The procedure's state machine.
 pub struct Controller {
     opts: LiveOptions,
@@ -492,7 +495,9 @@ impl Controller {
         }
         self.hold = Some(hold);
         let ended = t - hold.last_extended >= self.opts.end_s;
-        let full = hold.last_extended - hold.start >= self.opts.hold_max_s;
+        // Also bounded in frames: a stream whose clock hardly moves must not
+        // grow the hold without end.
+        let full = hold.last_extended - hold.start >= self.opts.hold_max_s || self.frames.len() >= MAX_HOLD_FRAMES;
         if ended || full {
             self.decide(header, &cal, hold, t, out);
         }

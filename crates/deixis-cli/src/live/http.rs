@@ -19,6 +19,9 @@ use std::sync::{Arc, Condvar, Mutex};
 use std::time::Duration;
 use tiny_http::{Header, Method, Request, Response, Server, StatusCode};
 
+/// Video viewers at once (each has a thread of its own).
+pub const MAX_VIEWERS: usize = 8;
+
 /// What the page shows, shared between the pipeline and the server.
 #[derive(Default)]
 pub struct View {
@@ -56,6 +59,10 @@ impl View {
             .lock()
             .map(|g| g.viewers > 0 || g.seq == 0 || g.asked.is_some_and(|t| t.elapsed() < Duration::from_secs(2)))
             .unwrap_or(false)
+    }
+
+    fn viewers(&self) -> usize {
+        self.inner.lock().map(|g| g.viewers).unwrap_or(0)
     }
 
     fn viewer(&self, delta: isize) {
@@ -234,6 +241,14 @@ fn handle(r: Request, view: &Arc<View>, ui: &mpsc::Sender<Ui>, events: &Events) 
             }
             None => respond_text(r, 503, "text/plain", "no frame yet\n".into()),
         },
+        (Method::Get, "/stream.mjpg") if view.viewers() >= MAX_VIEWERS => {
+            respond_text(
+                r,
+                503,
+                "text/plain",
+                format!("at most {MAX_VIEWERS} video viewers at once\n"),
+            );
+        }
         (Method::Get, "/stream.mjpg") => {
             let view = view.clone();
             // Each viewer in a thread of its own, until it leaves.

@@ -138,8 +138,9 @@ pub enum Ui {
     Cancel,
 }
 
-/// The event log: each event a JSON line, on standard error and in the
-/// events file (flushed at once: a live recording survives a crash).
+/// The event log: each event a JSON line, on standard error as it happens
+/// and in the events file (written to its temporary file as it happens, put
+/// in place when the run ends well: all or nothing, as every output).
 #[derive(Clone)]
 pub struct Events {
     inner: Arc<Mutex<EventsInner>>,
@@ -152,8 +153,8 @@ struct EventsInner {
 }
 
 impl Events {
-    fn new(path: Option<&Path>) -> Result<Events> {
-        let file = match path {
+    fn new(tmp: Option<&Path>) -> Result<Events> {
+        let file = match tmp {
             Some(p) => Some(std::fs::File::create(p).with_context(|| format!("cannot create {}", p.display()))?),
             None => None,
         };
@@ -319,8 +320,11 @@ impl Capture {
             if let Some(e) = &g.ended {
                 return Err(e.clone());
             }
-            g = match cv.wait(g) {
-                Ok(g) => g,
+            if stopped() {
+                return Err(None);
+            }
+            g = match cv.wait_timeout(g, Duration::from_millis(100)) {
+                Ok((g, _)) => g,
                 Err(_) => return Err(Some("the capture thread failed".into())),
             };
         }
@@ -340,12 +344,9 @@ impl Drop for Capture {
     }
 }
 
-fn median(v: &mut [f64]) -> Option<f64> {
-    if v.is_empty() {
-        return None;
-    }
-    v.sort_by(f64::total_cmp);
-    Some(v[v.len() / 2])
+/// Whether the user asked the session to end (Ctrl-C, SIGTERM).
+fn stopped() -> bool {
+    crate::io::STOP.load(std::sync::atomic::Ordering::SeqCst)
 }
 
 fn calibration_source(a: &Args) -> Result<CalibrationSource> {
@@ -418,6 +419,9 @@ fn view_jpeg(img: &image::RgbImage) -> Result<Vec<u8>> {
     Ok(jpeg)
 }
 
+/// Frame latencies kept for the summary's median and maximum.
+const MAX_LATENCIES: usize = 20_000;
+
 struct Stats {
     started: Instant,
     /// The first and the last processed frame's end.
@@ -477,17 +481,23 @@ pub fn run(a: Args) -> Result<()> {
     );
     opts.wait_for_slam = !a.no_slam_wait;
     let mut controller = Controller::new(opts, &header.camera);
-    let events = Events::new(a.events.as_deref())?;
+    // Outputs all or nothing: written to temporaries, put in place at the end.
+    let mut outputs = crate::io::Outputs::new();
+    let events_tmp = a.events.as_deref().map(|p| outputs.reserve(p)).transpose()?;
+    let events = Events::new(events_tmp.as_deref())?;
     let mut log = match &a.log {
         Some(p) => {
+            let tmp = outputs.reserve(p)?;
             let mut f = std::io::BufWriter::new(
-                std::fs::File::create(p).with_context(|| format!("cannot create {}", p.display()))?,
+                std::fs::File::create(&tmp).with_context(|| format!("cannot create {}", tmp.display()))?,
             );
             writeln!(f, "{}", header_to_json(&header))?;
             Some(f)
         }
         None => None,
     };
+    // Ctrl-C (or SIGTERM) ends the session as the end of the stream does.
+    crate::io::GRACEFUL.store(true, std::sync::atomic::Ordering::SeqCst);
     let view = Arc::new(http::View::default());
     let (ui_tx, ui_rx) = mpsc::channel::<Ui>();
     let server = match &a.http {
@@ -604,6 +614,7 @@ pub fn run(a: Args) -> Result<()> {
     };
     let failure: Option<String> = loop {
         let (f, at) = match capture.next() {
+            Ok(_) if stopped() => break None,
             Ok(x) => x,
             Err(e) => break e,
         };
@@ -633,6 +644,10 @@ pub fn run(a: Args) -> Result<()> {
                 view.set_state(state);
             }
         }
+        // The latency of the last MAX_LATENCIES frames (bounded on long flights).
+        if stats.latency_ms.len() == MAX_LATENCIES {
+            stats.latency_ms.drain(..MAX_LATENCIES / 2);
+        }
         stats.latency_ms.push(at.elapsed().as_secs_f64() * 1e3);
         let now = Instant::now();
         stats.first.get_or_insert(now);
@@ -642,7 +657,7 @@ pub fn run(a: Args) -> Result<()> {
     let linger = Instant::now();
     if failure.is_none() && controller.state() == State::Decided {
         events.emit(json!({"event": "source-ended", "waiting_s": a.linger_s, "state": "decided"}));
-        while controller.state() == State::Decided && linger.elapsed().as_secs_f64() < a.linger_s {
+        while controller.state() == State::Decided && linger.elapsed().as_secs_f64() < a.linger_s && !stopped() {
             std::thread::sleep(Duration::from_millis(50));
             turn(&mut controller, &mut out, &captured_at, &mut body_target, &mut stats);
             let (_, dropped) = capture.counts();
@@ -663,15 +678,17 @@ pub fn run(a: Args) -> Result<()> {
     };
     let summary = json!({"event": "summary", "frames_captured": captured, "frames_processed": stats.processed,
         "frames_dropped": dropped, "fps": fps,
-        "latency_ms_median": median(&mut stats.latency_ms), "latency_ms_max": stats.latency_ms.iter().copied().fold(None, |m: Option<f64>, x| Some(m.map_or(x, |m| m.max(x)))),
+        "latency_ms_median": deixis_core::select::fused::median(&mut stats.latency_ms), "latency_ms_max": stats.latency_ms.iter().copied().fold(None, |m: Option<f64>, x| Some(m.map_or(x, |m| m.max(x)))),
         "decision_latency_ms": stats.decision_ms, "state": controller.state().name()});
     events.emit(summary);
     view.close();
     drop(autopilot);
     drop(server);
     drop(capture);
+    drop(events);
+    drop(log);
     if let Some(e) = failure {
-        bail!("{e} ({} frames were processed)", stats.processed);
+        bail!("{e} ({} frames were processed; no file was written)", stats.processed);
     }
-    Ok(())
+    outputs.commit()
 }
