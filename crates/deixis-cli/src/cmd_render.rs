@@ -77,6 +77,14 @@ pub struct Args {
     /// confirm) [default: slide:1.5,t-pose:2.5,stand:1,point:3,stand:0.7,confirm:1.6,stand:1].
     #[arg(long, requires = "person", value_name = "PHASES")]
     acts: Option<String>,
+    /// Render N photos of facades instead, for a window detector: buildings
+    /// of any size and window grid, in any look and light (day, overcast,
+    /// low sun, dusk, night), from 6–45 m, up to 50° aside, in YOLO layout
+    /// (OUT/images/*.jpg, OUT/labels/*.txt, class 0 "window") with
+    /// OUT/dataset.json (each photo's light, distance and angle). --seed
+    /// picks the set; a set is the same on any machine.
+    #[arg(long, value_name = "N", conflicts_with = "person")]
+    facades: Option<usize>,
 }
 
 /// The camera file of the rendered frames (no distortion).
@@ -173,6 +181,9 @@ pub fn run(a: Args) -> Result<()> {
     if a.person {
         return person(&a);
     }
+    if let Some(n) = a.facades {
+        return facades(&a.out, n, a.seed);
+    }
     if !(0.0..=1.0).contains(&a.exposure) {
         anyhow::bail!(
             "--exposure {} is not a fraction of the frame interval (0-1)",
@@ -239,5 +250,90 @@ pub fn run(a: Args) -> Result<()> {
     outputs.text(&a.out.join("groundtruth.tum"), &crate::io::tum_text(&truth)?)?;
     outputs.commit()?;
     eprintln!("deixis: {n} frames in {}", a.out.display());
+    Ok(())
+}
+
+/// The most photos `--facades` renders.
+const MAX_FACADES: usize = 100_000;
+
+/// `--facades N`: a detector's photo set, rendered on every core a batch at
+/// a time.
+fn facades(out: &std::path::Path, n: usize, seed: u64) -> Result<()> {
+    if n == 0 || n > MAX_FACADES {
+        anyhow::bail!("--facades {n}: must be 1 to {MAX_FACADES}");
+    }
+    let mut outputs = crate::io::Outputs::new();
+    outputs.folder(&out.join("images"))?;
+    outputs.folder(&out.join("labels"))?;
+    let threads = std::thread::available_parallelism().map_or(1, |t| t.get());
+    let mut index = Vec::with_capacity(n);
+    let mut windows = 0;
+    let batch = 16 * threads;
+    for start in (0..n).step_by(batch) {
+        let end = (start + batch).min(n);
+        let rendered: Vec<(usize, deixis_sim::facades::Sample)> = std::thread::scope(|s| {
+            let handles: Vec<_> = (0..threads)
+                .map(|t| {
+                    s.spawn(move || {
+                        (start + t..end)
+                            .step_by(threads)
+                            .map(|i| (i, deixis_sim::facades::sample(seed, i as u64)))
+                            .collect::<Vec<_>>()
+                    })
+                })
+                .collect();
+            let mut all: Vec<_> = handles.into_iter().flat_map(|h| h.join().unwrap_or_default()).collect();
+            all.sort_by_key(|x| x.0);
+            all
+        });
+        if rendered.len() != end - start {
+            anyhow::bail!("a rendering thread failed");
+        }
+        for (i, s) in rendered {
+            let name = format!("facade_{seed}_{i:06}");
+            let (w, h) = (s.frame.width, s.frame.height);
+            let img = image::RgbImage::from_raw(w as u32, h as u32, s.frame.rgb)
+                .context("a rendered frame of the wrong size")?;
+            // JPEG at a quality drawn from the photo's index: the artefacts
+            // of a real camera's files.
+            let quality = 70 + (deixis_sim::render::value_hash(seed, i as i64, 17) * 26.0) as u8;
+            outputs.stage(&out.join("images").join(format!("{name}.jpg")), |tmp| {
+                let f = std::io::BufWriter::new(std::fs::File::create(tmp)?);
+                image::codecs::jpeg::JpegEncoder::new_with_quality(f, quality)
+                    .encode_image(&img)
+                    .map_err(|e| anyhow::anyhow!("{e}"))
+            })?;
+            let (w, h) = (w as f64, h as f64);
+            let mut labels = String::new();
+            for b in &s.boxes {
+                labels += &format!(
+                    "0 {:.6} {:.6} {:.6} {:.6}\n",
+                    (b[0] + b[2]) / 2.0 / w,
+                    (b[1] + b[3]) / 2.0 / h,
+                    (b[2] - b[0]) / w,
+                    (b[3] - b[1]) / h
+                );
+            }
+            windows += s.boxes.len();
+            outputs.stage(&out.join("labels").join(format!("{name}.txt")), |tmp| {
+                Ok(std::fs::write(tmp, labels.as_bytes())?)
+            })?;
+            index.push(serde_json::json!({
+                "image": format!("images/{name}.jpg"), "windows": s.boxes.len(), "light": s.light.name(),
+                "distance_m": (s.distance_m * 100.0).round() / 100.0, "aside_deg": (s.aside_deg * 10.0).round() / 10.0,
+                "jpeg_quality": quality,
+            }));
+        }
+    }
+    let meta = serde_json::json!({
+        "generator": "deixis render --facades", "seed": seed, "photos": n, "windows": windows,
+        "class": "0 window", "photos_list": index,
+    });
+    let text = serde_json::to_string_pretty(&meta)?;
+    outputs.stage(&out.join("dataset.json"), |tmp| {
+        Ok(std::fs::write(tmp, text.as_bytes())?)
+    })?;
+    outputs.commit()?;
+    eprintln!("deixis: {n} facade photos, {windows} windows, in {}", out.display());
     Ok(())
 }

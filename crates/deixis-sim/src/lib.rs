@@ -14,6 +14,7 @@
 
 pub mod body;
 pub mod experiment;
+pub mod facades;
 pub mod geom;
 pub mod human;
 pub mod observe;

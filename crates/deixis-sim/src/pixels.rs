@@ -13,6 +13,69 @@ use crate::geom::{add, cross, dot, mul, sub, unit, UavCamera, V3};
 use crate::render::{hash, texture};
 use crate::scene::{Building, Window};
 
+/// The light a scene is seen in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Light {
+    /// A clear day (the protocols' light).
+    Day,
+    /// A grey sky: flat, dimmer, a grey reflection in the glass.
+    Overcast,
+    /// A low, warm sun: orange cast, bright reflections.
+    LowSun,
+    /// Dusk: dark, a deep blue sky, a third of the rooms lit.
+    Dusk,
+    /// Night: the wall barely seen, half the rooms lit.
+    Night,
+}
+
+impl Light {
+    /// Every light, in order.
+    pub const ALL: [Light; 5] = [Light::Day, Light::Overcast, Light::LowSun, Light::Dusk, Light::Night];
+
+    /// Its name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Light::Day => "day",
+            Light::Overcast => "overcast",
+            Light::LowSun => "low-sun",
+            Light::Dusk => "dusk",
+            Light::Night => "night",
+        }
+    }
+
+    /// What lights the lit surfaces (wall, ground, frames, people): a
+    /// per-channel factor.
+    fn ambient(self) -> V3 {
+        match self {
+            Light::Day => [1.0, 1.0, 1.0],
+            Light::Overcast => [0.78, 0.80, 0.84],
+            Light::LowSun => [1.05, 0.82, 0.58],
+            Light::Dusk => [0.26, 0.26, 0.36],
+            Light::Night => [0.07, 0.07, 0.10],
+        }
+    }
+
+    /// The sky at the horizon and at the zenith.
+    fn sky(self) -> (V3, V3) {
+        match self {
+            Light::Day => (SKY_HORIZON, SKY_ZENITH),
+            Light::Overcast => ([0.80, 0.81, 0.82], [0.62, 0.64, 0.67]),
+            Light::LowSun => ([0.98, 0.72, 0.45], [0.40, 0.50, 0.72]),
+            Light::Dusk => ([0.55, 0.38, 0.35], [0.06, 0.08, 0.22]),
+            Light::Night => ([0.06, 0.06, 0.09], [0.01, 0.01, 0.03]),
+        }
+    }
+
+    /// The share of rooms lit behind the glass.
+    fn lit(self) -> f64 {
+        match self {
+            Light::Dusk => 0.35,
+            Light::Night => 0.5,
+            _ => 0.1,
+        }
+    }
+}
+
 /// The scene's look.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Facade {
@@ -24,6 +87,14 @@ pub struct Facade {
     pub wall: V3,
     /// Window frame colour.
     pub frame: V3,
+    /// The light.
+    pub light: Light,
+    /// Width of the window frames, m.
+    pub frame_w_m: f64,
+    /// Whether the windows have a central mullion.
+    pub mullion: bool,
+    /// Whether the wall has courses of masonry.
+    pub courses: bool,
     windows: Vec<Window>,
 }
 
@@ -44,6 +115,49 @@ impl Facade {
             seed,
             wall: WALLS[pick(1, WALLS.len())],
             frame: FRAMES[pick(2, FRAMES.len())],
+            light: Light::Day,
+            frame_w_m: 0.07,
+            mullion: true,
+            courses: true,
+            windows: building.windows(),
+        }
+    }
+
+    /// A facade of any look for `building`, drawn from `seed`: the wall's
+    /// colour from a wider palette (brick, render, concrete, stone, painted
+    /// wood), the frames' colour and width, mullions or none, courses or a
+    /// plain wall, and the light.
+    pub fn varied(building: &Building, seed: u64) -> Facade {
+        const WALLS: [V3; 10] = [
+            [0.72, 0.42, 0.32],
+            [0.85, 0.78, 0.62],
+            [0.62, 0.62, 0.60],
+            [0.80, 0.70, 0.55],
+            [0.55, 0.35, 0.28],
+            [0.92, 0.91, 0.88],
+            [0.40, 0.40, 0.42],
+            [0.86, 0.76, 0.40],
+            [0.45, 0.55, 0.62],
+            [0.70, 0.80, 0.72],
+        ];
+        const FRAMES: [V3; 5] = [
+            [0.92, 0.92, 0.90],
+            [0.30, 0.20, 0.12],
+            [0.15, 0.16, 0.17],
+            [0.55, 0.56, 0.58],
+            [0.20, 0.32, 0.25],
+        ];
+        let u = |k: i64| hash(seed, k, 29);
+        let pick = |k: i64, n: usize| ((u(k) * n as f64) as usize).min(n - 1);
+        Facade {
+            building: building.clone(),
+            seed,
+            wall: WALLS[pick(1, WALLS.len())],
+            frame: FRAMES[pick(2, FRAMES.len())],
+            light: Light::ALL[pick(3, Light::ALL.len())],
+            frame_w_m: 0.04 + 0.1 * u(4),
+            mullion: u(5) < 0.5,
+            courses: u(6) < 0.5,
             windows: building.windows(),
         }
     }
@@ -69,10 +183,10 @@ fn classify(f: &Facade, o: V3, d: V3) -> (u32, f64, V3) {
             if col >= 0.0 && floor >= 0.0 && (col as usize) < b.columns && (floor as usize) < b.floors {
                 let k = floor as usize * b.columns + col as usize;
                 if let Some(w) = f.windows.get(k) {
-                    let fw = 0.07;
+                    let fw = f.frame_w_m;
                     if p[0] >= w.x0 && p[0] <= w.x1 && p[2] >= w.z0 && p[2] <= w.z1 {
                         let inner = p[0] > w.x0 + fw && p[0] < w.x1 - fw && p[2] > w.z0 + fw && p[2] < w.z1 - fw;
-                        let mullion = (p[0] - 0.5 * (w.x0 + w.x1)).abs() < 0.5 * fw;
+                        let mullion = f.mullion && (p[0] - 0.5 * (w.x0 + w.x1)).abs() < 0.5 * fw;
                         id = 3 + 3 * k as u32 + if inner && !mullion { 2 } else { 0 };
                     } else if p[0] >= w.x0 - 0.08 && p[0] <= w.x1 + 0.08 && p[2] < w.z0 && p[2] >= w.z0 - 0.1 {
                         id = 3 + 3 * k as u32 + 1;
@@ -92,48 +206,61 @@ fn classify(f: &Facade, o: V3, d: V3) -> (u32, f64, V3) {
     best
 }
 
+/// Each channel of `a` times that of `b`.
+fn times(a: V3, b: V3) -> V3 {
+    [a[0] * b[0], a[1] * b[1], a[2] * b[2]]
+}
+
 fn shade(f: &Facade, region: u32, d: V3, p: V3) -> V3 {
     let s = f.seed;
+    let light = f.light.ambient();
+    let (horizon, zenith) = f.light.sky();
     match region {
         0 => {
             let e = d[2].clamp(0.0, 1.0).sqrt();
-            add(mul(SKY_HORIZON, 1.0 - e), mul(SKY_ZENITH, e))
+            add(mul(horizon, 1.0 - e), mul(zenith, e))
         }
         1 => {
             let t = texture(s ^ 0x1234, p[0], p[1], 0.3, 0.0, 1.0);
             let g = 0.28 + 0.32 * t;
-            [g, g * 0.98, g * 0.95]
+            times([g, g * 0.98, g * 0.95], light)
         }
         2 => {
             let t = texture(s, p[0], p[2], 0.22, 0.0, 1.0);
             // Courses of masonry: a faint dark line every 0.3 m.
-            let course = if (p[2] / 0.3).fract() < 0.06 { 0.85 } else { 1.0 };
-            mul(f.wall, (0.62 + 0.5 * t) * course)
+            let course = if f.courses && (p[2] / 0.3).fract() < 0.06 {
+                0.85
+            } else {
+                1.0
+            };
+            times(mul(f.wall, (0.62 + 0.5 * t) * course), light)
         }
         r => {
             let k = (r - 3) / 3;
             match (r - 3) % 3 {
-                0 => mul(f.frame, 0.95 + 0.05 * hash(s, i64::from(k), 3)),
-                1 => mul(f.frame, 0.8),
+                0 => times(mul(f.frame, 0.95 + 0.05 * hash(s, i64::from(k), 3)), light),
+                1 => times(mul(f.frame, 0.8), light),
                 _ => {
                     let w = &f.windows[k as usize];
                     let u = (p[0] - w.x0) / (w.x1 - w.x0);
                     let v = (p[2] - w.z0) / (w.z1 - w.z0);
                     let kind = hash(s, i64::from(k), 11);
                     let curtain = hash(s, i64::from(k), 12);
+                    let lit = kind > 1.0 - f.light.lit();
                     if kind < 0.35 && (u < 0.1 + 0.3 * curtain || u > 0.9 - 0.3 * curtain) {
-                        // A curtain with folds.
+                        // A curtain with folds, lit from the room or not.
                         let fold = 0.85 + 0.15 * (u * 60.0).sin();
                         let c = [0.85, 0.80 - 0.3 * curtain, 0.70 - 0.4 * curtain];
-                        return mul(c, fold);
+                        let by = if lit { [0.9, 0.8, 0.6] } else { light };
+                        return times(mul(c, fold), by);
                     }
-                    if kind > 0.9 {
+                    if lit {
                         // A lit room.
                         return [0.95, 0.85, 0.55];
                     }
                     // Glass: the sky reflected, darkened, with smudges.
                     let r = texture(s ^ 0x77, p[0], p[2], 0.35, 0.0, 1.0);
-                    let refl = add(mul(SKY_HORIZON, 0.3 + 0.25 * v), mul([0.05, 0.06, 0.08], 1.0 - v));
+                    let refl = add(mul(horizon, 0.3 + 0.25 * v), mul([0.05, 0.06, 0.08], 1.0 - v));
                     mul(refl, 0.6 + 0.5 * r)
                 }
             }
@@ -216,7 +343,7 @@ pub fn render(f: &Facade, cam: &UavCamera, people: &[(&Body, &Posed)], noise_sig
         std::mem::swap(&mut above, &mut below);
     }
     for (body, posed) in people {
-        rasterise(&mut rgb, w, h, cam, body, posed);
+        rasterise(&mut rgb, w, h, cam, body, posed, f.light.ambient());
     }
     if noise_sigma > 0.0 {
         for (i, px) in rgb.chunks_exact_mut(3).enumerate() {
@@ -237,7 +364,7 @@ pub fn render(f: &Facade, cam: &UavCamera, people: &[(&Body, &Posed)], noise_sig
 /// Draws one posed body over `rgb`: triangles at 2×2 samples a pixel with a
 /// z-buffer, each sample shaded by its triangle's normal (two-sided
 /// Lambert), resolved by averaging with the background.
-fn rasterise(rgb: &mut [u8], w: usize, h: usize, cam: &UavCamera, body: &Body, posed: &Posed) {
+fn rasterise(rgb: &mut [u8], w: usize, h: usize, cam: &UavCamera, body: &Body, posed: &Posed, light: V3) {
     const S: usize = 2;
     let k = cam.intrinsics;
     let cv: Vec<V3> = posed.verts.iter().map(|&p| cam.to_camera(p)).collect();
@@ -289,7 +416,7 @@ fn rasterise(rgb: &mut [u8], w: usize, h: usize, cam: &UavCamera, body: &Body, p
         let n = if dot(n, to_cam) < 0.0 { mul(n, -1.0) } else { n };
         let lambert = dot(n, unit(SUN)).max(0.0);
         let shade = 0.38 + 0.62 * lambert;
-        let colour = mul(body.colours[m as usize], shade);
+        let colour = times(mul(body.colours[m as usize], shade), light);
         let area = (pb[0] - pa[0]) * (pc[1] - pa[1]) - (pb[1] - pa[1]) * (pc[0] - pa[0]);
         if area.abs() < 1e-12 {
             continue;
