@@ -1,9 +1,10 @@
 //! `deixis detect`: window boxes from images and video with a YOLO model.
 
 use crate::io::out;
-use anyhow::{bail, Context, Result};
-use deixis_vision::ap::{ap50_and_ap50_95, precision_recall_at, ImageBoxes};
-use deixis_vision::media::{read_image, Frames};
+use anyhow::{Context, Result};
+use deixis_vision::ap::Size;
+use deixis_vision::eval::{score_folder, FolderScore};
+use deixis_vision::media::Frames;
 use deixis_vision::windows::{DetectOptions, WindowDetector};
 use serde_json::json;
 use std::path::{Path, PathBuf};
@@ -13,13 +14,18 @@ use std::path::{Path, PathBuf};
 #[command(
     after_help = "Any ultralytics ONNX export works (YOLOv5/v7, YOLOv8/v11, YOLOv3-tiny): one
 [1, 3, S, S] input, one [1, A, B] output; the layout is told from its
-shape. With --eval, scores a folder in YOLO layout (images/ and labels/)
-with COCO-style AP50 and AP50:95.
+shape. With --eval, scores folders in YOLO layout (images/ and labels/)
+COCO-style: a table with a row per folder of AP50, AP50:95, AP50 of the
+small (< 32x32 px), medium and large windows with their counts, and
+precision and recall at score 0.5. --held-out scores only the held-out
+fifth of each folder (every 5th photo in name order), the photos
+tools/train_windows.py --train-fifths leaves out of training.
 
 Examples:
   deixis detect --input facade.jpg --detector-model yolov8n-windows.onnx --json
   deixis detect --input flight.mp4 --detector-model m.onnx --window-class 0,4 --draw seen/
-  deixis detect --eval ../shared/data/facades/val --detector-model m.onnx --truth-class 0,4"
+  deixis detect --eval ../shared/data/facades/val --detector-model m.onnx --truth-class 0,4
+  deixis detect --eval ../shared/data/facades-cmp --held-out --truth-class 0"
 )]
 pub struct Args {
     /// An image, a folder of images (name order) or an MP4/MOV H.264 video.
@@ -43,9 +49,12 @@ pub struct Args {
     /// Also write each frame with its boxes drawn, as PNG, into this folder.
     #[arg(long, value_name = "DIR")]
     draw: Option<PathBuf>,
-    /// Score the detector on a folder with images/ and labels/ (YOLO txt).
-    #[arg(long, value_name = "DIR", conflicts_with = "input")]
-    eval: Option<PathBuf>,
+    /// Score the detector on folders with images/ and labels/ (YOLO txt).
+    #[arg(long, value_name = "DIR", num_args = 1.., conflicts_with = "input")]
+    eval: Vec<PathBuf>,
+    /// Under --eval, score each folder's held-out fifth only.
+    #[arg(long, requires = "eval")]
+    held_out: bool,
     /// Under --eval, the label classes that count as windows.
     #[arg(long, default_value = "0,4")]
     truth_class: String,
@@ -64,18 +73,19 @@ pub fn run(a: Args) -> Result<()> {
         classes: crate::io::classes(&a.window_class, "--window-class")?,
         min_score: a
             .min_score
-            .unwrap_or(if a.eval.is_some() { 0.001 } else { defaults.min_score }),
+            .unwrap_or(if a.eval.is_empty() { defaults.min_score } else { 0.001 }),
         ..defaults
     };
     let mut det = match &a.detector_model {
         Some(p) => WindowDetector::load_onnx(p, options)?,
         None => WindowDetector::builtin(options)?,
     };
-    if let Some(dir) = &a.eval {
+    if !a.eval.is_empty() {
         return eval(
             &mut det,
-            dir,
+            &a.eval,
             &crate::io::classes(&a.truth_class, "--truth-class")?,
+            a.held_out,
             a.json,
         );
     }
@@ -126,59 +136,69 @@ pub fn run(a: Args) -> Result<()> {
     Ok(())
 }
 
-fn eval(det: &mut WindowDetector, dir: &Path, truth_classes: &[usize], json_out: bool) -> Result<()> {
-    let images = dir.join("images");
-    let labels = dir.join("labels");
-    let Frames::Images { files, .. } = Frames::open(&images, None)? else {
-        bail!("{} is not a folder of images", images.display());
-    };
-    let mut per_image = Vec::with_capacity(files.len());
-    for f in &files {
-        let img = read_image(f)?;
-        let stem = f.file_stem().and_then(|s| s.to_str()).unwrap_or("");
-        let lf = labels.join(format!("{stem}.txt"));
-        let text = if lf.exists() {
-            crate::io::read(&lf)?
-        } else {
-            String::new()
-        };
-        let truth: Vec<[f64; 4]> = deixis_core::yolo::parse(&text, &lf.display().to_string())?
-            .iter()
-            .filter(|d| truth_classes.contains(&(d.class as usize)))
-            .filter_map(|d| d.to_box(img.width(), img.height()))
-            .map(|b| [b.x1, b.y1, b.x2, b.y2])
-            .collect();
-        let detections = det
-            .detect(&img)?
-            .iter()
-            .map(|w| ([w.x1, w.y1, w.x2, w.y2], w.score))
-            .collect();
-        per_image.push(ImageBoxes { truth, detections });
+fn eval(
+    det: &mut WindowDetector,
+    dirs: &[PathBuf],
+    truth_classes: &[usize],
+    held_out: bool,
+    json_out: bool,
+) -> Result<()> {
+    let mut rows: Vec<(String, FolderScore)> = Vec::with_capacity(dirs.len());
+    for dir in dirs {
+        let s = score_folder(det, dir, truth_classes, held_out).map_err(|e| anyhow::anyhow!("{}", e.0))?;
+        rows.push((dir.display().to_string(), s));
     }
-    let truths: usize = per_image.iter().map(|i| i.truth.len()).sum();
-    let (ap50, ap) =
-        ap50_and_ap50_95(&per_image).with_context(|| format!("{} holds no window labels", labels.display()))?;
-    // Precision and recall at IoU 0.5 for a few score thresholds.
-    let pr: Vec<(f64, f64, f64)> = [0.1, 0.25, 0.4, 0.5, 0.7]
-        .iter()
-        .filter_map(|&t| precision_recall_at(&per_image, 0.5, t).map(|(p, r)| (t, p, r)))
-        .collect();
+    let r3 = |v: f64| (v * 1000.0).round() / 1000.0;
+    let at = |s: &FolderScore, t: f64| s.pr_iou50.iter().find(|x| (x.0 - t).abs() < 1e-9).map(|x| (x.1, x.2));
     if json_out {
-        let pr: Vec<_> = pr
-            .iter()
-            .map(|&(t, p, r)| json!({"min_score": t, "precision": p, "recall": r}))
-            .collect();
-        let line = json!({"images": files.len(), "windows": truths, "ap50": ap50, "ap50_95": ap, "pr_iou50": pr});
-        out(&format!("{line}\n"))?;
-    } else {
-        let mut text = format!(
-            "{} images, {truths} windows: AP50 {ap50:.3}, AP50:95 {ap:.3}\n",
-            files.len()
-        );
-        for (t, p, r) in pr {
-            text += &format!("  score >= {t:.2}: precision {p:.3}, recall {r:.3} (IoU 0.5)\n");
+        let mut text = String::new();
+        for (name, s) in &rows {
+            let pr: Vec<_> = s
+                .pr_iou50
+                .iter()
+                .map(|&(t, p, r)| json!({"min_score": t, "precision": r3(p), "recall": r3(r)}))
+                .collect();
+            let sizes: serde_json::Map<String, serde_json::Value> = Size::ALL
+                .iter()
+                .enumerate()
+                .map(|(k, z)| {
+                    (
+                        z.name().to_string(),
+                        json!({"windows": s.windows_by_size[k], "ap50": s.ap50_by_size[k].map(r3)}),
+                    )
+                })
+                .collect();
+            let line = json!({
+                "folder": name, "held_out": held_out, "images": s.photos, "windows": s.windows,
+                "ap50": r3(s.ap50), "ap50_95": r3(s.ap50_95), "by_size": sizes, "pr_iou50": pr,
+            });
+            text += &format!("{line}\n");
         }
-        out(&text)?;
+        return out(&text);
     }
-    Ok(())
+    let width = rows.iter().map(|r| r.0.len()).max().unwrap_or(6).max(6);
+    let mut text = format!(
+        "{:<width$}  photos  windows   AP50  AP50:95   AP50 small (n)   medium (n)    large (n)  P@0.5  R@0.5\n",
+        if held_out { "folder (held-out fifth)" } else { "folder" }
+    );
+    let cell = |ap: Option<f64>, n: usize| match ap {
+        Some(v) => format!("{v:.3} ({n})"),
+        None => format!("- ({n})"),
+    };
+    for (name, s) in &rows {
+        let (p, r) = at(s, 0.5).map_or(("-".to_string(), "-".to_string()), |(p, r)| {
+            (format!("{p:.3}"), format!("{r:.3}"))
+        });
+        text += &format!(
+            "{name:<width$}  {:>6}  {:>7}  {:.3}    {:.3}  {:>15}  {:>11}  {:>11}  {p:>5}  {r:>5}\n",
+            s.photos,
+            s.windows,
+            s.ap50,
+            s.ap50_95,
+            cell(s.ap50_by_size[0], s.windows_by_size[0]),
+            cell(s.ap50_by_size[1], s.windows_by_size[1]),
+            cell(s.ap50_by_size[2], s.windows_by_size[2]),
+        );
+    }
+    out(&text)
 }

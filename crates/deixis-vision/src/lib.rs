@@ -20,6 +20,7 @@ pub mod ap;
 pub mod blazepose;
 pub mod detect;
 pub mod draw;
+pub mod eval;
 pub mod infer;
 pub mod media;
 pub mod onnx;
