@@ -3,19 +3,24 @@
 
 A small anchor-free one-stage detector (FCOS-like, one stride-8 head on a
 light FPN), trained from scratch on ../shared/data/facades/train (classes 0
-window and 4 window covered by an advertisement, both "window"). Inference is
-Rust (deixis detect): the exported graph ends in the YOLOv8 output layout
-[1, 4 + 1, N] (cx, cy, w, h in input pixels, sigmoid score), so the same
-decoder reads it as any ultralytics export.
+window and 4 window covered by an advertisement, both "window") and on the
+further folders given (--train: all of it; --train-fifths: all but the
+held-out fifth, for a folder without its own split such as the CMP base).
+Inference is Rust (deixis detect): the exported graph ends in the YOLOv8
+output layout [1, 4 + 1, N] (cx, cy, w, h in input pixels, sigmoid score),
+so the same decoder reads it as any ultralytics export.
 
     python3 -m venv /tmp/t && /tmp/t/bin/pip install -r tools/requirements-train.txt
-    /tmp/t/bin/python tools/train_windows.py --epochs 24 --size 288 \
+    deixis render --facades 600 --seed 1 --out renders/facades-train
+    /tmp/t/bin/python tools/train_windows.py --epochs 30 --size 288 \
+        --train renders/facades-train --train-fifths ../shared/data/facades-cmp \
+        --scale 0.35 1.6 --perspective 6e-4 --noise 0.04 \
         --out crates/deixis-vision/weights/windows.onnx
 
-That command made the shipped weights (375 s on 2 cores). Everything is
-seeded (--seed 7) and deterministic: two runs gave byte-identical files. The
+That command made the shipped weights (2553 s on 2 cores; 1407 photos,
+30 412 windows). Everything is seeded (--seed 7) and deterministic. The
 config is written beside the model (the shipped windows.json adds the
-validation figures from `deixis detect --eval ../shared/data/facades/val`).
+held-out figures from `deixis detect --eval`).
 """
 import argparse
 import glob
@@ -32,12 +37,27 @@ import torch.nn.functional as F
 from PIL import Image
 
 WINDOW_CLASSES = (0, 4)
+# Augmentation (set from the command line): the scale range of the random
+# homography, its perspective terms, and the largest sensor noise (0–1).
+SCALE = (0.55, 1.6)
+PERSPECTIVE = 4e-4
+NOISE = 0.0
 
 
-def load_split(folder, size):
-    """Letterboxes every image to size x size (grey 114) once; boxes in pixels."""
+def held_out(i):
+    """The held-out fifth of a folder without its own split: the 5th, 10th, …
+    photo in name order (as `deixis detect --eval DIR --held-out` scores)."""
+    return i % 5 == 4
+
+
+def load_split(folder, size, classes=WINDOW_CLASSES, fifths=False):
+    """Letterboxes every image to size x size (grey 114) once; boxes in
+    pixels. With fifths, leaves the held-out fifth out."""
     imgs, boxes = [], []
-    for p in sorted(glob.glob(os.path.join(folder, "images", "*"))):
+    files = sorted(glob.glob(os.path.join(folder, "images", "*")))
+    if fifths:
+        files = [p for i, p in enumerate(files) if not held_out(i)]
+    for p in files:
         im = Image.open(p).convert("RGB")
         w, h = im.size
         s = size / max(w, h)
@@ -52,7 +72,7 @@ def load_split(folder, size):
         if os.path.exists(lf):
             for line in open(lf):
                 v = line.split()
-                if len(v) >= 5 and int(v[0]) in WINDOW_CLASSES:
+                if len(v) >= 5 and int(v[0]) in classes:
                     cx, cy, bw, bh = (float(x) for x in v[1:5])
                     b.append([px + (cx - bw / 2) * nw, py + (cy - bh / 2) * nh,
                               px + (cx + bw / 2) * nw, py + (cy + bh / 2) * nh])
@@ -121,7 +141,7 @@ class Export(nn.Module):
 def random_warp(rng, size):
     """A random homography output -> input: scale, shift, small rotation,
     perspective, flip (numpy 3x3)."""
-    s = math.exp(rng.uniform(math.log(0.55), math.log(1.6)))
+    s = math.exp(rng.uniform(math.log(SCALE[0]), math.log(SCALE[1])))
     a = math.radians(rng.uniform(-6, 6))
     tx, ty = rng.uniform(-0.3, 0.3) * size, rng.uniform(-0.3, 0.3) * size
     c = size / 2
@@ -130,7 +150,9 @@ def random_warp(rng, size):
     A = np.array([[flip * math.cos(a) / s, -math.sin(a) / s, 0], [math.sin(a) / s * flip, math.cos(a) / s, 0], [0, 0, 1]])
     T = np.array([[1, 0, c + tx], [0, 1, c + ty], [0, 0, 1]]) @ A @ np.array([[1, 0, -c], [0, 1, -c], [0, 0, 1]])
     P = np.eye(3)
-    P[2, 0], P[2, 1] = rng.uniform(-4e-4, 4e-4), rng.uniform(-4e-4, 4e-4)
+    # Half the photos turned strongly (a rectified facade seen obliquely).
+    k = PERSPECTIVE * (3.0 if rng.random() < 0.5 else 1.0)
+    P[2, 0], P[2, 1] = rng.uniform(-k, k), rng.uniform(-k, k)
     return T @ P
 
 
@@ -173,6 +195,9 @@ def warp_batch(imgs, boxes, rng, size):
         k = torch.ones(3, 1, 3, 3) / 9.0
         xb = F.conv2d(F.pad(x, (1, 1, 1, 1), mode="replicate"), k, groups=3)
         x = torch.where(blur.view(n, 1, 1, 1), xb, x)
+    if NOISE > 0:
+        sig = torch.from_numpy(rng.uniform(0, NOISE, (n, 1, 1, 1))).float()
+        x = x + sig * torch.from_numpy(rng.standard_normal(x.shape)).float()
     return x.clamp(0, 1), out_boxes
 
 
@@ -253,7 +278,16 @@ def main():
     ap.add_argument("--lr", type=float, default=3e-3)
     ap.add_argument("--seed", type=int, default=7)
     ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--train", action="append", default=[], metavar="DIR",
+                    help="a further folder in YOLO layout to train on, all of it (class 0 is a window)")
+    ap.add_argument("--train-fifths", action="append", default=[], metavar="DIR",
+                    help="a further folder without a split: trains on all but its held-out fifth")
+    ap.add_argument("--scale", type=float, nargs=2, default=[0.55, 1.6])
+    ap.add_argument("--perspective", type=float, default=4e-4)
+    ap.add_argument("--noise", type=float, default=0.0)
     a = ap.parse_args()
+    global SCALE, PERSPECTIVE, NOISE
+    SCALE, PERSPECTIVE, NOISE = tuple(a.scale), a.perspective, a.noise
     random.seed(a.seed)
     np.random.seed(a.seed)
     torch.manual_seed(a.seed)
@@ -261,14 +295,24 @@ def main():
     torch.use_deterministic_algorithms(True)
     rng = np.random.default_rng(a.seed)
     t0 = time.time()
-    imgs, boxes = load_split(os.path.join(a.data, "train"), a.size)
-    imgs = torch.from_numpy(imgs)
+    parts = [(os.path.join(a.data, "train"), WINDOW_CLASSES, False)]
+    parts += [(d, (0,), False) for d in a.train] + [(d, (0,), True) for d in a.train_fifths]
+    all_imgs, boxes, sources = [], [], []
+    for d, classes, fifths in parts:
+        im, bx = load_split(d, a.size, classes, fifths)
+        print(f"{d}: {len(bx)} images, {sum(len(b) for b in bx)} windows", flush=True)
+        sources.append(dict(folder=d, photos=len(bx), windows=int(sum(len(b) for b in bx)),
+                            held_out_fifth_left_out=fifths))
+        all_imgs.append(im)
+        boxes += bx
+    imgs = torch.from_numpy(np.concatenate(all_imgs))
     print(f"{len(boxes)} training images, {sum(len(b) for b in boxes)} windows, cached in {time.time() - t0:.1f} s", flush=True)
     net = Net()
     print(f"{sum(p.numel() for p in net.parameters())} parameters", flush=True)
     opt = torch.optim.AdamW(net.parameters(), lr=a.lr, weight_decay=5e-4)
     steps = a.epochs * math.ceil(len(boxes) / a.batch)
     sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=a.lr, total_steps=steps, pct_start=0.1)
+    losses = []
     for ep in range(a.epochs):
         net.train()
         order = rng.permutation(len(boxes))
@@ -287,13 +331,16 @@ def main():
             tot[0] += lc
             tot[1] += lb
             tot[2] += 1
-        print(f"epoch {ep + 1}/{a.epochs}: cls {tot[0] / tot[2]:.3f} box {tot[1] / tot[2]:.3f} ({time.time() - te:.1f} s)", flush=True)
+        line = f"epoch {ep + 1}/{a.epochs}: cls {tot[0] / tot[2]:.3f} box {tot[1] / tot[2]:.3f} ({time.time() - te:.1f} s)"
+        losses.append(line)
+        print(line, flush=True)
     net.eval()
     os.makedirs(os.path.dirname(a.out) or ".", exist_ok=True)
     torch.onnx.export(Export(net, a.size), torch.zeros(1, 3, a.size, a.size), a.out, input_names=["images"],
                       output_names=["output0"], opset_version=13, dynamo=False)
     cfg = dict(vars(a), model="fcos-lite stride 8, light FPN", parameters=sum(p.numel() for p in net.parameters()),
-               classes="window (labels 0 and 4)", train_seconds=round(time.time() - t0), torch=torch.__version__)
+               classes="window (labels 0 and 4 of --data, 0 of the others)", sources=sources,
+               train_seconds=round(time.time() - t0), torch=torch.__version__, epoch_losses=losses)
     with open(os.path.splitext(a.out)[0] + ".json", "w") as f:
         json.dump(cfg, f, indent=1)
     print(f"wrote {a.out} after {time.time() - t0:.0f} s", flush=True)

@@ -45,7 +45,15 @@ fn builtin_detector_on_the_validation_photos() {
         files.len()
     );
     assert_eq!(files.len(), 57);
-    assert!(ap50 >= 0.80, "AP50 {ap50:.3}");
-    assert!(ap >= 0.40, "AP50:95 {ap:.3}");
-    assert!(p >= 0.65 && r >= 0.85, "precision {p:.3}, recall {r:.3} at score 0.5");
+    // Measured with the shipped weights (README, "Windows from images"):
+    // AP50 0.879, AP50:95 0.498, precision 0.738 and recall 0.911 at 0.5.
+    // The network is deterministic; the tolerance is for another CPU's
+    // float rounding.
+    const TOL: f64 = 0.01;
+    assert!((ap50 - 0.879).abs() < TOL, "AP50 {ap50:.3}");
+    assert!((ap - 0.498).abs() < TOL, "AP50:95 {ap:.3}");
+    assert!(
+        (p - 0.738).abs() < TOL && (r - 0.911).abs() < TOL,
+        "precision {p:.3}, recall {r:.3} at score 0.5"
+    );
 }

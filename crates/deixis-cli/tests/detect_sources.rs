@@ -1,0 +1,98 @@
+//! The built-in window detector on the held-out photos of each source it
+//! was trained from, through `deixis render --facades` and `deixis detect
+//! --eval`: St Petersburg's validation photos, CMP's held-out fifth, and a
+//! rendered set of another seed than the training set's.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+mod common;
+
+use deixis_core::testdata;
+use serde_json::Value;
+
+/// One `deixis detect --eval … --json` run: a JSON line per folder.
+fn eval(args: &[&str]) -> Vec<Value> {
+    let mut all = vec!["detect", "--json", "--eval"];
+    all.extend_from_slice(args);
+    let o = common::deixis(&all);
+    assert!(o.status.success(), "{}", common::stderr(&o));
+    common::stdout(&o)
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect()
+}
+
+/// What a row must hold: photos, windows, AP50, AP50:95 and the small
+/// windows' AP50, measured (see the README's table).
+struct Want {
+    photos: u64,
+    windows: u64,
+    ap50: f64,
+    ap50_95: f64,
+    ap50_small: f64,
+}
+
+/// The detector and the tract backend are deterministic; the tolerance is
+/// for another CPU's float rounding in the network, not for a retrained
+/// model (that changes the figures, and then this table and the README's).
+const AP_TOL: f64 = 0.01;
+
+fn check(row: &Value, want: &Want) {
+    let f = |k: &str| row[k].as_f64().unwrap();
+    eprintln!("{row}");
+    assert_eq!(row["images"].as_u64(), Some(want.photos), "{row}");
+    assert_eq!(row["windows"].as_u64(), Some(want.windows), "{row}");
+    assert!((f("ap50") - want.ap50).abs() < AP_TOL, "AP50 of {row}");
+    assert!((f("ap50_95") - want.ap50_95).abs() < AP_TOL, "AP50:95 of {row}");
+    let small = row["by_size"]["small"]["ap50"].as_f64().unwrap();
+    assert!((small - want.ap50_small).abs() < AP_TOL, "small AP50 of {row}");
+}
+
+#[test]
+fn the_detector_on_every_source_held_out() {
+    let dir = tempfile::tempdir().unwrap();
+    let rendered = dir.path().join("rendered");
+    // The rendered held-out set: seed 2 (training used seed 1).
+    let o = common::deixis(&[
+        "render",
+        "--facades",
+        "150",
+        "--seed",
+        "2",
+        "--out",
+        rendered.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", common::stderr(&o));
+    let spb = testdata::path("facades/val");
+    let cmp = testdata::path("facades-cmp");
+    let rows = eval(&[spb.to_str().unwrap(), "--truth-class", "0,4"]);
+    check(&rows[0], &SPB_VAL);
+    let rows = eval(&[cmp.to_str().unwrap(), "--held-out", "--truth-class", "0"]);
+    assert_eq!(rows[0]["held_out"], true);
+    check(&rows[0], &CMP_HELD_OUT);
+    let rows = eval(&[rendered.to_str().unwrap(), "--truth-class", "0"]);
+    check(&rows[0], &RENDERED);
+}
+
+/// Measured with the shipped weights (sha256 1ea358f0…; the previous model,
+/// trained on St Petersburg alone: 0.868 / 0.483 / 0.234).
+const SPB_VAL: Want = Want {
+    photos: 57,
+    windows: 507,
+    ap50: 0.879,
+    ap50_95: 0.498,
+    ap50_small: 0.693,
+};
+const CMP_HELD_OUT: Want = Want {
+    photos: 75,
+    windows: 2709,
+    ap50: 0.718,
+    ap50_95: 0.370,
+    ap50_small: 0.632,
+};
+const RENDERED: Want = Want {
+    photos: 150,
+    windows: 4267,
+    ap50: 0.872,
+    ap50_95: 0.477,
+    ap50_small: 0.816,
+};
