@@ -1,12 +1,13 @@
 #!/usr/bin/env bash
 # What the tests' real peers need, installed once (a second run only checks):
 # - pymavlink, for the autopilot stand-in scripts/autopilot.py (pip, pinned
-#   in scripts/requirements-test.txt);
+#   in scripts/requirements-test.txt), and the MCAP project's reader with
+#   its ROS 2 decoder for scripts/read_bag.py (pip, pinned there too);
 # - GStreamer with gst-rtsp-server and python3-gi (Debian), for the RTSP
 #   server scripts/rtsp_server.py and the RTP/UDP sender gst-launch-1.0.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-if ! python3 -c 'import pymavlink, sys; sys.exit(0 if pymavlink.__version__ == "2.4.49" else 1)' 2>/dev/null; then
+if ! python3 -c 'import pymavlink, mcap, mcap_ros2, sys; sys.exit(0 if (pymavlink.__version__, mcap.__version__) == ("2.4.49", "1.6.0") else 1)' 2>/dev/null; then
     python3 -m pip install --quiet --disable-pip-version-check --root-user-action=ignore -r scripts/requirements-test.txt
 fi
 debs=(gstreamer1.0-tools gstreamer1.0-plugins-base gstreamer1.0-plugins-good gstreamer1.0-plugins-bad
@@ -23,6 +24,6 @@ if [ ${#missing[@]} -gt 0 ]; then
     apt-get update -qq
     DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
 fi
-python3 -c 'import pymavlink; print("test peers: pymavlink", pymavlink.__version__)'
+python3 -c 'import pymavlink, mcap; print("test peers: pymavlink", pymavlink.__version__, "and mcap", mcap.__version__)'
 /usr/bin/python3 -c 'import gi; gi.require_version("GstRtspServer", "1.0"); from gi.repository import GstRtspServer; print("test peers: gst-rtsp-server")'
 gst-launch-1.0 --version >/dev/null && echo "test peers: gst-launch-1.0"

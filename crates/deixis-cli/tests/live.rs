@@ -210,6 +210,50 @@ fn check_command(got: &[Value], target: &[f64; 3]) {
     assert!((sp["z"].as_f64().unwrap() - down).abs() < 1e-3);
 }
 
+/// The ROS 2 bag as the MCAP project's reader decodes it
+/// (`scripts/read_bag.py`): every event, the targets (the body's in FLU),
+/// a JPEG per processed frame.
+fn check_bag(bag: &Path, events: &[Value], target_frd: &[f64; 3], frames: u64) {
+    let o = Command::new("python3")
+        .arg(repo().join("scripts/read_bag.py"))
+        .arg(bag)
+        .output()
+        .expect("python3 runs the bag reader");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let msgs: Vec<Value> = String::from_utf8_lossy(&o.stdout)
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(msgs[0]["profile"], "ros2");
+    let on = |topic: &str| msgs.iter().filter(|m| m["topic"] == topic).collect::<Vec<_>>();
+    assert!(msgs[1..].iter().all(|m| m["encoding"] == "cdr"));
+    // Every event, the summary too (the bag closes after it).
+    let bag_events: Vec<Value> = on("/deixis/events")
+        .iter()
+        .map(|m| serde_json::from_str(m["data"].as_str().unwrap()).unwrap())
+        .collect();
+    assert_eq!(bag_events.len(), events.len());
+    assert_eq!(bag_events.first(), events.first());
+    assert_eq!(bag_events.last(), events.last());
+    let body = on("/deixis/target/body");
+    assert_eq!(body.len(), 1, "{body:?}");
+    assert_eq!(body[0]["schema"], "geometry_msgs/msg/PointStamped");
+    assert_eq!(body[0]["frame_id"], "base_link");
+    let p = body[0]["point"].as_array().unwrap();
+    let flu = [target_frd[0], -target_frd[1], -target_frd[2]];
+    for (k, want) in flu.iter().enumerate() {
+        assert!(
+            (p[k].as_f64().unwrap() - want).abs() < 1e-9,
+            "{p:?} against FRD {target_frd:?}"
+        );
+    }
+    assert_eq!(on("/deixis/target/camera")[0]["frame_id"], "camera_optical_frame");
+    assert_eq!(on("/deixis/setpoint/body").len(), 1);
+    let images = on("/camera/image/compressed");
+    assert_eq!(images.len() as u64, frames);
+    assert!(images.iter().all(|m| m["format"] == "jpeg" && m["jpeg"] == true));
+}
+
 /// The states went in this order (others between them allowed).
 fn check_states(ev: &[Value], want: &[&str]) {
     let states: Vec<&str> = ev
@@ -255,6 +299,7 @@ fn over_rtsp_the_user_points_the_live_view_confirms_and_the_autopilot_gets_the_c
     let http_addr = format!("127.0.0.1:{}", free_tcp());
     let events = dir.path().join("events.jsonl");
     let log = dir.path().join("session.jsonl");
+    let bag = dir.path().join("session.mcap");
     let mut live = Peer(
         Command::new(env!("CARGO_BIN_EXE_deixis"))
             .args([
@@ -271,6 +316,9 @@ fn over_rtsp_the_user_points_the_live_view_confirms_and_the_autopilot_gets_the_c
             .arg(&events)
             .arg("--log")
             .arg(&log)
+            .arg("--mcap")
+            .arg(&bag)
+            .arg("--mcap-images")
             .stderr(Stdio::null())
             .spawn()
             .unwrap(),
@@ -342,6 +390,7 @@ fn over_rtsp_the_user_points_the_live_view_confirms_and_the_autopilot_gets_the_c
         "{captured} of {} frames came over RTSP",
         truth["frames"]
     );
+    check_bag(&bag, &ev, &target, summary["frames_processed"].as_u64().unwrap());
     // The session log replays with `deixis select`.
     let o = common::deixis(&["select", "--log", log.to_str().unwrap(), "--height-m", "1.75"]);
     assert!(o.status.success(), "{}", common::stderr(&o));

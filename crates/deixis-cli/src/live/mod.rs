@@ -12,6 +12,7 @@
 //! the frame waiting in the slot, so the pipeline works on the newest frame
 //! and the latency stays one frame's processing at most.
 
+pub mod bag;
 pub mod http;
 pub mod mavlink;
 pub mod mount;
@@ -124,6 +125,15 @@ pub struct Args {
     /// Write the processed frames as an observation log, for `deixis select`.
     #[arg(long, value_name = "FILE")]
     log: Option<PathBuf>,
+    /// Write the session as a ROS 2 bag (MCAP, CDR): the events
+    /// (std_msgs/String) and each decision's target and stand-off point
+    /// (geometry_msgs/PointStamped, camera, map and base_link frames).
+    #[arg(long, value_name = "FILE")]
+    mcap: Option<PathBuf>,
+    /// Also put each processed frame, drawn as the live view shows it, in
+    /// the bag (sensor_msgs/CompressedImage, JPEG, half size).
+    #[arg(long, requires = "mcap")]
+    mcap_images: bool,
     /// After a finite source ends, wait this long for a decision to be confirmed, s.
     #[arg(long, default_value_t = 30.0, value_name = "S")]
     linger_s: f64,
@@ -148,12 +158,26 @@ pub struct Events {
 
 struct EventsInner {
     file: Option<std::fs::File>,
+    bag: Option<bag::Bag>,
+    /// The bag's first failure: the run then ends with it.
+    bag_error: Option<String>,
     start: Instant,
     failed: bool,
 }
 
+impl EventsInner {
+    fn with_bag(&mut self, put: impl FnOnce(&mut bag::Bag) -> Result<()>) {
+        if let Some(b) = self.bag.as_mut() {
+            if let Err(e) = put(b) {
+                self.bag_error.get_or_insert_with(|| format!("{e:#}"));
+                self.bag = None;
+            }
+        }
+    }
+}
+
 impl Events {
-    fn new(tmp: Option<&Path>) -> Result<Events> {
+    fn new(tmp: Option<&Path>, bag: Option<&Path>) -> Result<Events> {
         let file = match tmp {
             Some(p) => Some(std::fs::File::create(p).with_context(|| format!("cannot create {}", p.display()))?),
             None => None,
@@ -161,10 +185,40 @@ impl Events {
         Ok(Events {
             inner: Arc::new(Mutex::new(EventsInner {
                 file,
+                bag: bag.map(bag::Bag::create).transpose()?,
+                bag_error: None,
                 start: Instant::now(),
                 failed: false,
             })),
         })
+    }
+
+    /// A point into the bag, if there is one.
+    fn point(&self, k: bag::Point, p: [f64; 3]) {
+        if let Ok(mut g) = self.inner.lock() {
+            g.with_bag(|b| b.point(k, p));
+        }
+    }
+
+    /// A frame into the bag, if there is one.
+    fn image(&self, jpeg: &[u8]) {
+        if let Ok(mut g) = self.inner.lock() {
+            g.with_bag(|b| b.image(jpeg));
+        }
+    }
+
+    /// Closes the bag: its summary written, or the first error it met.
+    fn finish_bag(&self) -> Result<()> {
+        let Ok(mut g) = self.inner.lock() else {
+            bail!("the events' lock was poisoned")
+        };
+        if let Some(e) = g.bag_error.take() {
+            bail!("cannot write the MCAP file: {e}");
+        }
+        match g.bag.take() {
+            Some(b) => b.finish().context("cannot finish the MCAP file"),
+            None => Ok(()),
+        }
     }
 
     /// Logs one event, with the wall time since the start.
@@ -178,6 +232,7 @@ impl Events {
         }
         let line = v.to_string();
         eprintln!("deixis: {line}");
+        g.with_bag(|b| b.event(&line));
         let mut failed = g.failed;
         if let Some(f) = g.file.as_mut() {
             if writeln!(f, "{line}").and_then(|()| f.flush()).is_err() && !failed {
@@ -484,7 +539,8 @@ pub fn run(a: Args) -> Result<()> {
     // Outputs all or nothing: written to temporaries, put in place at the end.
     let mut outputs = crate::io::Outputs::new();
     let events_tmp = a.events.as_deref().map(|p| outputs.reserve(p)).transpose()?;
-    let events = Events::new(events_tmp.as_deref())?;
+    let bag_tmp = a.mcap.as_deref().map(|p| outputs.reserve(p)).transpose()?;
+    let events = Events::new(events_tmp.as_deref(), bag_tmp.as_deref())?;
     let mut log = match &a.log {
         Some(p) => {
             let tmp = outputs.reserve(p)?;
@@ -574,6 +630,16 @@ pub fn run(a: Args) -> Result<()> {
                         let b = mount.in_body(c);
                         (b, mount::standoff(b, a.standoff_m))
                     });
+                    if let Some(c) = g.camera_m {
+                        events.point(bag::Point::TargetCamera, c);
+                    }
+                    if let Some(w) = g.world_m {
+                        events.point(bag::Point::TargetWorld, w);
+                    }
+                    if let Some((b, s)) = *body_target {
+                        events.point(bag::Point::TargetBody, bag::frd_to_flu(b));
+                        events.point(bag::Point::SetpointBody, bag::frd_to_flu(s));
+                    }
                     events.emit(json!({"event": "decided", "hold": g.hold, "window": g.window, "agreement": g.agreement,
                         "t_start": g.t_start, "t_end": g.t_end, "camera_m": g.camera_m, "world_m": g.world_m,
                         "target_body_m": body_target.map(|b| b.0), "setpoint_body_m": body_target.map(|b| b.1),
@@ -633,16 +699,20 @@ pub fn run(a: Args) -> Result<()> {
             writeln!(l, "{}", frame_to_json(&p.frame))?;
         }
         let (_, dropped) = capture.counts();
-        if server.is_some() {
-            let state = state_json(&controller, &stats, dropped, body_target);
-            if view.watched() {
-                let mut img = f.image;
-                deixis_pipeline::draw::perceived(&mut img, &cf, &p);
-                annotate(&mut img, &p, &controller);
-                view.publish(view_jpeg(&img)?, state);
-            } else {
-                view.set_state(state);
+        let watched = server.is_some() && view.watched();
+        if watched || a.mcap_images {
+            let mut img = f.image;
+            deixis_pipeline::draw::perceived(&mut img, &cf, &p);
+            annotate(&mut img, &p, &controller);
+            let jpeg = view_jpeg(&img)?;
+            if a.mcap_images {
+                events.image(&jpeg);
             }
+            if server.is_some() {
+                view.publish(jpeg, state_json(&controller, &stats, dropped, body_target));
+            }
+        } else if server.is_some() {
+            view.set_state(state_json(&controller, &stats, dropped, body_target));
         }
         // The latency of the last MAX_LATENCIES frames (bounded on long flights).
         if stats.latency_ms.len() == MAX_LATENCIES {
@@ -685,8 +755,10 @@ pub fn run(a: Args) -> Result<()> {
     drop(autopilot);
     drop(server);
     drop(capture);
+    let bag = events.finish_bag();
     drop(events);
     drop(log);
+    bag?;
     if let Some(e) = failure {
         bail!("{e} ({} frames were processed; no file was written)", stats.processed);
     }
