@@ -96,7 +96,8 @@ const TRUE_DEPTH_M: f64 = 10.0;
 const MEASURED_DEPTH_M: f64 = 9.1;
 const DEPTH_SPREAD_M: f64 = 0.45;
 const DEPTH_ERROR_MAX: f64 = 0.13;
-/// Measured bearing 8.43–8.44° (truth 8.53°).
+/// Measured bearing 8.43–8.44° (truth 8.53°); with the detector trained on
+/// three sources 8.54° (two runs: depth 9.11 and 9.13 m).
 const BEARING_TOL_DEG: f64 = 0.3;
 
 /// One live test at a time.
