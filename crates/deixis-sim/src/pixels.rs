@@ -98,23 +98,40 @@ pub struct Facade {
     windows: Vec<Window>,
 }
 
+/// Wall colours (linear RGB): brick, render, concrete, stone, painted wood.
+const WALLS: [V3; 10] = [
+    [0.72, 0.42, 0.32],
+    [0.85, 0.78, 0.62],
+    [0.62, 0.62, 0.60],
+    [0.80, 0.70, 0.55],
+    [0.55, 0.35, 0.28],
+    [0.92, 0.91, 0.88],
+    [0.40, 0.40, 0.42],
+    [0.86, 0.76, 0.40],
+    [0.45, 0.55, 0.62],
+    [0.70, 0.80, 0.72],
+];
+/// Window frame colours.
+const FRAMES: [V3; 5] = [
+    [0.92, 0.92, 0.90],
+    [0.30, 0.20, 0.12],
+    [0.15, 0.16, 0.17],
+    [0.55, 0.56, 0.58],
+    [0.20, 0.32, 0.25],
+];
+/// The protocols' facades draw from the first walls and frames only.
+const PROTOCOL_WALLS: usize = 5;
+const PROTOCOL_FRAMES: usize = 3;
+
 impl Facade {
     /// A facade for `building`, its colours drawn from `seed`.
     pub fn new(building: &Building, seed: u64) -> Facade {
-        const WALLS: [V3; 5] = [
-            [0.72, 0.42, 0.32],
-            [0.85, 0.78, 0.62],
-            [0.62, 0.62, 0.60],
-            [0.80, 0.70, 0.55],
-            [0.55, 0.35, 0.28],
-        ];
-        const FRAMES: [V3; 3] = [[0.92, 0.92, 0.90], [0.30, 0.20, 0.12], [0.15, 0.16, 0.17]];
         let pick = |k: i64, n: usize| ((hash(seed, k, 7) * n as f64) as usize).min(n - 1);
         Facade {
             building: building.clone(),
             seed,
-            wall: WALLS[pick(1, WALLS.len())],
-            frame: FRAMES[pick(2, FRAMES.len())],
+            wall: WALLS[pick(1, PROTOCOL_WALLS)],
+            frame: FRAMES[pick(2, PROTOCOL_FRAMES)],
             light: Light::Day,
             frame_w_m: 0.07,
             mullion: true,
@@ -128,25 +145,6 @@ impl Facade {
     /// wood), the frames' colour and width, mullions or none, courses or a
     /// plain wall, and the light.
     pub fn varied(building: &Building, seed: u64) -> Facade {
-        const WALLS: [V3; 10] = [
-            [0.72, 0.42, 0.32],
-            [0.85, 0.78, 0.62],
-            [0.62, 0.62, 0.60],
-            [0.80, 0.70, 0.55],
-            [0.55, 0.35, 0.28],
-            [0.92, 0.91, 0.88],
-            [0.40, 0.40, 0.42],
-            [0.86, 0.76, 0.40],
-            [0.45, 0.55, 0.62],
-            [0.70, 0.80, 0.72],
-        ];
-        const FRAMES: [V3; 5] = [
-            [0.92, 0.92, 0.90],
-            [0.30, 0.20, 0.12],
-            [0.15, 0.16, 0.17],
-            [0.55, 0.56, 0.58],
-            [0.20, 0.32, 0.25],
-        ];
         let u = |k: i64| hash(seed, k, 29);
         let pick = |k: i64, n: usize| ((u(k) * n as f64) as usize).min(n - 1);
         Facade {
