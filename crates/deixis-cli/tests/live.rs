@@ -492,3 +492,59 @@ fn over_udp_the_raised_hand_confirms_and_the_command_goes_over_tcp() {
         "{ev:?}"
     );
 }
+
+#[test]
+fn in_a_real_browser_the_page_shows_the_decision_and_confirm_sends_it() {
+    let _one = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    deps();
+    let dir = tempfile::tempdir().unwrap();
+    let (flight, _) = render(dir.path(), Some("slide:1.5,t-pose:2.5,stand:1,point:3,stand:2"));
+    let (_autopilot, ap_port, rec) = autopilot(dir.path(), false);
+    let http_addr = format!("127.0.0.1:{}", free_tcp());
+    let events = dir.path().join("events.jsonl");
+    let mut live = Peer(
+        Command::new(env!("CARGO_BIN_EXE_deixis"))
+            .args(["live", "--source"])
+            .arg(flight.join("flight.mp4"))
+            .arg("--camera")
+            .arg(flight.join("camera.yaml"))
+            .args(["--tpose-distance-m", "3", "--height-m", "1.75", "--http", &http_addr])
+            .args(["--mavlink", &format!("udpout:127.0.0.1:{ap_port}"), "--linger-s", "40"])
+            .arg("--events")
+            .arg(&events)
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap(),
+    );
+    wait_for("the live view", Duration::from_secs(30), || {
+        http("GET", &http_addr, "/state").is_some()
+    });
+    let shot = dir.path().join("view.png");
+    let o = Command::new("node")
+        .arg(repo().join("scripts/browser/check.mjs"))
+        .arg(format!("http://{http_addr}/"))
+        .arg(&shot)
+        .arg("60")
+        .output()
+        .expect("node runs");
+    let said: Value = serde_json::from_slice(o.stdout.trim_ascii()).unwrap_or(Value::Null);
+    assert!(o.status.success(), "{said} {}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(said["confirm_enabled"], true);
+    assert!(said["decision"].as_str().unwrap().contains("m ahead/right/down"), "{said}");
+    // Half of the 856-px frame.
+    assert_eq!(said["video_width"], 428);
+    let png = std::fs::read(&shot).unwrap();
+    assert!(png.starts_with(b"\x89PNG") && png.len() > 10_000);
+    wait_for("deixis live to end", Duration::from_secs(60), || {
+        live.0.try_wait().unwrap().is_some()
+    });
+    assert!(live.0.wait().unwrap().success());
+    let ev = lines(&events);
+    assert!(
+        ev.iter().any(|e| e["event"] == "state" && e["why"] == "confirmed by the live view"),
+        "{ev:?}"
+    );
+    wait_for("the command at the autopilot", Duration::from_secs(10), || {
+        commands(&lines(&rec)) == 2
+    });
+}
