@@ -4,6 +4,7 @@ use crate::io::out;
 use anyhow::{Context, Result};
 use deixis_vision::ap::Size;
 use deixis_vision::eval::{score_folder, FolderScore};
+use deixis_vision::infer::Runtime;
 use deixis_vision::media::Frames;
 use deixis_vision::windows::{DetectOptions, WindowDetector};
 use serde_json::json;
@@ -61,6 +62,15 @@ pub struct Args {
     /// Frame rate of a folder of images (timestamps).
     #[arg(long)]
     fps: Option<f64>,
+    /// Runtime of the built-in detector: tract (pure Rust) or ort (ONNX
+    /// Runtime, one thread; needs the `ort` build feature and
+    /// scripts/fetch-models.sh --ort). A model of yours runs on tract.
+    #[arg(long, default_value = "tract", conflicts_with = "detector_model")]
+    backend: Runtime,
+    /// Folder with ONNX Runtime's library, for --backend ort [default:
+    /// models/ next to the workspace, or ORT_DYLIB_PATH].
+    #[arg(long, value_name = "DIR")]
+    models: Option<PathBuf>,
 }
 
 pub fn run(a: Args) -> Result<()> {
@@ -78,7 +88,13 @@ pub fn run(a: Args) -> Result<()> {
     };
     let mut det = match &a.detector_model {
         Some(p) => WindowDetector::load_onnx(p, options)?,
-        None => WindowDetector::builtin(options)?,
+        None => WindowDetector::builtin_on(
+            a.backend,
+            &a.models
+                .clone()
+                .unwrap_or_else(deixis_vision::blazepose::default_model_dir),
+            options,
+        )?,
     };
     if !a.eval.is_empty() {
         return eval(

@@ -530,7 +530,10 @@ fn in_a_real_browser_the_page_shows_the_decision_and_confirm_sends_it() {
     let said: Value = serde_json::from_slice(o.stdout.trim_ascii()).unwrap_or(Value::Null);
     assert!(o.status.success(), "{said} {}", String::from_utf8_lossy(&o.stderr));
     assert_eq!(said["confirm_enabled"], true);
-    assert!(said["decision"].as_str().unwrap().contains("m ahead/right/down"), "{said}");
+    assert!(
+        said["decision"].as_str().unwrap().contains("m ahead/right/down"),
+        "{said}"
+    );
     // Half of the 856-px frame.
     assert_eq!(said["video_width"], 428);
     let png = std::fs::read(&shot).unwrap();
@@ -541,7 +544,8 @@ fn in_a_real_browser_the_page_shows_the_decision_and_confirm_sends_it() {
     assert!(live.0.wait().unwrap().success());
     let ev = lines(&events);
     assert!(
-        ev.iter().any(|e| e["event"] == "state" && e["why"] == "confirmed by the live view"),
+        ev.iter()
+            .any(|e| e["event"] == "state" && e["why"] == "confirmed by the live view"),
         "{ev:?}"
     );
     wait_for("the command at the autopilot", Duration::from_secs(10), || {

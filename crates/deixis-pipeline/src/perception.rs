@@ -45,7 +45,8 @@ pub struct PerceptionConfig {
     pub camera: CameraFile,
     /// Folder with the BlazePose models.
     pub models: PathBuf,
-    /// Inference runtime of the pose models.
+    /// Inference runtime of the pose models and the built-in window
+    /// detector.
     pub backend: Runtime,
     /// Pose options (tracking between frames for video).
     pub pose: PoseOptions,
@@ -216,7 +217,7 @@ impl Perception {
             Some(
                 match &cfg.detector_model {
                     Some(p) => WindowDetector::load_onnx(p, cfg.detect.clone()),
-                    None => WindowDetector::builtin(cfg.detect.clone()),
+                    None => WindowDetector::builtin_on(cfg.backend, &cfg.models, cfg.detect.clone()),
                 }
                 .map_err(|e| PipelineError(e.to_string()))?,
             )

@@ -1,6 +1,7 @@
 //! The built-in window detector on one 856 × 480 frame end to end
 //! (letterbox to 288, network, decoding, NMS): a validation facade photo
-//! resized to the Bebop 2's frame size.
+//! resized to the Bebop 2's frame size; on tract, and with the `ort`
+//! feature on ONNX Runtime too.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
@@ -15,6 +16,18 @@ fn bench(c: &mut Criterion) {
     c.bench_function("windows/builtin-856x480", |b| {
         b.iter(|| det.detect(black_box(&img)).unwrap())
     });
+    // The same model on ONNX Runtime (one intra-op thread), as `deixis live
+    // --backend ort` runs it.
+    #[cfg(feature = "ort")]
+    {
+        let dir = deixis_vision::blazepose::default_model_dir();
+        let mut det = WindowDetector::builtin_on(deixis_vision::infer::Runtime::Ort, &dir, DetectOptions::default())
+            .expect("ONNX Runtime: run scripts/fetch-models.sh --ort");
+        assert!(!det.detect(&img).unwrap().is_empty(), "windows in the benchmark frame");
+        c.bench_function("windows/builtin-856x480-ort", |b| {
+            b.iter(|| det.detect(black_box(&img)).unwrap())
+        });
+    }
 }
 
 criterion_group! {

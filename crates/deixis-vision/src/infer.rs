@@ -206,6 +206,12 @@ impl Ort {
             .map_err(|x| InferError(format!("ONNX Runtime: {x}")))?
             .with_intra_threads(threads.max(1))
             .map_err(|x| InferError(format!("ONNX Runtime: {x}")))?
+            // Its pool's threads wait without spinning: they share the cores
+            // with the SLAM's thread and the other stages (the live bench:
+            // medians 39.7, 27.6, 30.0 ms a frame without, 34.3, 37.3, 32.2
+            // with, in turns).
+            .with_intra_op_spinning(false)
+            .map_err(|x| InferError(format!("ONNX Runtime: {x}")))?
             .commit_from_memory(bytes)
             .map_err(e)?;
         let shape = session
@@ -216,6 +222,16 @@ impl Ort {
             .filter(|s| !s.is_empty() && s.iter().all(|&d| d > 0))
             .ok_or_else(|| InferError("the ONNX model's input shape is not fixed".into()))?;
         Ok(Ort { session, shape })
+    }
+
+    /// The shape of output `i`, when fixed.
+    pub fn output_shape(&self, i: usize) -> Option<Vec<usize>> {
+        self.session
+            .outputs()
+            .get(i)
+            .and_then(|o| o.dtype().tensor_shape())
+            .map(|s| s.iter().map(|&d| usize::try_from(d).unwrap_or(0)).collect::<Vec<_>>())
+            .filter(|s| !s.is_empty() && s.iter().all(|&d| d > 0))
     }
 
     /// Loads a MediaPipe TFLite model, converted to ONNX in memory (keeping

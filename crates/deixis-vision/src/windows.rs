@@ -173,6 +173,35 @@ impl WindowDetector {
         Self::new(Box::new(m), shape, options)
     }
 
+    /// The built-in detector on the given runtime: tract, or ONNX Runtime
+    /// (cargo feature `ort`; its library from
+    /// [`crate::infer::ort_library`]`(model_dir)`), one intra-op thread,
+    /// since it runs beside the pose and the SLAM.
+    pub fn builtin_on(
+        runtime: crate::infer::Runtime,
+        model_dir: &std::path::Path,
+        options: DetectOptions,
+    ) -> Result<Self, DetectError> {
+        match runtime {
+            crate::infer::Runtime::Tract => Self::builtin(options),
+            #[cfg(feature = "ort")]
+            crate::infer::Runtime::Ort => {
+                let m = crate::infer::Ort::from_onnx_bytes(&crate::infer::ort_library(model_dir), BUILTIN_MODEL, 1)?;
+                let shape = m
+                    .output_shape(0)
+                    .ok_or_else(|| DetectError("the built-in model's output is not fixed".into()))?;
+                Self::new(Box::new(m), shape, options)
+            }
+            #[cfg(not(feature = "ort"))]
+            crate::infer::Runtime::Ort => {
+                let _ = model_dir;
+                Err(DetectError(
+                    "this deixis was built without the `ort` feature: rebuild with `--features ort`, or use --backend tract".into(),
+                ))
+            }
+        }
+    }
+
     /// Loads an ONNX model file with tract.
     pub fn load_onnx(path: &std::path::Path, options: DetectOptions) -> Result<Self, DetectError> {
         let m = crate::infer::Tract::load_onnx(path)?;

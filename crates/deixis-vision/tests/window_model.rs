@@ -57,3 +57,31 @@ fn builtin_detector_on_the_validation_photos() {
         "precision {p:.3}, recall {r:.3} at score 0.5"
     );
 }
+
+/// The same built-in model on ONNX Runtime (as `deixis live --backend ort`
+/// and `deixis detect --backend ort` run it) scores as on tract: the two
+/// runtimes differ only in float rounding.
+#[cfg(feature = "ort")]
+#[test]
+fn builtin_detector_on_onnx_runtime_scores_as_on_tract() {
+    use deixis_vision::infer::Runtime;
+    let opts = DetectOptions {
+        min_score: 0.001,
+        ..DetectOptions::default()
+    };
+    let dir = testdata::path("facades/val");
+    let models = deixis_vision::blazepose::default_model_dir();
+    let score = |rt: Runtime| {
+        let mut det = WindowDetector::builtin_on(rt, &models, opts.clone()).expect("scripts/fetch-models.sh --ort");
+        deixis_vision::eval::score_folder(&mut det, &dir, &[0, 4], false).unwrap()
+    };
+    let (t, o) = (score(Runtime::Tract), score(Runtime::Ort));
+    eprintln!(
+        "AP50 tract {:.4} ort {:.4}; AP50:95 {:.4} {:.4}",
+        t.ap50, o.ap50, t.ap50_95, o.ap50_95
+    );
+    // Measured: equal to the 4th decimal on this machine.
+    const TOL: f64 = 0.002;
+    assert_eq!(t.photos, o.photos);
+    assert!((t.ap50 - o.ap50).abs() < TOL && (t.ap50_95 - o.ap50_95).abs() < TOL);
+}
