@@ -77,7 +77,9 @@ pub struct Args {
     /// Folder with the BlazePose models [default: $DEIXIS_MODELS, else models/].
     #[arg(long, value_name = "DIR")]
     models: Option<PathBuf>,
-    /// Inference runtime for the pose models: tract or ort.
+    /// Inference runtime for the pose models and the built-in window
+    /// detector: tract or ort (ONNX Runtime, the faster: needs the `ort`
+    /// build feature).
     #[arg(long, default_value = "tract")]
     backend: Runtime,
     /// BlazePose's landmark model: full (faster, the live default) or heavy.
