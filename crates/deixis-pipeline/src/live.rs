@@ -749,6 +749,8 @@ mod tests {
                 features: 0,
                 resets: 0,
                 initialised_from: None,
+                keyframes_in_map: 0,
+                points_in_map: 0,
             }),
         }
     }

@@ -254,6 +254,66 @@ impl Map {
         out
     }
 
+    /// Drops the keyframes whose `keep` is false (missing entries keep
+    /// theirs), their observations, and every point that is then culled or
+    /// seen by fewer than two keyframes; renumbers what stays in order.
+    /// Returns the new index of each old keyframe and of each old point
+    /// (`None`: dropped). What memory a long flight's map takes is then
+    /// bounded by the keyframes kept.
+    pub fn compact(&mut self, keep: &[bool]) -> (Vec<Option<usize>>, Vec<Option<usize>>) {
+        let mut next = 0;
+        let kf_map: Vec<Option<usize>> = (0..self.keyframes.len())
+            .map(|i| {
+                keep.get(i).copied().unwrap_or(true).then(|| {
+                    next += 1;
+                    next - 1
+                })
+            })
+            .collect();
+        let mut next = 0;
+        let pt_map: Vec<Option<usize>> = self
+            .points
+            .iter()
+            .map(|p| {
+                let seen = p.obs.iter().filter(|o| kf_map[o.0].is_some()).count();
+                (!p.bad && seen >= 2).then(|| {
+                    next += 1;
+                    next - 1
+                })
+            })
+            .collect();
+        let points = std::mem::take(&mut self.points);
+        self.points = points
+            .into_iter()
+            .zip(&pt_map)
+            .filter(|(_, m)| m.is_some())
+            .map(|(mut p, _)| {
+                p.obs.retain_mut(|o| match kf_map[o.0] {
+                    Some(k) => {
+                        o.0 = k;
+                        true
+                    }
+                    None => false,
+                });
+                p.first_kf = kf_map[p.first_kf].unwrap_or(0);
+                p
+            })
+            .collect();
+        let keyframes = std::mem::take(&mut self.keyframes);
+        self.keyframes = keyframes
+            .into_iter()
+            .zip(&kf_map)
+            .filter(|(_, m)| m.is_some())
+            .map(|(mut k, _)| {
+                for slot in &mut k.points {
+                    *slot = slot.and_then(|p| pt_map[p]);
+                }
+                k
+            })
+            .collect();
+        (kf_map, pt_map)
+    }
+
     /// Good points of the map.
     pub fn good_points(&self) -> usize {
         self.points.iter().filter(|p| !p.bad).count()
@@ -421,5 +481,55 @@ mod tests {
         // the earliest observed is taken.
         map.forget(0, 4);
         assert_eq!(map.points[0].desc, descs[1]);
+    }
+
+    #[test]
+    fn compacting_drops_keyframes_and_the_points_they_leave_alone() {
+        let point = |obs: Vec<(usize, usize)>, bad: bool| MapPoint {
+            pos: Vector3::new(0.0, 0.0, 1.0),
+            desc: [0; 8],
+            obs,
+            first_kf: 1,
+            visible: 1,
+            found: 1,
+            bad,
+        };
+        let mut kfs: Vec<KeyFrame> = (0..4).map(|_| keyframe([0; 8])).collect();
+        for k in &mut kfs {
+            k.points = vec![None; 3];
+        }
+        // Point 0 in keyframes 0 and 1 (left with one: dropped), point 1 in
+        // 1, 2, 3 (stays, as 0), point 2 culled earlier (dropped),
+        // point 3 in 2 and 3 (stays, as 1).
+        let obs = [
+            vec![(0, 0), (1, 0)],
+            vec![(1, 1), (2, 1), (3, 1)],
+            vec![],
+            vec![(2, 2), (3, 2)],
+        ];
+        let mut map = Map {
+            keyframes: kfs,
+            points: obs.iter().enumerate().map(|(i, o)| point(o.clone(), i == 2)).collect(),
+        };
+        for (p, o) in obs.iter().enumerate() {
+            for &(kf, kp) in o {
+                map.keyframes[kf].points[kp] = Some(p);
+            }
+        }
+        let (kf_map, pt_map) = map.compact(&[false, true]);
+        assert_eq!(kf_map, vec![None, Some(0), Some(1), Some(2)]);
+        assert_eq!(pt_map, vec![None, Some(0), None, Some(1)]);
+        assert_eq!(map.keyframes.len(), 3);
+        assert_eq!(map.points[0].obs, vec![(0, 1), (1, 1), (2, 1)]);
+        assert_eq!(map.points[0].first_kf, 0);
+        assert_eq!(map.points[1].obs, vec![(1, 2), (2, 2)]);
+        assert_eq!(map.keyframes[0].points, vec![None, Some(0), None]);
+        assert_eq!(map.keyframes[1].points, vec![None, Some(0), Some(1)]);
+        // Every observation names a keypoint that names the point back.
+        for (p, pt) in map.points.iter().enumerate() {
+            for &(kf, kp) in &pt.obs {
+                assert_eq!(map.keyframes[kf].points[kp], Some(p));
+            }
+        }
     }
 }

@@ -79,6 +79,11 @@ pub struct FrameResult {
     /// On the frame that initialised the map: the earlier frame it was
     /// initialised with, which is the map's origin (identity pose).
     pub initialised_from: Option<usize>,
+    /// Keyframes in the map after this frame.
+    pub keyframes_in_map: usize,
+    /// Entries of the map's point table after this frame (good points and
+    /// culled ones not yet compacted away).
+    pub points_in_map: usize,
 }
 
 impl FrameResult {
@@ -131,6 +136,15 @@ pub struct SlamParams {
     pub reset_after_lost: usize,
     /// Run local mapping in a second thread (the output is the same either way).
     pub threaded: bool,
+    /// Keep at most this many keyframes (0: all): when a new one would
+    /// exceed it, the oldest go, with the points only they saw, so that a
+    /// long flight's map, and the time and memory a frame takes, stay
+    /// bounded (`deixis live` keeps 40). Poses already tracked against a
+    /// dropped keyframe stay in the trajectory as they were last adjusted.
+    pub max_keyframes: usize,
+    /// Keep every tracked frame's pose for [`Slam::trajectory`] (`deixis
+    /// slam`); off, nothing grows per frame (`deixis live`).
+    pub keep_trajectory: bool,
 }
 
 impl Default for SlamParams {
@@ -145,6 +159,21 @@ impl Default for SlamParams {
             max_keyframe_gap: 30,
             reset_after_lost: 30,
             threaded: true,
+            max_keyframes: 0,
+            keep_trajectory: true,
+        }
+    }
+}
+
+impl SlamParams {
+    /// For a live stream of any length (`deixis live`): the defaults with
+    /// at most 40 keyframes and no trajectory kept, so that neither the
+    /// map nor anything else grows with the flight's length.
+    pub fn live() -> Self {
+        SlamParams {
+            max_keyframes: 40,
+            keep_trajectory: false,
+            ..SlamParams::default()
         }
     }
 }
@@ -179,6 +208,8 @@ pub struct Slam {
     /// Every posed frame of the current map: (frame index, its reference
     /// keyframe, `frame_from_keyframe`), for [`Slam::trajectory`].
     relative: Vec<(usize, usize, Se3)>,
+    /// Trajectory poses whose keyframe was dropped ([`SlamParams::max_keyframes`]).
+    settled: Vec<(usize, Se3)>,
 }
 
 impl std::fmt::Debug for Slam {
@@ -215,6 +246,7 @@ impl Slam {
             index: 0,
             job: None,
             relative: Vec::new(),
+            settled: Vec::new(),
         })
     }
 
@@ -276,6 +308,7 @@ impl Slam {
             index: self.index,
             job: None,
             relative: self.relative.clone(),
+            settled: self.settled.clone(),
         }
     }
 
@@ -285,10 +318,16 @@ impl Slam {
     /// adjusted pose. Frame index and `camera_from_world`. Call
     /// [`Slam::finish_mapping`] first for the last keyframe's adjustment.
     pub fn trajectory(&self) -> Vec<(usize, Se3)> {
-        self.relative
-            .iter()
-            .filter_map(|&(i, kf, rel)| Some((i, rel.compose(&self.map.keyframes.get(kf)?.pose))))
-            .collect()
+        let mut t: Vec<(usize, Se3)> = self.settled.clone();
+        t.extend(
+            self.relative
+                .iter()
+                .filter_map(|&(i, kf, rel)| Some((i, rel.compose(&self.map.keyframes.get(kf)?.pose)))),
+        );
+        if !self.settled.is_empty() {
+            t.sort_by_key(|e| e.0);
+        }
+        t
     }
 
     /// Waits for local mapping and merges its changes.
@@ -325,6 +364,13 @@ impl Slam {
 
     /// Processes one frame's features (from [`Slam::features`]).
     pub fn track_features(&mut self, f: Arc<Features>) -> FrameResult {
+        let mut out = self.track_features_only(f);
+        out.keyframes_in_map = self.map.keyframes.len();
+        out.points_in_map = self.map.points.len();
+        out
+    }
+
+    fn track_features_only(&mut self, f: Arc<Features>) -> FrameResult {
         let index = self.index;
         self.index += 1;
         // Mapping of the previous keyframe ran while the features were
@@ -339,6 +385,8 @@ impl Slam {
             features: f.kps.len(),
             resets: self.resets,
             initialised_from: None,
+            keyframes_in_map: 0,
+            points_in_map: 0,
         };
         if self.map.keyframes.is_empty() {
             self.try_initialise(index, f, &mut out);
@@ -365,7 +413,12 @@ impl Slam {
                     self.insert_keyframe(index, pose, f, &matches);
                     out.keyframe = true;
                 }
-                if let Some(kf) = self.map.keyframes.get(self.ref_kf) {
+                if let Some(kf) = self
+                    .map
+                    .keyframes
+                    .get(self.ref_kf)
+                    .filter(|_| self.params.keep_trajectory)
+                {
                     self.relative
                         .push((index, self.ref_kf, pose.compose(&kf.pose.inverse())));
                 }
@@ -393,6 +446,7 @@ impl Slam {
         self.lost = 0;
         self.resets += 1;
         self.relative.clear();
+        self.settled.clear();
     }
 
     fn try_initialise(&mut self, index: usize, f: Arc<Features>, out: &mut FrameResult) {
@@ -502,7 +556,9 @@ impl Slam {
         self.ref_kf = 1;
         self.last_kf_frame = index;
         self.reference = None;
-        self.relative = vec![(ref_index, 0, Se3::IDENTITY), (index, 1, Se3::IDENTITY)];
+        if self.params.keep_trajectory {
+            self.relative = vec![(ref_index, 0, Se3::IDENTITY), (index, 1, Se3::IDENTITY)];
+        }
     }
 
     fn norm(&self, kp: &Keypoint) -> [f64; 2] {
@@ -697,7 +753,64 @@ impl Slam {
         (gap >= self.params.max_keyframe_gap || (tracked as f64) < 0.9 * ref_tracked as f64) && tracked > 15
     }
 
+    /// Drops the oldest keyframes, beside the reference, until `room` more
+    /// fit under [`SlamParams::max_keyframes`]; renumbers what refers to
+    /// the map (no mapping job is pending: it was merged before tracking).
+    /// Returns the new index of each old point.
+    fn make_room(&mut self, room: usize) -> Option<Vec<Option<usize>>> {
+        let max = self.params.max_keyframes;
+        let n = self.map.keyframes.len();
+        if max == 0 || n + room <= max {
+            return None;
+        }
+        let mut drop = n + room - max;
+        let keep: Vec<bool> = (0..n)
+            .map(|i| {
+                if drop > 0 && i != self.ref_kf {
+                    drop -= 1;
+                    false
+                } else {
+                    true
+                }
+            })
+            .collect();
+        // Poses tracked against a keyframe that goes: as last adjusted.
+        for &(frame, kf, rel) in &self.relative {
+            if !keep[kf] {
+                self.settled.push((frame, rel.compose(&self.map.keyframes[kf].pose)));
+            }
+        }
+        let (kf_map, pt_map) = self.map.compact(&keep);
+        self.relative.retain_mut(|(_, kf, _)| match kf_map[*kf] {
+            Some(k) => {
+                *kf = k;
+                true
+            }
+            None => false,
+        });
+        self.ref_kf = kf_map[self.ref_kf].unwrap_or(0);
+        self.last_points.retain_mut(|p| match pt_map[*p] {
+            Some(q) => {
+                *p = q;
+                true
+            }
+            None => false,
+        });
+        Some(pt_map)
+    }
+
     fn insert_keyframe(&mut self, index: usize, pose: Se3, f: Arc<Features>, matches: &[(usize, usize)]) {
+        let renumbered;
+        let matches = match self.make_room(1) {
+            Some(pt_map) => {
+                renumbered = matches
+                    .iter()
+                    .filter_map(|&(kp, p)| Some((kp, pt_map[p]?)))
+                    .collect::<Vec<_>>();
+                &renumbered[..]
+            }
+            None => matches,
+        };
         let id = self.map.keyframes.len();
         self.map.keyframes.push(KeyFrame {
             frame: index,

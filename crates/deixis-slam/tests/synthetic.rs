@@ -279,3 +279,69 @@ fn noise_and_motion_blur() {
     assert!(ate.rmse_m < 0.02 * len);
     assert!(worst < 0.03);
 }
+
+/// A long flight with a bounded map: the paper's slide and hover played
+/// forwards and backwards three times (the drone sliding to and fro), at
+/// most 12 keyframes kept. The map never holds more, tracking never breaks,
+/// the trajectory has a pose for every posed frame, and the map points'
+/// person/facade depth ratio still holds (measured: 68 keyframes made in
+/// 714 frames, 2010 point-table entries left, ratio errors within 1.9 %).
+#[test]
+fn a_bounded_map_keeps_its_keyframes_and_tracks_a_long_flight() {
+    const MAX_KF: usize = 12;
+    let r = run();
+    let n = r.frames.len();
+    let order: Vec<usize> = (0..3 * (2 * n - 2))
+        .map(|k| {
+            let c = k % (2 * n - 2);
+            if c < n {
+                c
+            } else {
+                2 * n - 2 - c
+            }
+        })
+        .collect();
+    let params = SlamParams {
+        max_keyframes: MAX_KF,
+        ..SlamParams::default()
+    };
+    let mut slam = Slam::new(Camera::BEBOP2, Distortion::default(), params).unwrap();
+    let (mut made, mut posed, mut most) = (0, 0, 0);
+    let mut ratios = Vec::new();
+    for (k, &i) in order.iter().enumerate() {
+        let f = slam.track(&gray(&r.frames[i])).unwrap();
+        made += usize::from(f.keyframe);
+        most = most.max(f.keyframes_in_map);
+        assert!(
+            f.keyframes_in_map <= MAX_KF,
+            "frame {k}: {} keyframes",
+            f.keyframes_in_map
+        );
+        assert_eq!(f.resets, 0, "frame {k}");
+        if k >= 45 {
+            assert!(f.state.has_pose(), "frame {k} (rendered {i}): {}", f.state.name());
+            if k % 15 == 0 {
+                if let Ok((est, truth, _, _)) = depth_ratio(&f, &r.frames[i]) {
+                    ratios.push(est / truth - 1.0);
+                }
+            }
+        }
+        posed += usize::from(f.state.has_pose());
+    }
+    slam.finish_mapping();
+    eprintln!(
+        "{} frames: {made} keyframes made, at most {most} kept, {} points left; depth ratio errors {ratios:.3?}",
+        order.len(),
+        slam.map().points.len()
+    );
+    assert!(made > 10, "keyframes were dropped: {made} made");
+    assert_eq!(most, MAX_KF);
+    // The trajectory also poses the initialisation's first frame, which had
+    // no pose when it was tracked.
+    assert_eq!(slam.trajectory().len(), posed + 1);
+    // Measured: within 1.9 % (45 frames); the 3 % of the test above.
+    assert!(
+        !ratios.is_empty() && ratios.iter().all(|e| e.abs() < 0.03),
+        "{ratios:?}"
+    );
+}

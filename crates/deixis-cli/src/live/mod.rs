@@ -527,6 +527,7 @@ pub fn run(a: Args) -> Result<()> {
     };
     cfg.detect = DetectOptions::builtin();
     cfg.windows_every = a.windows_every;
+    cfg.slam = deixis_slam::system::SlamParams::live();
     let mut perception = Perception::new(cfg)?;
     let header = perception.header(Some(&a.source));
     let mut opts = LiveOptions::new(
