@@ -143,6 +143,7 @@ pub fn run(a: Args) -> Result<()> {
                     .iter()
                     .map(|&[u, v, depth]| MapPoint { u, v, depth })
                     .collect(),
+                world_from_camera: r.camera_pose(),
                 ..LogFrame::default()
             });
         }

@@ -930,6 +930,18 @@ fn perceive_photos_and_video_into_one_log() {
         parsed.frames[1..].iter().all(|f| f.map_points.len() >= 50),
         "map points once initialised"
     );
+    // The SLAM's pose of the camera on every frame it tracks: the photos
+    // are taken walking along the facade, so the centre moves each time.
+    let centres: Vec<[f64; 3]> = parsed.frames[1..]
+        .iter()
+        .map(|f| f.world_from_camera.expect("a pose where there are map points").t)
+        .collect();
+    assert!(
+        centres
+            .windows(2)
+            .all(|c| (0..3).map(|i| (c[1][i] - c[0][i]).powi(2)).sum::<f64>() > 1e-4),
+        "{centres:?}"
+    );
     // The video, streamed: a person in every frame, and `select --log -`
     // reads the stream.
     let cam = write(

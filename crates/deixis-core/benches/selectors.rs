@@ -77,6 +77,7 @@ pub fn frame() -> (Camera, Calibration, Frame) {
         cam,
         cal,
         Frame {
+            world_from_camera: None,
             trial: Some("t".into()),
             t: 0.0,
             people: vec![by, user],

@@ -114,6 +114,17 @@ pub struct MapPoint {
     pub depth: f64,
 }
 
+/// The camera's pose in the SLAM's world for one frame (`world_from_camera`:
+/// a point in the camera frame, x right, y down, z ahead, to the world),
+/// in the SLAM's map units, as TUM trajectories write it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CameraPose {
+    /// The camera centre in the world, map units.
+    pub t: [f64; 3],
+    /// The rotation as a unit quaternion `[x, y, z, w]`.
+    pub q: [f64; 4],
+}
+
 /// One frame of a log.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct Frame {
@@ -127,6 +138,8 @@ pub struct Frame {
     pub windows: Vec<WindowBox>,
     /// Current-frame map points.
     pub map_points: Vec<MapPoint>,
+    /// The SLAM's pose of the camera, when it has one (optional).
+    pub world_from_camera: Option<CameraPose>,
 }
 
 /// A whole observation log.
@@ -433,7 +446,71 @@ pub fn parse_frame(line: &str, lineno: usize) -> Result<Frame, FormatError> {
             });
         }
     }
+    match o.get("world_from_camera") {
+        None | Some(Value::Null) => {}
+        Some(v) => frame.world_from_camera = Some(parse_camera_pose(v, lineno)?),
+    }
     Ok(frame)
+}
+
+/// `{"t": [x, y, z], "q": [qx, qy, qz, qw]}`; the quaternion must have unit
+/// length within 1e-3 (it is then normalised).
+fn parse_camera_pose(v: &Value, lineno: usize) -> Result<CameraPose, FormatError> {
+    const FIELD: &str = "world_from_camera";
+    let o = as_object(
+        v,
+        At {
+            line: lineno,
+            field: FIELD,
+        },
+    )?;
+    let numbers = |key: &str, n: usize, what: &str| -> Result<Vec<f64>, FormatError> {
+        let f = format!("{FIELD}.{key}");
+        let a = o
+            .get(key)
+            .ok_or_else(|| FormatError::line(lineno, &f, "missing required field"))?;
+        let a = as_array(
+            a,
+            At {
+                line: lineno,
+                field: &f,
+            },
+        )?;
+        if a.len() != n {
+            return Err(FormatError::line(
+                lineno,
+                &f,
+                format!("expected {what}, found {} numbers", a.len()),
+            ));
+        }
+        a.iter()
+            .enumerate()
+            .map(|(k, x)| {
+                let fk = format!("{f}[{k}]");
+                as_f64(
+                    x,
+                    At {
+                        line: lineno,
+                        field: &fk,
+                    },
+                )
+            })
+            .collect()
+    };
+    let t = numbers("t", 3, "[x, y, z]")?;
+    let q = numbers("q", 4, "[qx, qy, qz, qw]")?;
+    let n = q.iter().map(|x| x * x).sum::<f64>().sqrt();
+    if (n - 1.0).abs() > 1e-3 {
+        return Err(FormatError::line(
+            lineno,
+            format!("{FIELD}.q"),
+            format!("a rotation is a unit quaternion, this one has length {n}"),
+        ));
+    }
+    Ok(CameraPose {
+        t: [t[0], t[1], t[2]],
+        q: [q[0] / n, q[1] / n, q[2] / n, q[3] / n],
+    })
 }
 
 /// Reads a log line by line, as a live stream arrives, with the same checks
@@ -616,6 +693,12 @@ pub fn frame_to_json(f: &Frame) -> String {
                 .collect(),
         ),
     );
+    if let Some(c) = &f.world_from_camera {
+        o.insert(
+            "world_from_camera".into(),
+            json!({"t": c.t.map(finite), "q": c.q.map(finite)}),
+        );
+    }
     Value::Object(o).to_string()
 }
 

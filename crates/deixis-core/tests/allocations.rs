@@ -78,6 +78,7 @@ fn frames(n: usize, trial: &str) -> Vec<Frame> {
         .collect();
     (0..n)
         .map(|k| Frame {
+            world_from_camera: None,
             trial: Some(trial.into()),
             t: k as f64 / 16.0,
             people: vec![user],

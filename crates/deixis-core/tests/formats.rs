@@ -49,6 +49,10 @@ fn round_trip() {
         c: 1.0,
     });
     let f = Frame {
+        world_from_camera: Some(log::CameraPose {
+            t: [0.25, -1.5, 3.0],
+            q: [0.0, 0.6, 0.0, 0.8],
+        }),
         trial: Some("exp1-p3-a2".into()),
         t: 0.0625,
         people: vec![s],
@@ -119,6 +123,22 @@ fn errors_name_line_and_field() {
     assert_eq!(field, "map_points[0]");
     let (_, field, _) = err_of(&format!("{HEADER}\n{{\"t\":0,\"map_points\":[[1,2,-3]]}}\n"));
     assert_eq!(field, "map_points[0][2]");
+    // The SLAM's pose of the camera: an object of a centre and a unit
+    // quaternion, each field named.
+    for (pose, want) in [
+        ("[1,2,3]", "world_from_camera"),
+        ("{\"q\":[0,0,0,1]}", "world_from_camera.t"),
+        ("{\"t\":[0,0],\"q\":[0,0,0,1]}", "world_from_camera.t"),
+        ("{\"t\":[0,0,\"x\"],\"q\":[0,0,0,1]}", "world_from_camera.t[2]"),
+        ("{\"t\":[0,0,0],\"q\":[0,0,0,2]}", "world_from_camera.q"),
+        ("{\"t\":[0,0,0],\"q\":[0,0,1]}", "world_from_camera.q"),
+    ] {
+        let (line, field, msg) = err_of(&format!("{HEADER}\n{{\"t\":0,\"world_from_camera\":{pose}}}\n"));
+        assert_eq!((line, field.as_str()), (2, want), "{pose}: {msg}");
+    }
+    // Null or absent: no pose (the SLAM was not tracking).
+    let l = read_log(&format!("{HEADER}\n{{\"t\":0,\"world_from_camera\":null}}\n")).unwrap();
+    assert_eq!(l.frames[0].world_from_camera, None);
     let (line, field, _) = err_of(&format!(
         "{HEADER}\n{{\"trial\":\"a\",\"t\":1}}\n{{\"trial\":\"a\",\"t\":0.5}}\n"
     ));

@@ -77,8 +77,8 @@ proptest! {
     }
 
     #[test]
-    fn log_reader_survives_mutated_lines(cut in 0usize..400, junk in "[\\[\\]{}:,\"0-9a-z.eE+-]{0,8}") {
-        let line = r#"{"trial":"a","t":0.5,"people":[{"pose_keypoints_2d":[1,2,0.5,3,4,0.5,5,6,0.5,7,8,0.5,9,10,0.5,11,12,0.5,13,14,0.5,15,16,0.5,17,18,0.5,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0]}],"windows":[{"x1":1,"y1":2,"x2":3,"y2":4,"id":"w1"}],"map_points":[[1,2,3]]}"#;
+    fn log_reader_survives_mutated_lines(cut in 0usize..460, junk in "[\\[\\]{}:,\"0-9a-z.eE+-]{0,8}") {
+        let line = r#"{"trial":"a","t":0.5,"people":[{"pose_keypoints_2d":[1,2,0.5,3,4,0.5,5,6,0.5,7,8,0.5,9,10,0.5,11,12,0.5,13,14,0.5,15,16,0.5,17,18,0.5,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0]}],"windows":[{"x1":1,"y1":2,"x2":3,"y2":4,"id":"w1"}],"map_points":[[1,2,3]],"world_from_camera":{"t":[1,2,3],"q":[0,0.6,0,0.8]}}"#;
         let cut = cut.min(line.len());
         let mutated = format!("{}{}{}", &line[..cut], junk, &line[cut..]);
         match log::read_log(&format!("{HEADER}\n{mutated}\n")) {
@@ -111,7 +111,7 @@ proptest! {
 
     #[test]
     fn engine_never_panics(users in proptest::collection::vec(skeleton(), 1..4), windows in boxes(), map in points(), m in 0usize..3, smooth in 1usize..12) {
-        let frames: Vec<log::Frame> = (0..6).map(|i| log::Frame { trial: Some(format!("t{}", i / 3)), t: i as f64, people: users.clone(), windows: windows.clone(), map_points: map.clone() }).collect();
+        let frames: Vec<log::Frame> = (0..6).map(|i| log::Frame { trial: Some(format!("t{}", i / 3)), t: i as f64, people: users.clone(), windows: windows.clone(), map_points: map.clone(), world_from_camera: None }).collect();
         let header = log::Header { camera: Camera::BEBOP2, calibration: None, keypoints: None, meta: None };
         let cal = Calibration::general(&Camera::BEBOP2, None);
         let mut n = 0;

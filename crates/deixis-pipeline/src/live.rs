@@ -725,6 +725,7 @@ mod tests {
     fn perceived(t: f64, s: Option<Skeleton>, slam: Option<SlamState>) -> Perceived {
         Perceived {
             frame: LogFrame {
+                world_from_camera: None,
                 trial: None,
                 t,
                 people: s.into_iter().collect(),

@@ -322,6 +322,7 @@ impl Perception {
         self.boxes += boxes.len();
         self.posed += usize::from(slam.as_ref().is_some_and(|r| r.state.has_pose()));
         let frame = LogFrame {
+            world_from_camera: slam.as_ref().and_then(FrameResult::camera_pose),
             trial: trial.map(str::to_string),
             t: f.t,
             people: skeletons,

@@ -520,6 +520,7 @@ pub fn simulate_trial(spec: &TrialSpec, n: &Noise, seed: u64) -> (Vec<Frame>, Tr
             });
         }
         frames.push(Frame {
+            world_from_camera: None,
             trial: Some(spec.name.clone()),
             t: spec.t0 + k as f64 / spec.fps,
             people,

@@ -91,6 +91,15 @@ impl FrameResult {
     pub fn world_from_camera(&self) -> Option<Se3> {
         self.pose.map(|p| p.inverse())
     }
+
+    /// `world_from_camera` as the observation log writes it (centre and
+    /// unit quaternion, map units), when tracked.
+    pub fn camera_pose(&self) -> Option<deixis_core::log::CameraPose> {
+        self.world_from_camera().map(|w| deixis_core::log::CameraPose {
+            t: [w.t.x, w.t.y, w.t.z],
+            q: w.quaternion_xyzw(),
+        })
+    }
 }
 
 /// Errors of the SLAM's input.
