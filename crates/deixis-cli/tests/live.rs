@@ -139,7 +139,13 @@ fn free_udp() -> u16 {
 /// The autopilot stand-in on a free port (UDP, or TCP); it and its record.
 fn autopilot(dir: &Path, tcp: bool) -> (Peer, u16, PathBuf) {
     let port = if tcp { free_tcp() } else { free_udp() };
-    let rec = dir.join("autopilot.jsonl");
+    let (p, rec) = autopilot_on(dir, tcp, port, "autopilot.jsonl");
+    (p, port, rec)
+}
+
+/// The autopilot stand-in on `port`, recording into `dir/record`.
+fn autopilot_on(dir: &Path, tcp: bool, port: u16, record: &str) -> (Peer, PathBuf) {
+    let rec = dir.join(record);
     let mut cmd = Command::new("python3");
     cmd.arg(repo().join("scripts/autopilot.py")).args([
         "--port",
@@ -160,7 +166,25 @@ fn autopilot(dir: &Path, tcp: bool) -> (Peer, u16, PathBuf) {
     wait_for("the autopilot stand-in", Duration::from_secs(20), || {
         lines(&rec).iter().any(|l| l["type"] == "START")
     });
-    (p, port, rec)
+    (p, rec)
+}
+
+/// gst-rtsp-server serving `video` at rtsp://127.0.0.1:PORT/flight, once it
+/// listens.
+fn rtsp_server(port: u16, video: &Path) -> Peer {
+    let p = Peer(
+        Command::new("/usr/bin/python3")
+            .arg(repo().join("scripts/rtsp_server.py"))
+            .args(["--port", &port.to_string(), "--timeout-s", "150", "--video"])
+            .arg(video)
+            .stdout(Stdio::null())
+            .spawn()
+            .expect("Debian's python3 runs the RTSP server"),
+    );
+    wait_for("the RTSP server", Duration::from_secs(20), || {
+        TcpStream::connect(("127.0.0.1", port)).is_ok()
+    });
+    p
 }
 
 fn commands(got: &[Value]) -> usize {
@@ -285,18 +309,7 @@ fn over_rtsp_the_user_points_the_live_view_confirms_and_the_autopilot_gets_the_c
     let (flight, truth) = render(dir.path(), Some("slide:1.5,t-pose:2.5,stand:1,point:3,stand:2"));
     let (_autopilot, ap_port, rec) = autopilot(dir.path(), false);
     let rtsp_port = free_tcp();
-    let _server = Peer(
-        Command::new("/usr/bin/python3")
-            .arg(repo().join("scripts/rtsp_server.py"))
-            .args(["--port", &rtsp_port.to_string(), "--timeout-s", "150", "--video"])
-            .arg(flight.join("flight.mp4"))
-            .stdout(Stdio::null())
-            .spawn()
-            .expect("Debian's python3 runs the RTSP server"),
-    );
-    wait_for("the RTSP server", Duration::from_secs(20), || {
-        TcpStream::connect(("127.0.0.1", rtsp_port)).is_ok()
-    });
+    let _server = rtsp_server(rtsp_port, &flight.join("flight.mp4"));
     let http_addr = format!("127.0.0.1:{}", free_tcp());
     let events = dir.path().join("events.jsonl");
     let log = dir.path().join("session.jsonl");
@@ -551,4 +564,119 @@ fn in_a_real_browser_the_page_shows_the_decision_and_confirm_sends_it() {
     wait_for("the command at the autopilot", Duration::from_secs(10), || {
         commands(&lines(&rec)) == 2
     });
+}
+
+/// Faults on the way, over RTSP and MAVLink over TCP: the video stream cut
+/// while the user calibrates and served again from its start, and the
+/// autopilot gone when the user confirms and back three seconds later.
+/// Nothing crashes, each fault is reported as it happens (stderr's JSON
+/// lines), and the confirmed decision reaches the autopilot once it is back.
+#[test]
+fn the_stream_cut_and_the_autopilot_gone_are_reported_and_the_command_still_arrives() {
+    let _one = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    deps();
+    let dir = tempfile::tempdir().unwrap();
+    let (flight, _) = render(dir.path(), Some("slide:1.5,t-pose:2.5,stand:1,point:3,stand:2"));
+    let video = flight.join("flight.mp4");
+    let ap_port = free_tcp();
+    let (autopilot1, rec1) = autopilot_on(dir.path(), true, ap_port, "autopilot-1.jsonl");
+    let rtsp_port = free_tcp();
+    let server = rtsp_server(rtsp_port, &video);
+    let http_addr = format!("127.0.0.1:{}", free_tcp());
+    let events = dir.path().join("events.jsonl");
+    let said = dir.path().join("stderr.jsonl");
+    let mut live = Peer(
+        Command::new(env!("CARGO_BIN_EXE_deixis"))
+            .args([
+                "live",
+                "--source",
+                &format!("rtsp://127.0.0.1:{rtsp_port}/flight"),
+                "--camera",
+            ])
+            .arg(flight.join("camera.yaml"))
+            .args(["--stream-timeout-s", "10"])
+            .args(["--tpose-distance-m", "3", "--height-m", "1.75", "--http", &http_addr])
+            .args(["--mavlink", &format!("tcpout:127.0.0.1:{ap_port}"), "--linger-s", "40"])
+            .arg("--events")
+            .arg(&events)
+            .stderr(std::fs::File::create(&said).unwrap())
+            .spawn()
+            .unwrap(),
+    );
+    let state = || {
+        http("GET", &http_addr, "/state")
+            .and_then(|(_, b)| serde_json::from_slice::<Value>(&b).ok())
+            .map_or(String::new(), |v| v["state"].as_str().unwrap_or("").to_string())
+    };
+    // Events as they happen: stderr's `deixis: {...}` lines.
+    let reported = |event: &str, status: &str| {
+        std::fs::read_to_string(&said)
+            .unwrap_or_default()
+            .lines()
+            .filter_map(|l| serde_json::from_str::<Value>(l.strip_prefix("deixis: ")?).ok())
+            .any(|e| e["event"] == event && e["status"] == status)
+    };
+    wait_for("the live view", Duration::from_secs(30), || !state().is_empty());
+    wait_for("the MAVLink link", Duration::from_secs(20), || {
+        reported("mavlink", "open")
+    });
+    // The stream cut while the user stands in the T-pose.
+    wait_for("calibration", Duration::from_secs(40), || state() == "calibrating");
+    drop(server);
+    wait_for("the stream reported lost", Duration::from_secs(15), || {
+        reported("stream", "lost")
+    });
+    let server = rtsp_server(rtsp_port, &video);
+    wait_for("the stream reported back", Duration::from_secs(20), || {
+        reported("stream", "back")
+    });
+    wait_for("a decision", Duration::from_secs(60), || state() == "decided");
+    // The autopilot gone; the user confirms; nothing is sent while the
+    // link is down, and the command waits.
+    drop(autopilot1);
+    wait_for("the link reported lost", Duration::from_secs(15), || {
+        reported("mavlink", "lost")
+    });
+    let (s, b) = http("POST", &http_addr, "/confirm").unwrap();
+    assert_eq!((s, b), (200, b"{\"ok\":true}".to_vec()));
+    std::thread::sleep(Duration::from_secs(3));
+    assert!(!reported("command", "sent"), "sent with no autopilot");
+    let (_autopilot2, rec2) = autopilot_on(dir.path(), true, ap_port, "autopilot-2.jsonl");
+    wait_for(
+        "the command at the autopilot that came back",
+        Duration::from_secs(20),
+        || commands(&lines(&rec2)) == 2,
+    );
+    assert_eq!(commands(&lines(&rec1)), 0, "the first autopilot got no command");
+    drop(server);
+    wait_for("deixis live to end", Duration::from_secs(60), || {
+        live.0.try_wait().unwrap().is_some()
+    });
+    assert!(
+        live.0.wait().unwrap().success(),
+        "{}",
+        std::fs::read_to_string(&said).unwrap_or_default()
+    );
+    let ev = lines(&events);
+    for (event, status) in [
+        ("stream", "lost"),
+        ("stream", "back"),
+        ("mavlink", "lost"),
+        ("command", "sent"),
+    ] {
+        assert!(
+            ev.iter().any(|e| e["event"] == event && e["status"] == status),
+            "{event} {status}: {ev:?}"
+        );
+    }
+    let opened = ev
+        .iter()
+        .filter(|e| e["event"] == "mavlink" && e["status"] == "open")
+        .count();
+    assert!(opened >= 2, "the link opened again: {ev:?}");
+    assert_eq!(
+        ev.iter().filter(|e| e["event"] == "decided").count(),
+        1,
+        "one decision, sent once: {ev:?}"
+    );
 }
