@@ -568,11 +568,11 @@ fn in_a_real_browser_the_page_shows_the_decision_and_confirm_sends_it() {
 
 /// Faults on the way, over RTSP and MAVLink over TCP: the video stream cut
 /// while the user calibrates and served again from its start, and the
-/// autopilot gone when the user confirms and back three seconds later.
-/// Nothing crashes, each fault is reported as it happens (stderr's JSON
+/// autopilot gone when the user confirms and back three seconds later, and
+/// the live view's video closed while the user points. Nothing crashes, each fault is reported as it happens (stderr's JSON
 /// lines), and the confirmed decision reaches the autopilot once it is back.
 #[test]
-fn the_stream_cut_and_the_autopilot_gone_are_reported_and_the_command_still_arrives() {
+fn the_stream_cut_the_autopilot_gone_and_the_view_closed_are_reported_and_the_command_still_arrives() {
     let _one = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     deps();
     let dir = tempfile::tempdir().unwrap();
@@ -630,6 +630,25 @@ fn the_stream_cut_and_the_autopilot_gone_are_reported_and_the_command_still_arri
     wait_for("the stream reported back", Duration::from_secs(20), || {
         reported("stream", "back")
     });
+    // A phone at the live view, its page closed while the user points: the
+    // MJPEG stream read for two pictures, then the connection dropped.
+    let mut viewer = TcpStream::connect(&http_addr).unwrap();
+    viewer.set_read_timeout(Some(Duration::from_secs(10))).unwrap();
+    viewer
+        .write_all(b"GET /stream.mjpg HTTP/1.1\r\nHost: deixis\r\n\r\n")
+        .unwrap();
+    let mut got = Vec::new();
+    let mut chunk = [0u8; 16384];
+    while got.windows(7).filter(|w| w == b"--frame").count() < 2 {
+        let n = viewer.read(&mut chunk).expect("the MJPEG stream sends pictures");
+        assert!(n > 0, "the MJPEG stream ended early");
+        got.extend_from_slice(&chunk[..n]);
+    }
+    wait_for("the user pointing", Duration::from_secs(40), || state() == "pointing");
+    drop(viewer);
+    wait_for("the viewer reported gone", Duration::from_secs(15), || {
+        reported("viewer", "left")
+    });
     wait_for("a decision", Duration::from_secs(60), || state() == "decided");
     // The autopilot gone; the user confirms; nothing is sent while the
     // link is down, and the command waits.
@@ -662,6 +681,8 @@ fn the_stream_cut_and_the_autopilot_gone_are_reported_and_the_command_still_arri
         ("stream", "lost"),
         ("stream", "back"),
         ("mavlink", "lost"),
+        ("viewer", "joined"),
+        ("viewer", "left"),
         ("command", "sent"),
     ] {
         assert!(

@@ -251,14 +251,26 @@ fn handle(r: Request, view: &Arc<View>, ui: &mpsc::Sender<Ui>, events: &Events) 
         }
         (Method::Get, "/stream.mjpg") => {
             let view = view.clone();
-            // Each viewer in a thread of its own, until it leaves.
+            let events = events.clone();
+            let from = r.remote_addr().map_or_else(|| "?".into(), |a| a.to_string());
+            // Each viewer in a thread of its own, until it leaves (a page
+            // closed mid-stream is a write that fails: reported, nothing
+            // else changes).
             std::thread::spawn(move || {
-                let reader = Mjpeg::new(view);
+                let reader = Mjpeg::new(view.clone());
+                events.emit(json!({"event": "viewer", "status": "joined", "from": from, "viewers": view.viewers()}));
                 let mut headers = Vec::new();
                 headers.extend(header("Content-Type", "multipart/x-mixed-replace; boundary=frame"));
                 headers.extend(header("Cache-Control", "no-store"));
                 let resp = Response::new(StatusCode(200), headers, reader, None, None);
-                let _ = r.respond(resp);
+                let why = match r.respond(resp) {
+                    Ok(()) => "the stream ended".to_string(),
+                    Err(e) => e.to_string(),
+                };
+                // The reader (moved into the response) is dropped by now.
+                events.emit(
+                    json!({"event": "viewer", "status": "left", "from": from, "why": why, "viewers": view.viewers()}),
+                );
             });
         }
         (Method::Post, "/confirm") | (Method::Post, "/cancel") => {
