@@ -187,6 +187,15 @@ impl SlamParams {
     }
 }
 
+/// The map to write: `map` itself when nothing else holds it, else a copy
+/// of it (counted in `copies`).
+fn cow<'m>(map: &'m mut Arc<Map>, copies: &mut usize) -> &'m mut Map {
+    if Arc::strong_count(map) > 1 {
+        *copies += 1;
+    }
+    Arc::make_mut(map)
+}
+
 struct Reference {
     index: usize,
     features: Arc<Features>,
@@ -203,7 +212,11 @@ pub struct Slam {
     distortion: Distortion,
     k: Intrinsics,
     params: SlamParams,
-    map: Map,
+    /// Shared with the local-mapping job while it runs (it reads, the
+    /// tracking only reads until the job is merged), and written through
+    /// [`Arc::make_mut`] after: the job gets the map without a copy.
+    map: Arc<Map>,
+    map_copies: usize,
     reference: Option<Reference>,
     last_pose: Option<Se3>,
     last_points: Vec<usize>,
@@ -243,7 +256,8 @@ impl Slam {
             distortion,
             k: Intrinsics::from_camera(&camera),
             params,
-            map: Map::default(),
+            map: Arc::new(Map::default()),
+            map_copies: 0,
             reference: None,
             last_pose: None,
             last_points: Vec::new(),
@@ -262,6 +276,13 @@ impl Slam {
     /// The map (with mapping merged up to the last processed frame).
     pub fn map(&self) -> &Map {
         &self.map
+    }
+
+    /// How many times the map has been copied: the local-mapping job
+    /// reads it shared, so only writing to a [`Slam::fork`]ed map copies
+    /// it (0 for a system that was never forked).
+    pub fn map_copies(&self) -> usize {
+        self.map_copies
     }
 
     /// The intrinsics used.
@@ -302,7 +323,8 @@ impl Slam {
             distortion: self.distortion,
             k: self.k,
             params: self.params,
-            map: self.map.clone(),
+            map: Arc::clone(&self.map),
+            map_copies: 0,
             reference: self.reference.as_ref().map(|r| Reference {
                 index: r.index,
                 features: Arc::clone(&r.features),
@@ -344,10 +366,10 @@ impl Slam {
         match self.job.take() {
             Some(Job::Running(h)) => {
                 if let Ok(ch) = h.join() {
-                    ch.apply(&mut self.map);
+                    ch.apply(cow(&mut self.map, &mut self.map_copies));
                 }
             }
-            Some(Job::Done(ch)) => ch.apply(&mut self.map),
+            Some(Job::Done(ch)) => ch.apply(cow(&mut self.map, &mut self.map_copies)),
             None => {}
         }
     }
@@ -447,7 +469,7 @@ impl Slam {
 
     fn reset(&mut self) {
         self.finish_mapping();
-        self.map = Map::default();
+        self.map = Arc::new(Map::default());
         self.reference = None;
         self.last_pose = None;
         self.last_points.clear();
@@ -553,7 +575,7 @@ impl Slam {
             }
         }
         self.last_points = map.keyframes[1].points.iter().flatten().copied().collect();
-        self.map = map;
+        self.map = Arc::new(map);
         // Constant velocity: the initial motion spread over its frames.
         let frames = (index - ref_index).max(1) as f64;
         let rv = Rotation3::from_matrix(&pose.r).scaled_axis() / frames;
@@ -735,8 +757,9 @@ impl Slam {
         for &(_, p) in &matches {
             found[p] = true;
         }
+        let map = cow(&mut self.map, &mut self.map_copies);
         for &p in &local {
-            let pt = &mut self.map.points[p];
+            let pt = &mut map.points[p];
             let c = pose.apply(&pt.pos);
             if let Some([u, v]) = self.k.project(&c) {
                 if u >= 0.0 && v >= 0.0 && u < f.width as f64 && v < f.height as f64 {
@@ -789,7 +812,7 @@ impl Slam {
                 self.settled.push((frame, rel.compose(&self.map.keyframes[kf].pose)));
             }
         }
-        let (kf_map, pt_map) = self.map.compact(&keep);
+        let (kf_map, pt_map) = cow(&mut self.map, &mut self.map_copies).compact(&keep);
         self.relative.retain_mut(|(_, kf, _)| match kf_map[*kf] {
             Some(k) => {
                 *kf = k;
@@ -821,20 +844,21 @@ impl Slam {
             None => matches,
         };
         let id = self.map.keyframes.len();
-        self.map.keyframes.push(KeyFrame {
+        let map = cow(&mut self.map, &mut self.map_copies);
+        map.keyframes.push(KeyFrame {
             frame: index,
             pose,
             points: vec![None; f.kps.len()],
             features: f,
         });
         for &(kp, p) in matches {
-            self.map.observe(p, id, kp);
+            map.observe(p, id, kp);
         }
         self.ref_kf = id;
         self.last_kf_frame = index;
         let (k, mp) = (self.k, self.params.mapping);
         if self.params.threaded {
-            let snapshot = self.map.clone();
+            let snapshot = Arc::clone(&self.map);
             let h = std::thread::spawn(move || local_mapping(&snapshot, id, &k, &mp));
             self.job = Some(Job::Running(h));
         } else {

@@ -335,6 +335,10 @@ fn a_bounded_map_keeps_its_keyframes_and_tracks_a_long_flight() {
         slam.map().points.len()
     );
     assert!(made > 10, "keyframes were dropped: {made} made");
+    // Local mapping ran in its thread for each keyframe on the map shared,
+    // not on a copy of it.
+    assert!(params.threaded);
+    assert_eq!(slam.map_copies(), 0);
     assert_eq!(most, MAX_KF);
     // The trajectory also poses the initialisation's first frame, which had
     // no pose when it was tracked.
