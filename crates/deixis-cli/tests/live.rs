@@ -237,7 +237,7 @@ fn check_command(got: &[Value], target: &[f64; 3]) {
 
 /// The ROS 2 bag as the MCAP project's reader decodes it
 /// (`scripts/read_bag.py`): every event, the targets (the body's in FLU),
-/// a JPEG per processed frame.
+/// an observation-log line and a JPEG per processed frame.
 fn check_bag(bag: &Path, events: &[Value], target_frd: &[f64; 3], frames: u64) {
     let o = Command::new("python3")
         .arg(repo().join("scripts/read_bag.py"))
@@ -274,6 +274,19 @@ fn check_bag(bag: &Path, events: &[Value], target_frd: &[f64; 3], frames: u64) {
     }
     assert_eq!(on("/deixis/target/camera")[0]["frame_id"], "camera_optical_frame");
     assert_eq!(on("/deixis/setpoint/body").len(), 1);
+    // Each processed frame's observation-log line: skeletons, boxes, map
+    // points and, once the SLAM tracks, the camera's pose.
+    let logged: Vec<Value> = on("/deixis/frame")
+        .iter()
+        .map(|m| serde_json::from_str(m["data"].as_str().unwrap()).unwrap())
+        .collect();
+    assert_eq!(logged.len() as u64, frames);
+    assert!(logged
+        .iter()
+        .all(|f| f["t"].is_number() && f["people"].is_array() && f["windows"].is_array()));
+    assert!(logged.iter().any(|f| !f["people"].as_array().unwrap().is_empty()));
+    assert!(logged.iter().any(|f| !f["windows"].as_array().unwrap().is_empty()));
+    assert!(logged.iter().any(|f| f["world_from_camera"]["q"].is_array()));
     let images = on("/camera/image/compressed");
     assert_eq!(images.len() as u64, frames);
     assert!(images.iter().all(|m| m["format"] == "jpeg" && m["jpeg"] == true));

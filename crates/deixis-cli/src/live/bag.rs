@@ -5,6 +5,7 @@
 //! | topic | type | what |
 //! |---|---|---|
 //! | `/deixis/events` | `std_msgs/msg/String` | every event, its JSON line |
+//! | `/deixis/frame` | `std_msgs/msg/String` | each processed frame's observation-log line: the skeletons (BODY_25), the window boxes, the map points, the camera's SLAM pose |
 //! | `/deixis/target/camera` | `geometry_msgs/msg/PointStamped` | the decided window's centre, `camera_optical_frame` (x right, y down, z ahead), m |
 //! | `/deixis/target/world` | `geometry_msgs/msg/PointStamped` | the same in the SLAM's map, `deixis_map`, m |
 //! | `/deixis/target/body` | `geometry_msgs/msg/PointStamped` | the same in `base_link` (REP 103: x ahead, y left, z up), m |
@@ -177,6 +178,7 @@ pub fn frd_to_flu(p: [f64; 3]) -> [f64; 3] {
 pub struct Bag {
     w: mcap::Writer<BufWriter<std::fs::File>>,
     events: u16,
+    frames: u16,
     points: [u16; 4],
     image: u16,
     seq: u32,
@@ -203,6 +205,7 @@ impl Bag {
         let none = BTreeMap::new();
         let s = w.add_schema("std_msgs/msg/String", "ros2msg", b"string data\n")?;
         let events = w.add_channel(s, "/deixis/events", cdr, &none)?;
+        let frames = w.add_channel(s, "/deixis/frame", cdr, &none)?;
         let p = w.add_schema(
             "geometry_msgs/msg/PointStamped",
             "ros2msg",
@@ -221,6 +224,7 @@ impl Bag {
         Ok(Bag {
             w,
             events,
+            frames,
             points,
             image,
             seq: 0,
@@ -243,6 +247,12 @@ impl Bag {
     pub fn event(&mut self, line: &str) -> Result<()> {
         let t = now_ns();
         self.put(self.events, t, &string_msg(line))
+    }
+
+    /// A processed frame's observation-log line.
+    pub fn frame(&mut self, line: &str) -> Result<()> {
+        let t = now_ns();
+        self.put(self.frames, t, &string_msg(line))
     }
 
     /// A point.
@@ -295,11 +305,12 @@ mod tests {
         let p = dir.path().join("s.mcap");
         let mut b = Bag::create(&p).unwrap();
         b.event("{\"event\":\"start\"}").unwrap();
+        b.frame("{\"t\":0.5}").unwrap();
         b.point(Point::TargetBody, frd_to_flu([10.0, 1.5, -0.5])).unwrap();
         b.image(&[0xFF, 0xD8, 0xFF, 0xD9]).unwrap();
         b.finish().unwrap();
         let bytes = std::fs::read(&p).unwrap();
-        let got: Vec<_> = mcap::MessageStream::new(&bytes)
+        let mut got: Vec<_> = mcap::MessageStream::new(&bytes)
             .unwrap()
             .map(|m| m.unwrap())
             .map(|m| {
@@ -310,9 +321,15 @@ mod tests {
                 )
             })
             .collect();
-        assert_eq!(got.len(), 3);
+        assert_eq!(got.len(), 4);
         assert_eq!(got[0].0, "/deixis/events");
         assert_eq!(got[0].2, string_msg("{\"event\":\"start\"}"));
+        let frame = got.remove(1);
+        assert_eq!(
+            (frame.0.as_str(), frame.1.as_str()),
+            ("/deixis/frame", "std_msgs/msg/String")
+        );
+        assert_eq!(frame.2, string_msg("{\"t\":0.5}"));
         assert_eq!(
             (got[1].0.as_str(), got[1].1.as_str()),
             ("/deixis/target/body", "geometry_msgs/msg/PointStamped")

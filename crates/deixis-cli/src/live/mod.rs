@@ -202,6 +202,14 @@ impl Events {
         }
     }
 
+    /// A processed frame's observation-log line into the bag, if there is
+    /// one.
+    fn frame(&self, line: &str) {
+        if let Ok(mut g) = self.inner.lock() {
+            g.with_bag(|b| b.frame(line));
+        }
+    }
+
     /// A frame into the bag, if there is one.
     fn image(&self, jpeg: &[u8]) {
         if let Ok(mut g) = self.inner.lock() {
@@ -698,8 +706,12 @@ pub fn run(a: Args) -> Result<()> {
         controller.push(&header, &p, &mut out);
         turn(&mut controller, &mut out, &captured_at, &mut body_target, &mut stats);
         stats.processed += 1;
-        if let Some(l) = log.as_mut() {
-            writeln!(l, "{}", frame_to_json(&p.frame))?;
+        if log.is_some() || a.mcap.is_some() {
+            let line = frame_to_json(&p.frame);
+            if let Some(l) = log.as_mut() {
+                writeln!(l, "{line}")?;
+            }
+            events.frame(&line);
         }
         let (_, dropped) = capture.counts();
         let watched = server.is_some() && view.watched();
