@@ -157,6 +157,35 @@ pub struct MapPoint {
     pub bad: bool,
 }
 
+/// The new index of each entry when those whose `keep` is false go and the
+/// rest close up in order (`None`: gone).
+pub fn renumbering(keep: impl IntoIterator<Item = bool>) -> Vec<Option<usize>> {
+    let mut next = 0;
+    keep.into_iter()
+        .map(|k| {
+            k.then(|| {
+                next += 1;
+                next - 1
+            })
+        })
+        .collect()
+}
+
+/// Renumbers the index `id` of each entry of `v` by `map` (from
+/// [`renumbering`]); an entry whose index is gone goes too.
+pub fn renumber<T>(v: &mut Vec<T>, map: &[Option<usize>], id: impl Fn(&mut T) -> &mut usize) {
+    v.retain_mut(|e| {
+        let i = id(e);
+        match map[*i] {
+            Some(k) => {
+                *i = k;
+                true
+            }
+            None => false,
+        }
+    });
+}
+
 /// Keyframes and map points.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct Map {
@@ -261,56 +290,32 @@ impl Map {
     /// (`None`: dropped). What memory a long flight's map takes is then
     /// bounded by the keyframes kept.
     pub fn compact(&mut self, keep: &[bool]) -> (Vec<Option<usize>>, Vec<Option<usize>>) {
-        let mut next = 0;
-        let kf_map: Vec<Option<usize>> = (0..self.keyframes.len())
-            .map(|i| {
-                keep.get(i).copied().unwrap_or(true).then(|| {
-                    next += 1;
-                    next - 1
-                })
-            })
-            .collect();
-        let mut next = 0;
-        let pt_map: Vec<Option<usize>> = self
-            .points
-            .iter()
-            .map(|p| {
-                let seen = p.obs.iter().filter(|o| kf_map[o.0].is_some()).count();
-                (!p.bad && seen >= 2).then(|| {
-                    next += 1;
-                    next - 1
-                })
-            })
-            .collect();
-        let points = std::mem::take(&mut self.points);
-        self.points = points
-            .into_iter()
-            .zip(&pt_map)
-            .filter(|(_, m)| m.is_some())
-            .map(|(mut p, _)| {
-                p.obs.retain_mut(|o| match kf_map[o.0] {
-                    Some(k) => {
-                        o.0 = k;
-                        true
-                    }
-                    None => false,
-                });
-                p.first_kf = kf_map[p.first_kf].unwrap_or(0);
-                p
-            })
-            .collect();
-        let keyframes = std::mem::take(&mut self.keyframes);
-        self.keyframes = keyframes
-            .into_iter()
-            .zip(&kf_map)
-            .filter(|(_, m)| m.is_some())
-            .map(|(mut k, _)| {
-                for slot in &mut k.points {
-                    *slot = slot.and_then(|p| pt_map[p]);
-                }
-                k
-            })
-            .collect();
+        let kf_map = renumbering((0..self.keyframes.len()).map(|i| keep.get(i).copied().unwrap_or(true)));
+        let pt_map = renumbering(
+            self.points
+                .iter()
+                .map(|p| !p.bad && p.obs.iter().filter(|o| kf_map[o.0].is_some()).count() >= 2),
+        );
+        // `retain` visits the entries once each, in order.
+        let mut i = 0;
+        self.points.retain(|_| {
+            i += 1;
+            pt_map[i - 1].is_some()
+        });
+        for p in &mut self.points {
+            renumber(&mut p.obs, &kf_map, |o| &mut o.0);
+            p.first_kf = kf_map[p.first_kf].unwrap_or(0);
+        }
+        let mut i = 0;
+        self.keyframes.retain(|_| {
+            i += 1;
+            kf_map[i - 1].is_some()
+        });
+        for k in &mut self.keyframes {
+            for slot in &mut k.points {
+                *slot = slot.and_then(|p| pt_map[p]);
+            }
+        }
         (kf_map, pt_map)
     }
 

@@ -17,7 +17,7 @@
 use crate::geometry::{Intrinsics, Se3};
 use crate::initialise::{initialise, InitParams};
 use crate::map::{
-    search_by_descriptor, search_by_projection, Features, Grid, KeyFrame, Keypoint, Map, MapPoint, TH_HIGH,
+    renumber, search_by_descriptor, search_by_projection, Features, Grid, KeyFrame, Keypoint, Map, MapPoint, TH_HIGH,
 };
 use crate::mapping::{local_mapping, Changes, MappingParams};
 use crate::orb::{extract, match_descriptors, Gray, OrbParams};
@@ -813,32 +813,18 @@ impl Slam {
             }
         }
         let (kf_map, pt_map) = cow(&mut self.map, &mut self.map_copies).compact(&keep);
-        self.relative.retain_mut(|(_, kf, _)| match kf_map[*kf] {
-            Some(k) => {
-                *kf = k;
-                true
-            }
-            None => false,
-        });
+        renumber(&mut self.relative, &kf_map, |e| &mut e.1);
         self.ref_kf = kf_map[self.ref_kf].unwrap_or(0);
-        self.last_points.retain_mut(|p| match pt_map[*p] {
-            Some(q) => {
-                *p = q;
-                true
-            }
-            None => false,
-        });
+        renumber(&mut self.last_points, &pt_map, |p| p);
         Some(pt_map)
     }
 
     fn insert_keyframe(&mut self, index: usize, pose: Se3, f: Arc<Features>, matches: &[(usize, usize)]) {
-        let renumbered;
+        let mut renumbered;
         let matches = match self.make_room(1) {
             Some(pt_map) => {
-                renumbered = matches
-                    .iter()
-                    .filter_map(|&(kp, p)| Some((kp, pt_map[p]?)))
-                    .collect::<Vec<_>>();
+                renumbered = matches.to_vec();
+                renumber(&mut renumbered, &pt_map, |m| &mut m.1);
                 &renumbered[..]
             }
             None => matches,

@@ -178,6 +178,14 @@ pub struct Ort {
     shape: Vec<usize>,
 }
 
+/// A tensor's shape when every dimension is fixed.
+#[cfg(feature = "ort")]
+fn fixed_shape(t: &ort::value::ValueType) -> Option<Vec<usize>> {
+    t.tensor_shape()
+        .map(|s| s.iter().map(|&d| usize::try_from(d).unwrap_or(0)).collect::<Vec<_>>())
+        .filter(|s| !s.is_empty() && s.iter().all(|&d| d > 0))
+}
+
 #[cfg(feature = "ort")]
 static ORT_ENV: std::sync::OnceLock<Result<ort::environment::Environment, String>> = std::sync::OnceLock::new();
 
@@ -217,21 +225,14 @@ impl Ort {
         let shape = session
             .inputs()
             .first()
-            .and_then(|i| i.dtype().tensor_shape())
-            .map(|s| s.iter().map(|&d| usize::try_from(d).unwrap_or(0)).collect::<Vec<_>>())
-            .filter(|s| !s.is_empty() && s.iter().all(|&d| d > 0))
+            .and_then(|i| fixed_shape(i.dtype()))
             .ok_or_else(|| InferError("the ONNX model's input shape is not fixed".into()))?;
         Ok(Ort { session, shape })
     }
 
     /// The shape of output `i`, when fixed.
     pub fn output_shape(&self, i: usize) -> Option<Vec<usize>> {
-        self.session
-            .outputs()
-            .get(i)
-            .and_then(|o| o.dtype().tensor_shape())
-            .map(|s| s.iter().map(|&d| usize::try_from(d).unwrap_or(0)).collect::<Vec<_>>())
-            .filter(|s| !s.is_empty() && s.iter().all(|&d| d > 0))
+        self.session.outputs().get(i).and_then(|o| fixed_shape(o.dtype()))
     }
 
     /// Loads a MediaPipe TFLite model, converted to ONNX in memory (keeping
