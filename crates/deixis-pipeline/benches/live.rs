@@ -16,7 +16,7 @@ use deixis_core::engine::SelectOptions;
 use deixis_pipeline::flight::{Act, Flight, Script};
 use deixis_pipeline::live::{CalibrationSource, Controller, LiveOptions};
 use deixis_pipeline::{Perception, PerceptionConfig, SourceFrame};
-use deixis_vision::blazepose::{default_model_dir, LandmarkModel, PoseOptions};
+use deixis_vision::blazepose::default_model_dir;
 use deixis_vision::infer::Runtime;
 
 fn frames() -> (Flight, Vec<SourceFrame>, Vec<SourceFrame>) {
@@ -50,15 +50,8 @@ fn bench_backend(
         camera: flight.camera,
         distortion: Distortion::default(),
     };
-    let mut cfg = PerceptionConfig::new(camera, default_model_dir());
-    cfg.backend = backend;
     // As `deixis live` runs it: the window detector on every 3rd frame.
-    cfg.windows_every = 3;
-    cfg.pose = PoseOptions {
-        tracking: true,
-        model: LandmarkModel::Full,
-        ..PoseOptions::default()
-    };
+    let cfg = PerceptionConfig::live(camera, default_model_dir(), backend);
     let mut perception = Perception::new(cfg).expect("models: run scripts/fetch-models.sh --ort");
     let header = perception.header(None);
     let mut opts = LiveOptions::new(SelectOptions::default(), CalibrationSource::General(Some(1.75)));

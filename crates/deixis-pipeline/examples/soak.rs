@@ -20,7 +20,7 @@ use deixis_pipeline::flight::{Flight, Script};
 use deixis_pipeline::live::{CalibrationSource, Controller, LiveOptions};
 use deixis_pipeline::{Perception, PerceptionConfig};
 use deixis_slam::system::SlamParams;
-use deixis_vision::blazepose::{default_model_dir, LandmarkModel, PoseOptions};
+use deixis_vision::blazepose::default_model_dir;
 use deixis_vision::infer::Runtime;
 use std::time::Instant;
 
@@ -56,15 +56,8 @@ fn main() {
         camera: flight.camera,
         distortion: Distortion::default(),
     };
-    let mut cfg = PerceptionConfig::new(camera, default_model_dir());
-    cfg.backend = backend;
-    cfg.windows_every = 3;
+    let mut cfg = PerceptionConfig::live(camera, default_model_dir(), backend);
     cfg.slam = slam;
-    cfg.pose = PoseOptions {
-        tracking: true,
-        model: LandmarkModel::Full,
-        ..PoseOptions::default()
-    };
     let mut perception = Perception::new(cfg).expect("models: run scripts/fetch-models.sh --ort");
     let header = perception.header(None);
     let mut controller = Controller::new(

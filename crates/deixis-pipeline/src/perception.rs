@@ -81,6 +81,24 @@ impl PerceptionConfig {
             windows_every: 1,
         }
     }
+
+    /// As `deixis live` runs it (and its bench and soak): BlazePose's full
+    /// model tracking from frame to frame, the window detector on every
+    /// 3rd frame, the SLAM bounded for a flight of any length
+    /// ([`SlamParams::live`]), on `backend`.
+    pub fn live(camera: CameraFile, models: PathBuf, backend: Runtime) -> PerceptionConfig {
+        PerceptionConfig {
+            backend,
+            pose: PoseOptions {
+                tracking: true,
+                model: deixis_vision::blazepose::LandmarkModel::Full,
+                ..PoseOptions::default()
+            },
+            slam: SlamParams::live(),
+            windows_every: 3,
+            ..PerceptionConfig::new(camera, models)
+        }
+    }
 }
 
 /// One frame's perception.

@@ -25,9 +25,8 @@ use deixis_core::log::{decision_to_json_3d, frame_to_json, header_to_json};
 use deixis_core::select::Method;
 use deixis_pipeline::live::{CalibrationSource, Controller, Event, LiveOptions, State};
 use deixis_pipeline::{Perception, PerceptionConfig, SourceFrame};
-use deixis_vision::blazepose::{default_model_dir, LandmarkModel, PoseOptions};
+use deixis_vision::blazepose::{default_model_dir, LandmarkModel};
 use deixis_vision::infer::Runtime;
-use deixis_vision::windows::DetectOptions;
 use serde_json::{json, Value};
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -526,16 +525,9 @@ pub fn run(a: Args) -> Result<()> {
     };
     let cal = calibration_source(&a)?;
     let cf = crate::io::camera_file(&a.camera)?;
-    let mut cfg = PerceptionConfig::new(cf, a.models.clone().unwrap_or_else(default_model_dir));
-    cfg.backend = a.backend;
-    cfg.pose = PoseOptions {
-        tracking: true,
-        model: a.pose_model,
-        ..PoseOptions::default()
-    };
-    cfg.detect = DetectOptions::builtin();
+    let mut cfg = PerceptionConfig::live(cf, a.models.clone().unwrap_or_else(default_model_dir), a.backend);
+    cfg.pose.model = a.pose_model;
     cfg.windows_every = a.windows_every;
-    cfg.slam = deixis_slam::system::SlamParams::live();
     let mut perception = Perception::new(cfg)?;
     let header = perception.header(Some(&a.source));
     let mut opts = LiveOptions::new(
