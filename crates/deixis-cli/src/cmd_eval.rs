@@ -41,8 +41,9 @@ pub fn run(a: Args) -> Result<()> {
     let truth = read_truth(&read(&a.truth)?).with_context(|| format!("{}", a.truth.display()))?;
     let decisions = read_decisions(&read(&a.decisions)?).with_context(|| format!("{}", a.decisions.display()))?;
     let mut by_trial: HashMap<&str, Option<&str>> = HashMap::new();
-    for (t, w) in &decisions {
-        if by_trial.insert(t.as_str(), w.as_deref()).is_some() {
+    for d in &decisions {
+        let t = &d.trial;
+        if by_trial.insert(t.as_str(), d.window.as_deref()).is_some() {
             bail!("{}: trial `{t}` is decided twice", a.decisions.display());
         }
     }
@@ -85,12 +86,13 @@ pub fn run(a: Args) -> Result<()> {
         }
     }
     let extra = decisions.len() - truth.len().min(decisions.len());
+    let calibration = calibration(&truth, &decisions);
     if a.json {
         let g: serde_json::Map<String, serde_json::Value> =
             groups.iter().map(|(k, c)| (k.clone(), metrics_json(c))).collect();
         crate::io::out(&format!(
             "{}\n",
-            serde_json::json!({"all": metrics_json(&total), "groups": g})
+            serde_json::json!({"all": metrics_json(&total), "groups": g, "calibration": calibration.as_ref().map(|c| c.json())})
         ))?;
     } else {
         let mut rows = vec![[
@@ -128,9 +130,66 @@ pub fn run(a: Args) -> Result<()> {
         }
         row("all", &total);
         crate::io::out(&table(&rows))?;
+        if let Some(c) = &calibration {
+            crate::io::out(&c.text())?;
+        }
         if extra > 0 {
             eprintln!("deixis: note: {extra} decided trials are not in the truth file and were not scored");
         }
     }
     Ok(())
+}
+
+/// How well the decisions' confidences matched their outcomes.
+struct Calibration {
+    trials: usize,
+    ece: f64,
+    curve: Vec<deixis_core::confidence::Bin>,
+}
+
+impl Calibration {
+    fn json(&self) -> serde_json::Value {
+        serde_json::json!({
+            "trials": self.trials,
+            "ece": self.ece,
+            "bins": self.curve.iter().filter(|b| b.count > 0).collect::<Vec<_>>(),
+        })
+    }
+
+    fn text(&self) -> String {
+        let mut rows = vec![["confidence", "decisions", "mean confidence", "right"]
+            .map(String::from)
+            .to_vec()];
+        for b in self.curve.iter().filter(|b| b.count > 0) {
+            rows.push(vec![
+                format!("{:.1}-{:.1}", b.lo, b.hi),
+                b.count.to_string(),
+                format!("{:.3}", b.confidence),
+                format!("{:.3}", b.accuracy),
+            ]);
+        }
+        format!(
+            "\nconfidence of {} scored decisions: expected calibration error {:.4}\n{}",
+            self.trials,
+            self.ece,
+            table(&rows)
+        )
+    }
+}
+
+/// The reliability curve of the scored decisions when every one of them
+/// carries a `confidence` (`None` otherwise: older decision files).
+fn calibration(truth: &[deixis_core::log::Truth], decisions: &[deixis_core::log::DecisionLine]) -> Option<Calibration> {
+    let by: HashMap<&str, &deixis_core::log::DecisionLine> = decisions.iter().map(|d| (d.trial.as_str(), d)).collect();
+    let mut pairs = Vec::with_capacity(truth.len());
+    for t in truth {
+        let d = by.get(t.trial.as_str())?;
+        pairs.push((d.confidence?, d.window == t.window));
+    }
+    let curve = deixis_core::confidence::reliability(&pairs, deixis_core::confidence::BINS);
+    Some(Calibration {
+        trials: pairs.len(),
+        ece: deixis_core::confidence::ece(&curve)?,
+        curve,
+    })
 }

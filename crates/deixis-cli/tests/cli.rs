@@ -78,10 +78,23 @@ fn select_prints_the_spec_fields() {
     let log = write(dir.path(), "l.jsonl", &format!("{HEADER}\n{{\"trial\":\"a\",\"t\":0,\"people\":[],\"windows\":[],\"map_points\":[]}}\n{{\"trial\":\"a\",\"t\":0.1}}\n"));
     let o = deixis(&["select", "--log", log.to_str().unwrap(), "--method", "paper-3d"]);
     assert!(o.status.success(), "{}", stderr(&o));
-    assert_eq!(
-        stdout(&o).trim(),
-        r#"{"trial":"a","method":"paper-3d","window":null,"frames":2,"votes":{"none":2},"target_px":null}"#
+    // The spec's fields first, as they were; then the added ones: what the
+    // skeletons showed (nobody here) and the confidence.
+    let line = stdout(&o);
+    let (spec, added) = line.trim().split_at(
+        r#"{"trial":"a","method":"paper-3d","window":null,"frames":2,"votes":{"none":2},"target_px":null"#.len(),
     );
+    assert_eq!(
+        spec,
+        r#"{"trial":"a","method":"paper-3d","window":null,"frames":2,"votes":{"none":2},"target_px":null"#
+    );
+    assert!(
+        added.starts_with(r#","pointing":null,"arm":null,"facing":"unknown","p_window":null,"p_none":"#),
+        "{added}"
+    );
+    let v: serde_json::Value = serde_json::from_str(&line).unwrap();
+    assert_eq!(v["confidence"], v["p_none"]);
+    assert!(v["p_none"].as_f64().is_some_and(|p| p > 0.0 && p < 1.0));
     let o = deixis(&["select", "--log", log.to_str().unwrap(), "--per-frame", "--smooth", "1"]);
     let text = stdout(&o);
     let lines: Vec<&str> = text.lines().map(str::trim).collect();

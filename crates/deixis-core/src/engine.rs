@@ -331,10 +331,10 @@ impl Engine {
             }
         }
         let user: Option<Skeleton> = picked.map(|i| self.smoother.push(&f.people[i]));
-        if self.opts.method == Method::FusedRay {
-            if let Some(u) = user.filter(|_| self.smoothed.len() < MAX_TRIAL_SKELETONS) {
-                self.smoothed.push(u);
-            }
+        // Every method's decision says what the skeletons showed (and its
+        // confidence reads it); only fused-ray is ruled by it.
+        if let Some(u) = user.filter(|_| self.smoothed.len() < MAX_TRIAL_SKELETONS) {
+            self.smoothed.push(u);
         }
         let (vote, target) = match user {
             None => (None, None),
@@ -397,8 +397,9 @@ impl Engine {
     fn fused_decision(&mut self, header: &Header, calibration: &Calibration) -> FusedDecision {
         // Not pointing (waving, signalling, both arms out, …) or pointing
         // with the facade behind: no window.
-        let a = crate::gesture::assess_with(&self.smoothed, calibration, &mut self.gesture_scratch);
-        self.assessment = Some(a);
+        let Some(a) = self.assessment else {
+            return (None, None, None);
+        };
         if !a.may_decide() {
             return (None, None, None);
         }
@@ -542,6 +543,11 @@ impl Engine {
 
     fn finish(&mut self, header: &Header, calibration: &Calibration) -> Option<Decision> {
         let g = self.group.take()?;
+        self.assessment = Some(crate::gesture::assess_with(
+            &self.smoothed,
+            calibration,
+            &mut self.gesture_scratch,
+        ));
         let (window, target_px, window_camera_m) = match self.opts.method {
             Method::Paper2d => (self.votes.winner(), None, None),
             Method::Paper3d => {
@@ -564,7 +570,7 @@ impl Engine {
             })
             .collect();
         votes.sort();
-        Some(Decision {
+        let mut d = Decision {
             trial: g.name,
             method: self.opts.method.name().to_string(),
             window: window.map(|i| self.names.name(i).to_string()),
@@ -573,6 +579,9 @@ impl Engine {
             target_px,
             window_camera_m,
             gesture: self.assessment.take(),
-        })
+            confidence: None,
+        };
+        d.confidence = crate::confidence::assess(&d);
+        Some(d)
     }
 }

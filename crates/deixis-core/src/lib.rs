@@ -22,6 +22,7 @@
 pub mod anthropometry;
 pub mod calibration;
 pub mod camera;
+pub mod confidence;
 pub mod decide;
 pub mod engine;
 pub mod error;

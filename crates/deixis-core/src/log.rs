@@ -799,6 +799,10 @@ pub struct Decision {
     /// with which arm, and where they faced. Added to the decision line as
     /// `pointing`, `arm` and `facing` (readers of the spec ignore them).
     pub gesture: Option<crate::gesture::Assessment>,
+    /// How sure the decision is ([`crate::confidence`]): added to the
+    /// decision line as `p_window` (its window right; null for none),
+    /// `p_none` (no window pointed at) and `confidence` (the decision right).
+    pub confidence: Option<crate::confidence::Confidence>,
 }
 
 /// A decision as a JSON line.
@@ -828,6 +832,11 @@ pub fn decision_to_json(d: &Decision) -> String {
         );
         o.insert("facing".into(), json!(g.facing.name()));
     }
+    if let Some(c) = &d.confidence {
+        o.insert("p_window".into(), c.window.map_or(Value::Null, finite));
+        o.insert("p_none".into(), json!(finite(c.none)));
+        o.insert("confidence".into(), json!(finite(c.of_decision())));
+    }
     Value::Object(o).to_string()
 }
 
@@ -844,8 +853,21 @@ pub fn decision_to_json_3d(d: &Decision) -> String {
     v.to_string()
 }
 
-/// Reads a decisions file (only `trial` and `window` are needed).
-pub fn read_decisions(text: &str) -> Result<Vec<(String, Option<String>)>, FormatError> {
+/// A decision line as `eval` reads it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DecisionLine {
+    /// The trial (or hold) decided.
+    pub trial: String,
+    /// The window decided, or `None`.
+    pub window: Option<String>,
+    /// The decision's `confidence` (the probability that it is right),
+    /// when the line carries one.
+    pub confidence: Option<f64>,
+}
+
+/// Reads a decisions file (only `trial` and `window` are needed; a
+/// `confidence` must be a probability when given).
+pub fn read_decisions(text: &str) -> Result<Vec<DecisionLine>, FormatError> {
     let mut out = Vec::new();
     for (i, l) in text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty()) {
         let n = i + 1;
@@ -856,7 +878,31 @@ pub fn read_decisions(text: &str) -> Result<Vec<(String, Option<String>)>, Forma
         if !o.contains_key("window") {
             return Err(FormatError::line(n, "window", "missing required field (null for none)"));
         }
-        out.push((trial, opt_str(o, "window", n, "")?));
+        let confidence = match o.get("confidence") {
+            None | Some(Value::Null) => None,
+            Some(c) => {
+                let p = as_f64(
+                    c,
+                    At {
+                        line: n,
+                        field: "confidence",
+                    },
+                )?;
+                if !(0.0..=1.0).contains(&p) {
+                    return Err(FormatError::line(
+                        n,
+                        "confidence",
+                        format!("{p} is not a probability (0 to 1)"),
+                    ));
+                }
+                Some(p)
+            }
+        };
+        out.push(DecisionLine {
+            trial,
+            window: opt_str(o, "window", n, "")?,
+            confidence,
+        });
     }
     Ok(out)
 }

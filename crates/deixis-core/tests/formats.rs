@@ -190,6 +190,7 @@ fn truth_and_decisions() {
     let d = log::Decision {
         window_camera_m: None,
         gesture: None,
+        confidence: None,
         trial: "a".into(),
         method: "paper-3d".into(),
         window: Some("w3".into()),
@@ -202,10 +203,33 @@ fn truth_and_decisions() {
         line,
         r#"{"trial":"a","method":"paper-3d","window":"w3","frames":64,"votes":{"none":23,"w3":41},"target_px":[180.2,300.7]}"#
     );
+    let read = log::read_decisions(&line).unwrap();
     assert_eq!(
-        log::read_decisions(&line).unwrap(),
-        vec![("a".to_string(), Some("w3".to_string()))]
+        (read[0].trial.as_str(), read[0].window.as_deref(), read[0].confidence),
+        ("a", Some("w3"), None)
     );
+    // With its confidence.
+    let d = log::Decision {
+        confidence: Some(deixis_core::confidence::Confidence {
+            window: Some(0.8),
+            none: 0.15,
+        }),
+        ..d
+    };
+    let line = log::decision_to_json(&d);
+    assert!(
+        line.ends_with(r#","p_window":0.8,"p_none":0.15,"confidence":0.8}"#),
+        "{line}"
+    );
+    assert_eq!(log::read_decisions(&line).unwrap()[0].confidence, Some(0.8));
+    // A confidence must be a probability, and the error names it.
+    for bad in ["1.5", "-0.1", "\"high\""] {
+        let l = format!(r#"{{"trial":"a","window":null,"confidence":{bad}}}"#);
+        match log::read_decisions(&l) {
+            Err(FormatError::Line { line: 1, field, .. }) => assert_eq!(field, "confidence"),
+            other => panic!("{bad}: {other:?}"),
+        }
+    }
 }
 
 #[test]

@@ -277,3 +277,74 @@ pub fn sweep_distance(methods: &[Method], repeat: usize, seed: u64) -> Sweep {
         trials,
     }
 }
+
+/// A decision beside the window truly pointed at (for fitting and checking
+/// the decisions' confidence, [`deixis_core::confidence`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Judged {
+    /// The decision, with its confidence.
+    pub decision: Decision,
+    /// The truth: the window meant, or none.
+    pub truth: Option<String>,
+}
+
+impl Judged {
+    /// Whether the decision is right.
+    pub fn right(&self) -> bool {
+        self.decision.window == self.truth
+    }
+
+    /// The decision's class for the confidence models: for a window
+    /// decision 0 (that window), 1 (none meant), 2 (another window); for a
+    /// none decision 0 (none meant), 1 (a window).
+    pub fn class(&self) -> usize {
+        match (&self.decision.window, &self.truth) {
+            (Some(_), _) if self.right() => 0,
+            (Some(_), None) => 1,
+            (Some(_), Some(_)) => 2,
+            (None, None) => 0,
+            (None, Some(_)) => 1,
+        }
+    }
+}
+
+/// The trials the confidence is fitted and checked on, for one seed: the
+/// paper's Table 2 and Table 3 protocols and the non-pointing gestures,
+/// `repeat` times each, every method of `methods`, each user's own T-pose
+/// calibration. In protocol, then method, then trial order.
+pub fn judged_trials(methods: &[Method], repeat: usize, seed: u64) -> Vec<Judged> {
+    use crate::protocol::{gestures, run, table2, table3, CalibrationMode};
+    let mut out = Vec::new();
+    for p in [table2(repeat), table3(repeat, seed), gestures(repeat, seed)] {
+        let sim = run(&p, seed, CalibrationMode::True, |_, _| {});
+        let truth: HashMap<&str, Option<&str>> = sim
+            .truth
+            .iter()
+            .map(|t| (t.trial.as_str(), t.window.as_deref()))
+            .collect();
+        for &m in methods {
+            let opts = SelectOptions {
+                method: m,
+                ..SelectOptions::default()
+            };
+            for d in decide(&sim, opts) {
+                // A decision of no trial of the truth is not judged.
+                if let Some(t) = truth.get(d.trial.as_str()) {
+                    let truth = t.map(str::to_string);
+                    out.push(Judged { decision: d, truth });
+                }
+            }
+        }
+    }
+    out
+}
+
+/// The reliability curve of the judged decisions' confidences (those
+/// without one are left out).
+pub fn reliability_of(judged: &[Judged]) -> Vec<deixis_core::confidence::Bin> {
+    let pairs: Vec<(f64, bool)> = judged
+        .iter()
+        .filter_map(|j| Some((j.decision.confidence?.of_decision(), j.right())))
+        .collect();
+    deixis_core::confidence::reliability(&pairs, deixis_core::confidence::BINS)
+}
