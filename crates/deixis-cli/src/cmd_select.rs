@@ -4,6 +4,7 @@ use crate::io::read;
 use anyhow::{bail, Context, Result};
 use deixis_core::calibration::Calibration;
 use deixis_core::engine::{Engine, FrameOut, SelectOptions};
+use deixis_core::hold::{HoldEngine, HoldParams};
 use deixis_core::log::{decision_to_json, decision_to_json_3d, Decision, Header, Line, StreamReader};
 use deixis_core::select::Method;
 use serde_json::json;
@@ -13,8 +14,10 @@ use std::path::PathBuf;
 /// Replay an observation log and print decisions as JSON Lines.
 #[derive(clap::Args)]
 #[command(
-    after_help = "Prints one line per trial (frames sharing `trial`), or per window of --window-s
-seconds when frames carry no trial:
+    after_help = "Prints one line per trial (frames sharing `trial`); when frames carry no trial,
+one per pointing hold found on the stream (`hold-1`, ..., with `t_start` and
+`t_end`, decided when the hold ends or after 4 s of it), or per window of
+--window-s seconds with --segment windows:
   {\"trial\": \"exp1-p3-a2\", \"method\": \"fused-ray\", \"window\": \"w3\", \"frames\": 64,
    \"votes\": {\"none\": 23, \"w3\": 41}, \"target_px\": [180.2, 300.7]}
 
@@ -38,9 +41,14 @@ pub struct Args {
     /// Keypoint smoothing: mean of the last N present values (1 = off).
     #[arg(long, default_value_t = 10)]
     smooth: usize,
-    /// Decision window in seconds for frames without a trial.
+    /// Decision window in seconds for frames without a trial (with
+    /// `--segment windows`).
     #[arg(long, default_value_t = 4.0)]
     window_s: f64,
+    /// Frames without a trial: decided per pointing hold (`holds`, the
+    /// default) or per tumbling window of --window-s seconds (`windows`).
+    #[arg(long, default_value = "holds", value_parser = ["holds", "windows"])]
+    segment: String,
     /// One line per frame instead of per decision.
     #[arg(long)]
     per_frame: bool,
@@ -96,6 +104,8 @@ fn stream(a: &Args, method: Method, input: impl std::io::BufRead, name: &str, li
         window_s: a.window_s,
     };
     let mut engine = Engine::new(opts);
+    // Per frame, the windows' engine says each frame's vote.
+    let mut holds = (a.segment == "holds" && !a.per_frame).then(|| HoldEngine::new(opts, HoldParams::default()));
     let mut reader = StreamReader::default();
     let mut calibration: Option<Calibration> = None;
     let mut out = std::io::stdout().lock();
@@ -120,12 +130,15 @@ fn stream(a: &Args, method: Method, input: impl std::io::BufRead, name: &str, li
                 let (Some(h), Some(cal)) = (reader.header(), calibration.as_ref()) else {
                     continue;
                 };
-                let d = engine.push(h, cal, &f, &mut |fo: &FrameOut| {
-                    if per_frame {
-                        held.push_str(&frame_line(fo));
-                        held.push('\n');
-                    }
-                });
+                let d = match holds.as_mut() {
+                    Some(he) => he.push(h, cal, &f),
+                    None => engine.push(h, cal, &f, &mut |fo: &FrameOut| {
+                        if per_frame {
+                            held.push_str(&frame_line(fo));
+                            held.push('\n');
+                        }
+                    }),
+                };
                 if let Some(d) = d.filter(|_| !per_frame) {
                     held.push_str(&decision_line(a, &d));
                     held.push('\n');
@@ -142,8 +155,12 @@ fn stream(a: &Args, method: Method, input: impl std::io::BufRead, name: &str, li
     let (Some(h), Some(cal)) = (reader.header(), calibration.as_ref()) else {
         bail!("{name}: the log is empty: line 1 must be the header");
     };
-    if let Some(d) = engine.flush(h, cal).filter(|_| !per_frame) {
-        held.push_str(&decision_line(a, &d));
+    let last = match holds.as_mut() {
+        Some(he) => he.flush(h, cal),
+        None => engine.flush(h, cal).into_iter().collect(),
+    };
+    for d in last.iter().filter(|_| !per_frame) {
+        held.push_str(&decision_line(a, d));
         held.push('\n');
     }
     out.write_all(held.as_bytes())

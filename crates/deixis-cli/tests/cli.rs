@@ -992,3 +992,48 @@ fn perceive_photos_and_video_into_one_log() {
     let d: serde_json::Value = serde_json::from_str(stdout(&out).trim()).unwrap();
     assert_eq!((d["trial"].as_str(), d["frames"].as_u64()), (Some("sign"), Some(9)));
 }
+
+/// A stream without trials (60 s of a simulated user, a few pointing
+/// gestures among other movement): one decision per pointing hold, with its
+/// span; the tumbling windows on request.
+#[test]
+fn select_decides_per_hold_on_an_untrimmed_stream() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = deixis_sim::protocol::untrimmed(1, 1).remove(0);
+    let log = write(dir.path(), "stream.jsonl", &deixis_core::log::write_log(&s.log));
+    let o = deixis(&["select", "--log", log.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let lines: Vec<serde_json::Value> = stdout(&o).lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    // As the library decides it (the test of deixis-sim scores these).
+    let (_, want) = deixis_sim::experiment::untrimmed_score(
+        std::slice::from_ref(&s),
+        deixis_core::engine::SelectOptions::default(),
+        deixis_core::hold::HoldParams::default(),
+    );
+    assert_eq!(lines.len(), want[0].len());
+    assert!(!lines.is_empty());
+    for (l, d) in lines.iter().zip(&want[0]) {
+        assert_eq!(l["trial"], d.trial.as_str());
+        assert_eq!(l["window"].as_str(), d.window.as_deref());
+        let [a, b] = d.span_s.unwrap();
+        assert!((l["t_start"].as_f64().unwrap() - a).abs() < 1e-9 && (l["t_end"].as_f64().unwrap() - b).abs() < 1e-9);
+    }
+    // The pointing gestures at a window, each decided in its hold.
+    let right = s
+        .segments
+        .iter()
+        .filter(|g| g.pointing() && g.window.is_some())
+        .filter(|g| {
+            lines.iter().any(|l| {
+                l["window"].as_str() == g.window.as_deref()
+                    && l["t_start"].as_f64().unwrap() < g.t1
+                    && l["t_end"].as_f64().unwrap() > g.t0
+            })
+        })
+        .count();
+    assert!(right >= 4, "{right} of the stream's 5 gestures at a window");
+    let o = deixis(&["select", "--log", log.to_str().unwrap(), "--segment", "windows"]);
+    assert!(o.status.success());
+    assert_eq!(stdout(&o).lines().count(), 15, "60 s in 4-s windows");
+    assert!(stdout(&o).starts_with(r#"{"trial":"window-1""#));
+}

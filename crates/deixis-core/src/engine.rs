@@ -580,6 +580,7 @@ impl Engine {
             window_camera_m,
             gesture: self.assessment.take(),
             confidence: None,
+            span_s: None,
         };
         d.confidence = crate::confidence::assess(&d);
         Some(d)

@@ -27,6 +27,7 @@ pub mod decide;
 pub mod engine;
 pub mod error;
 pub mod gesture;
+pub mod hold;
 mod json;
 pub mod log;
 pub mod metrics;

@@ -803,6 +803,10 @@ pub struct Decision {
     /// decision line as `p_window` (its window right; null for none),
     /// `p_none` (no window pointed at) and `confidence` (the decision right).
     pub confidence: Option<crate::confidence::Confidence>,
+    /// The hold decided, by the log's clock (first and last frame, s), when
+    /// the decision is of a pointing hold found on an untrimmed stream
+    /// ([`crate::hold`]): added as `t_start` and `t_end`.
+    pub span_s: Option<[f64; 2]>,
 }
 
 /// A decision as a JSON line.
@@ -831,6 +835,10 @@ pub fn decision_to_json(d: &Decision) -> String {
             })),
         );
         o.insert("facing".into(), json!(g.facing.name()));
+    }
+    if let Some([t0, t1]) = d.span_s {
+        o.insert("t_start".into(), finite(t0));
+        o.insert("t_end".into(), finite(t1));
     }
     if let Some(c) = &d.confidence {
         o.insert("p_window".into(), c.window.map_or(Value::Null, finite));

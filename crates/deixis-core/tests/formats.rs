@@ -191,6 +191,7 @@ fn truth_and_decisions() {
         window_camera_m: None,
         gesture: None,
         confidence: None,
+        span_s: None,
         trial: "a".into(),
         method: "paper-3d".into(),
         window: Some("w3".into()),

@@ -348,3 +348,140 @@ pub fn reliability_of(judged: &[Judged]) -> Vec<deixis_core::confidence::Bin> {
         .collect();
     deixis_core::confidence::reliability(&pairs, deixis_core::confidence::BINS)
 }
+
+/// An untrimmed stream's decisions scored as events.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct EventScore {
+    /// Pointing gestures at a window decided once, for that window.
+    pub tp: usize,
+    /// Windows decided elsewhere: a second time for one gesture, the wrong
+    /// window, outside every pointing gesture at a window.
+    pub fp: usize,
+    /// Pointing gestures at a window not decided for it.
+    pub fn_: usize,
+    /// 4-s stretches without a pointing gesture.
+    pub stretches: usize,
+    /// Of them, those in which no window was decided.
+    pub quiet: usize,
+}
+
+impl EventScore {
+    /// Adds another stream's score.
+    pub fn add(&mut self, o: &EventScore) {
+        self.tp += o.tp;
+        self.fp += o.fp;
+        self.fn_ += o.fn_;
+        self.stretches += o.stretches;
+        self.quiet += o.quiet;
+    }
+
+    /// Event F1 (`None` with no event and no decision).
+    pub fn f1(&self) -> Option<f64> {
+        let d = 2 * self.tp + self.fp + self.fn_;
+        (d > 0).then(|| 2.0 * self.tp as f64 / d as f64)
+    }
+
+    /// Share of the stretches without a pointing gesture that decided
+    /// nothing.
+    pub fn quiet_share(&self) -> Option<f64> {
+        (self.stretches > 0).then(|| self.quiet as f64 / self.stretches as f64)
+    }
+}
+
+/// Length of the stretches without pointing that must decide nothing, s.
+pub const QUIET_STRETCH_S: f64 = 4.0;
+
+/// Scores a stream's decisions as events. A decision naming a window
+/// belongs to the segment its hold overlaps most (by `t_start`/`t_end`; a
+/// decision without them is placed nowhere and counts as a false positive).
+/// The time without pointing is cut into whole [`QUIET_STRETCH_S`]
+/// stretches from the start of each run of non-pointing segments; a stretch
+/// is quiet when no window decision's hold has its middle in it.
+pub fn score_stream(stream: &crate::protocol::Stream, decisions: &[Decision]) -> EventScore {
+    let segs = &stream.segments;
+    let mut s = EventScore::default();
+    let mut decided = vec![0usize; segs.len()];
+    let mut right = vec![false; segs.len()];
+    for d in decisions {
+        let Some(w) = &d.window else { continue };
+        let Some([a, b]) = d.span_s else {
+            s.fp += 1;
+            continue;
+        };
+        let overlap = |g: &crate::protocol::Segment| (b.min(g.t1) - a.max(g.t0)).max(0.0);
+        let best = (0..segs.len())
+            .filter(|&i| overlap(&segs[i]) > 0.0 || (a == b && a >= segs[i].t0 && a < segs[i].t1))
+            .max_by(|&i, &j| overlap(&segs[i]).total_cmp(&overlap(&segs[j])));
+        match best {
+            Some(i) if segs[i].pointing() && segs[i].window.as_ref() == Some(w) && decided[i] == 0 => {
+                decided[i] += 1;
+                right[i] = true;
+            }
+            Some(i) => {
+                decided[i] += 1;
+                s.fp += 1;
+            }
+            None => s.fp += 1,
+        }
+    }
+    for (i, g) in segs.iter().enumerate() {
+        if g.pointing() && g.window.is_some() {
+            if right[i] {
+                s.tp += 1;
+            } else {
+                s.fn_ += 1;
+            }
+        }
+    }
+    // The quiet stretches.
+    let mids: Vec<f64> = decisions
+        .iter()
+        .filter(|d| d.window.is_some())
+        .filter_map(|d| d.span_s.map(|[a, b]| 0.5 * (a + b)))
+        .collect();
+    let mut i = 0;
+    while i < segs.len() {
+        if segs[i].pointing() {
+            i += 1;
+            continue;
+        }
+        let a = segs[i].t0;
+        while i < segs.len() && !segs[i].pointing() {
+            i += 1;
+        }
+        let b = segs[i - 1].t1;
+        let mut t = a;
+        while t + QUIET_STRETCH_S <= b + 1e-9 {
+            s.stretches += 1;
+            if !mids.iter().any(|m| *m >= t && *m < t + QUIET_STRETCH_S) {
+                s.quiet += 1;
+            }
+            t += QUIET_STRETCH_S;
+        }
+    }
+    s
+}
+
+/// Every untrimmed stream of [`crate::protocol::untrimmed`] decided per
+/// hold by `opts`, and the events' score over them; the decisions too.
+pub fn untrimmed_score(
+    streams: &[crate::protocol::Stream],
+    opts: SelectOptions,
+    params: deixis_core::hold::HoldParams,
+) -> (EventScore, Vec<Vec<Decision>>) {
+    let mut total = EventScore::default();
+    let mut all = Vec::with_capacity(streams.len());
+    for st in streams {
+        let log = &st.log;
+        let cal = log
+            .header
+            .calibration
+            .clone()
+            .unwrap_or_else(|| Calibration::general(&log.header.camera, None));
+        let mut ds = Vec::new();
+        deixis_core::hold::HoldEngine::new(opts, params).run(&log.header, &cal, &log.frames, |d| ds.push(d));
+        total.add(&score_stream(st, &ds));
+        all.push(ds);
+    }
+    (total, all)
+}

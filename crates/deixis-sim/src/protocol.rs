@@ -519,3 +519,130 @@ pub fn run(p: &Protocol, seed: u64, mode: CalibrationMode, mut progress: impl Fn
     }
     SimRun { logs, truth }
 }
+
+/// One stretch of an untrimmed stream: what the user does from `t0` to
+/// `t1` (s) and the window meant (pointing at a window), or none.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Segment {
+    /// Start, s.
+    pub t0: f64,
+    /// End, s (the last frame's time plus one frame).
+    pub t1: f64,
+    /// What the user does: `point`, a gesture's name, or `idle`.
+    pub what: String,
+    /// The window pointed at (a point that meets no window is none).
+    pub window: Option<String>,
+}
+
+impl Segment {
+    /// Whether the user points in it.
+    pub fn pointing(&self) -> bool {
+        self.what == "point"
+    }
+}
+
+/// An untrimmed stream: one log whose frames carry no `trial`, and what
+/// happened when.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Stream {
+    /// The stream's name.
+    pub name: String,
+    /// The log (the user's own T-pose calibration in its header).
+    pub log: Log,
+    /// The stretches, in time order, covering the stream.
+    pub segments: Vec<Segment>,
+}
+
+/// Length of an untrimmed stream, s.
+pub const STREAM_S: f64 = 60.0;
+
+/// Untrimmed streams (gesture segmentation): `count` streams of
+/// [`STREAM_S`] each, Table 3's users, spots, building and noise. In each,
+/// the user (facing the building) stands idle for 3 s, then alternates 4–7 s
+/// of other movement (every [`Gesture`](crate::human::Gesture), idle
+/// standing) with 3–6 s of pointing at a window; the last stretch is cut at
+/// the stream's end. Changes of pose are instant (no transition movement).
+pub fn untrimmed(count: usize, seed: u64) -> Vec<Stream> {
+    let t3 = table3(1, seed);
+    let camera = t3.camera;
+    let facade_y = 30.0;
+    let building = Building {
+        distance_m: facade_y,
+        ..table3_building()
+    };
+    let windows = building.windows();
+    let mut out = Vec::with_capacity(count);
+    for k in 0..count {
+        let ui = k % t3.users.len();
+        let u = &t3.users[ui];
+        let name = format!("stream-{}-{}", k + 1, u.name);
+        let mut rng = ChaCha8Rng::seed_from_u64(trial_seed(seed, &name));
+        let spot = (k * 5) % 12;
+        let (uav, at) = table3_spot(&mut rng, camera, spot % 3, spot / 3, facade_y);
+        let base = u.standing_at(at);
+        let mut others: Vec<(String, Pose)> = crate::human::Gesture::ALL
+            .iter()
+            .map(|g| (g.name().to_string(), Pose::Gesture(*g)))
+            .collect();
+        others.push(("idle".into(), Pose::Hanging));
+        let header = Header {
+            camera: t3.camera,
+            calibration: Some(simulate_calibration(&t3.camera, u, &t3.noise, seed)),
+            keypoints: None,
+            meta: Some(
+                json!({"source": "deixis-sim", "protocol": "untrimmed", "user": u.name, "height_m": u.height_m, "seed": seed}),
+            ),
+        };
+        let mut log = Log {
+            header,
+            frames: Vec::new(),
+        };
+        let mut segments = Vec::new();
+        let mut t = 0.0;
+        let mut i = 0;
+        while t < STREAM_S - 1e-9 {
+            let (what, pose, dur): (String, Pose, f64) = if i == 0 {
+                ("idle".to_string(), Pose::Hanging, 3.0)
+            } else if i % 2 == 1 {
+                let (label, pose) = others[rng.gen_range(0..others.len())].clone();
+                (label, pose, rng.gen_range(4.0..7.0))
+            } else {
+                let w = &windows[rng.gen_range(0..windows.len())];
+                (
+                    "point".to_string(),
+                    point_at(&base, w.centre(facade_y), Some(true)),
+                    rng.gen_range(3.0..6.0),
+                )
+            };
+            let frames = ((dur.min(STREAM_S - t) * PAPER_FPS).round() as usize).max(1);
+            let spec = TrialSpec {
+                t0: t,
+                ..paper_spec(
+                    format!("{name}-{}-{what}", i + 1),
+                    "untrimmed",
+                    1,
+                    &building,
+                    uav,
+                    Human { pose, ..base },
+                    frames,
+                )
+            };
+            let (mut fs, truth) = simulate_trial(&spec, &t3.noise, seed);
+            for f in &mut fs {
+                f.trial = None;
+            }
+            log.frames.extend(fs);
+            let t1 = t + frames as f64 / PAPER_FPS;
+            segments.push(Segment {
+                t0: t,
+                t1,
+                what,
+                window: truth.window,
+            });
+            t = t1;
+            i += 1;
+        }
+        out.push(Stream { name, log, segments });
+    }
+    out
+}
