@@ -103,69 +103,92 @@ fn keeps(s: &Skeleton, cal: &Calibration, h: &Hold) -> Option<bool> {
     Some((w[0] - h.wrist[0]).hypot(w[1] - h.wrist[1]) <= MOVE_MAX)
 }
 
-/// Decisions per pointing hold on frames without `trial` (see the module).
-pub struct HoldEngine {
-    opts: SelectOptions,
+/// A hold found: its arm and span (first and last frame that kept the
+/// point, s), and whether it ended by reaching [`HoldParams::max_s`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Span {
+    /// The pointing arm.
+    pub arm: Arm,
+    /// First frame, s.
+    pub start: f64,
+    /// Last frame that kept the point, s.
+    pub end: f64,
+    /// Decided at its full length (the arm may still be out).
+    pub full: bool,
+}
+
+/// What a frame did to the hold.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum HoldStep {
+    /// No hold under way.
+    Idle,
+    /// A hold started with this frame, at `start`.
+    Started {
+        /// The pointing arm.
+        arm: Arm,
+        /// Its first frame, s.
+        start: f64,
+    },
+    /// The hold goes on.
+    Holding,
+    /// The hold ended: decide it.
+    Ended(Span),
+}
+
+/// Where pointing holds start and end, from the tracked user alone (see
+/// the module): [`HoldEngine`] and `deixis live`'s controller both follow
+/// their users with it.
+pub struct HoldFinder {
     params: HoldParams,
-    engine: Engine,
-    tracker: UserTracker,
     /// The tracked user of the last `min_s + max_s + 1` s.
     recent: VecDeque<(f64, Skeleton)>,
-    /// Frames of the hold under way, or the lead-in before one.
-    frames: VecDeque<Frame>,
     hold: Option<Hold>,
     /// A hold decided at its full length whose arm is still out: the same
     /// gesture, not a new one, until the arm is lowered or moved.
     held_on: Option<Hold>,
-    holds: usize,
     window: Vec<Skeleton>,
     scratch: gesture::Scratch,
 }
 
-impl HoldEngine {
-    /// A hold engine deciding with `opts`.
-    pub fn new(opts: SelectOptions, params: HoldParams) -> HoldEngine {
-        HoldEngine {
-            opts,
+impl HoldFinder {
+    /// A finder with no hold under way.
+    pub fn new(params: HoldParams) -> HoldFinder {
+        HoldFinder {
             params,
-            engine: Engine::new(opts),
-            tracker: UserTracker::gated(),
             recent: VecDeque::new(),
-            frames: VecDeque::new(),
             hold: None,
             held_on: None,
-            holds: 0,
             window: Vec::new(),
             scratch: gesture::Scratch::default(),
         }
     }
 
-    /// Replays every frame; calls `on_decision` per hold (and per trial).
-    pub fn run(
-        &mut self,
-        header: &Header,
-        calibration: &Calibration,
-        frames: &[Frame],
-        mut on_decision: impl FnMut(Decision),
-    ) {
-        for f in frames {
-            if let Some(d) = self.push(header, calibration, f) {
-                on_decision(d);
-            }
-        }
-        for d in self.flush(header, calibration) {
-            on_decision(d);
-        }
+    /// Its settings.
+    pub fn params(&self) -> &HoldParams {
+        &self.params
     }
 
-    /// Feeds one frame as it arrives. Returns the decision this frame
-    /// closes, if any.
-    pub fn push(&mut self, header: &Header, calibration: &Calibration, f: &Frame) -> Option<Decision> {
-        if f.trial.is_some() {
-            return self.engine.push(header, calibration, f, &mut |_: &FrameOut| {});
-        }
-        let t = f.t;
-        let user = self.tracker.pick(&f.people).map(|i| f.people[i]);
+    /// Whether a hold is under way.
+    pub fn holding(&self) -> bool {
+        self.hold.is_some()
+    }
+
+    /// Forgets everything: what the user does from now on makes the next
+    /// hold.
+    pub fn reset(&mut self) {
+        self.recent.clear();
+        self.hold = None;
+        self.held_on = None;
+    }
+
+    /// The user's skeletons of the hold that last ended (valid until the
+    /// next [`HoldFinder::push`]).
+    pub fn hold_skeletons(&self) -> &[Skeleton] {
+        &self.window
+    }
+
+    /// Follows the tracked user (`None`: not seen) at time `t`.
+    pub fn push(&mut self, t: f64, user: Option<Skeleton>, cal: &Calibration) -> HoldStep {
         let keep = self.params.max_s + self.params.min_s + 1.0;
         while self.recent.front().is_some_and(|(t0, _)| t - t0 > keep || *t0 > t) {
             self.recent.pop_front();
@@ -173,18 +196,8 @@ impl HoldEngine {
         if let Some(u) = user {
             self.recent.push_back((t, u));
         }
-        if self.hold.is_none() {
-            let lead = self.params.min_s + 0.5;
-            while self.frames.front().is_some_and(|g| t - g.t > lead || g.t > t) {
-                self.frames.pop_front();
-            }
-        }
-        if self.frames.len() >= MAX_HOLD_FRAMES {
-            self.frames.pop_front();
-        }
-        self.frames.push_back(f.clone());
         if let Some(mut h) = self.held_on {
-            if user.and_then(|u| keeps(&u, calibration, &h)) == Some(true) {
+            if user.and_then(|u| keeps(&u, cal, &h)) == Some(true) {
                 h.last_extended = t;
             }
             if t - h.last_extended >= self.params.end_s || t < h.last_extended {
@@ -194,45 +207,64 @@ impl HoldEngine {
             } else {
                 self.held_on = Some(h);
             }
-            return None;
+            return HoldStep::Idle;
         }
-        match self.hold {
-            None => {
-                self.hold = self.started(t, calibration);
-                None
-            }
-            Some(mut h) => {
-                if user.and_then(|u| keeps(&u, calibration, &h)) == Some(true) {
-                    h.last_extended = t;
-                }
-                self.hold = Some(h);
-                let ended = t - h.last_extended >= self.params.end_s;
-                let full = t - h.start >= self.params.max_s || self.frames.len() >= MAX_HOLD_FRAMES;
-                if ended || full {
-                    if !ended {
-                        self.held_on = Some(h);
-                    }
-                    self.decide(header, calibration, h)
-                } else {
-                    None
-                }
-            }
+        let Some(mut h) = self.hold else {
+            self.hold = self.started(t, cal);
+            return match self.hold {
+                Some(h) => HoldStep::Started {
+                    arm: h.arm,
+                    start: h.start,
+                },
+                None => HoldStep::Idle,
+            };
+        };
+        if user.and_then(|u| keeps(&u, cal, &h)) == Some(true) {
+            h.last_extended = t;
+        }
+        self.hold = Some(h);
+        let ended = t - h.last_extended >= self.params.end_s || t < h.start;
+        let full = t - h.start >= self.params.max_s;
+        if ended || full {
+            HoldStep::Ended(self.end(h, !ended))
+        } else {
+            HoldStep::Holding
         }
     }
 
-    /// Ends the stream: the decision of a hold under way (if it was held
-    /// [`HoldParams::min_s`]) and of the last trial.
-    pub fn flush(&mut self, header: &Header, calibration: &Calibration) -> Vec<Decision> {
-        let mut out = Vec::new();
-        if let Some(h) = self.hold.filter(|h| h.last_extended - h.start >= self.params.min_s) {
-            out.extend(self.decide(header, calibration, h));
+    /// Ends the hold under way now (a stream's end, a full buffer): its span,
+    /// if it was held [`HoldParams::min_s`] (`force`: at any length).
+    pub fn end_now(&mut self, force: bool) -> Option<Span> {
+        let h = self.hold?;
+        if !force && h.last_extended - h.start < self.params.min_s {
+            self.hold = None;
+            return None;
         }
+        Some(self.end(h, false))
+    }
+
+    fn end(&mut self, h: Hold, full: bool) -> Span {
         self.hold = None;
-        self.held_on = None;
-        self.frames.clear();
-        self.recent.clear();
-        out.extend(self.engine.flush(header, calibration));
-        out
+        // The hold's skeletons, for its check as a whole.
+        self.window.clear();
+        self.window.extend(
+            self.recent
+                .iter()
+                .filter(|(ti, _)| *ti >= h.start - 1e-9 && *ti <= h.last_extended + 1e-9)
+                .map(|r| r.1),
+        );
+        if full {
+            self.held_on = Some(h);
+        } else {
+            // What the user does after this hold makes the next one.
+            self.recent.clear();
+        }
+        Span {
+            arm: h.arm,
+            start: h.start,
+            end: h.last_extended,
+            full,
+        }
     }
 
     /// The user's skeletons of the last `span` s up to `t`, into `window`;
@@ -312,15 +344,101 @@ impl HoldEngine {
             .map_or(start, |(ti, _)| *ti);
         Some(h)
     }
+}
 
-    fn decide(&mut self, header: &Header, cal: &Calibration, h: Hold) -> Option<Decision> {
-        self.hold = None;
+/// Decisions per pointing hold on frames without `trial` (see the module).
+pub struct HoldEngine {
+    opts: SelectOptions,
+    engine: Engine,
+    tracker: UserTracker,
+    finder: HoldFinder,
+    /// Frames of the hold under way, or the lead-in before one.
+    frames: VecDeque<Frame>,
+    holds: usize,
+}
+
+impl HoldEngine {
+    /// A hold engine deciding with `opts`.
+    pub fn new(opts: SelectOptions, params: HoldParams) -> HoldEngine {
+        HoldEngine {
+            opts,
+            engine: Engine::new(opts),
+            tracker: UserTracker::gated(),
+            finder: HoldFinder::new(params),
+            frames: VecDeque::new(),
+            holds: 0,
+        }
+    }
+
+    /// Replays every frame; calls `on_decision` per hold (and per trial).
+    pub fn run(
+        &mut self,
+        header: &Header,
+        calibration: &Calibration,
+        frames: &[Frame],
+        mut on_decision: impl FnMut(Decision),
+    ) {
+        for f in frames {
+            if let Some(d) = self.push(header, calibration, f) {
+                on_decision(d);
+            }
+        }
+        for d in self.flush(header, calibration) {
+            on_decision(d);
+        }
+    }
+
+    /// Feeds one frame as it arrives. Returns the decision this frame
+    /// closes, if any.
+    pub fn push(&mut self, header: &Header, calibration: &Calibration, f: &Frame) -> Option<Decision> {
+        if f.trial.is_some() {
+            return self.engine.push(header, calibration, f, &mut |_: &FrameOut| {});
+        }
+        let t = f.t;
+        let user = self.tracker.pick(&f.people).map(|i| f.people[i]);
+        if !self.finder.holding() {
+            let lead = self.finder.params().min_s + 0.5;
+            while self.frames.front().is_some_and(|g| t - g.t > lead || g.t > t) {
+                self.frames.pop_front();
+            }
+        }
+        if self.frames.len() >= MAX_HOLD_FRAMES {
+            self.frames.pop_front();
+        }
+        self.frames.push_back(f.clone());
+        let span = match self.finder.push(t, user, calibration) {
+            HoldStep::Ended(s) => Some(s),
+            // Bounded in frames too: a stream whose clock hardly moves
+            // must not grow a hold without end.
+            HoldStep::Holding if self.frames.len() >= MAX_HOLD_FRAMES => self.finder.end_now(true),
+            _ => None,
+        };
+        span.and_then(|s| self.decide(header, calibration, s))
+    }
+
+    /// Ends the stream: the decision of a hold under way (if it was held
+    /// [`HoldParams::min_s`]) and of the last trial.
+    pub fn flush(&mut self, header: &Header, calibration: &Calibration) -> Vec<Decision> {
+        let mut out = Vec::new();
+        if let Some(s) = self.finder.end_now(false) {
+            out.extend(self.decide(header, calibration, s));
+        }
+        self.finder.reset();
+        self.frames.clear();
+        out.extend(self.engine.flush(header, calibration));
+        out
+    }
+
+    fn decide(&mut self, header: &Header, cal: &Calibration, s: Span) -> Option<Decision> {
         self.holds += 1;
         let name = format!("hold-{}", self.holds);
-        let (t0, t1) = (h.start, h.last_extended);
         let mut engine = Engine::new(self.opts);
         let mut decision = None;
-        for f in self.frames.iter().filter(|f| f.t >= t0 - 1e-9 && f.t <= t1 + 1e-9) {
+        for f in self
+            .frames
+            .iter()
+            .filter(|f| f.t >= s.start - 1e-9 && f.t <= s.end + 1e-9)
+        {
             let mut g = f.clone();
             g.trial = Some(name.clone());
             if let Some(d) = engine.push(header, cal, &g, &mut |_: &FrameOut| {}) {
@@ -330,11 +448,9 @@ impl HoldEngine {
         if let Some(d) = engine.flush(header, cal) {
             decision = Some(d);
         }
-        // What the user does after this hold makes the next one.
         self.frames.clear();
-        self.recent.clear();
         decision.map(|mut d| {
-            d.span_s = Some([t0, t1]);
+            d.span_s = Some([s.start, s.end]);
             d
         })
     }

@@ -10,12 +10,14 @@
 //!                                    └──────────┴───────────┴─► Cancelled (button, timeout, no window)
 //! ```
 //!
-//! A *hold* starts when the last [`LiveOptions::hold_min_s`] of the tracked
-//! user's skeletons pass the gesture rule ([`gesture::assess`]: one arm
-//! extended and still, the other not, not facing the camera). It ends when
-//! the pointing arm has not been extended for [`LiveOptions::end_s`], or
-//! after [`LiveOptions::hold_max_s`] (the paper's 4-s decision window). Its
-//! frames, up to the last one with the arm extended, are decided by the
+//! Holds are found by the library's rule ([`deixis_core::hold::HoldFinder`],
+//! as `deixis select` finds them on an untrimmed log): a hold starts when
+//! the last [`HoldParams::min_s`] of the tracked user's skeletons pass the
+//! gesture rule ([`gesture::assess`]: one arm extended and still, the other
+//! not, not facing the camera); it ends when no frame has kept the point for
+//! [`HoldParams::end_s`] (0.1 s here: a live user waits for the answer), or
+//! after [`HoldParams::max_s`] (the paper's 4-s decision window). Its
+//! frames, up to the last one that kept the point, are decided by the
 //! selection engine as one trial. The user confirms with the other hand
 //! raised above the head for [`LiveOptions::confirm_s`], or with the live
 //! view's button ([`Controller::confirm`]).
@@ -27,7 +29,8 @@ use crate::Perceived;
 use deixis_core::calibration::{is_tpose, Calibration};
 use deixis_core::camera::Camera;
 use deixis_core::engine::{Engine, SelectOptions};
-use deixis_core::gesture::{self, Assessment};
+use deixis_core::gesture;
+use deixis_core::hold::{HoldFinder, HoldParams, HoldStep, Span};
 use deixis_core::log::{Decision, Frame as LogFrame, Header};
 use deixis_core::skeleton::{Arm, Skeleton};
 use deixis_core::tracking::UserTracker;
@@ -118,13 +121,8 @@ pub struct LiveOptions {
     pub wait_for_slam: bool,
     /// The T-pose is held this long, s.
     pub tpose_s: f64,
-    /// A hold is recognised over this much of the stream, s.
-    pub hold_min_s: f64,
-    /// A hold is decided at this length at most, s (the paper's window).
-    pub hold_max_s: f64,
-    /// The hold has ended when the pointing arm has not been extended for
-    /// this long, s.
-    pub end_s: f64,
+    /// When a hold starts and ends.
+    pub hold: HoldParams,
     /// The confirm gesture is held this long, s.
     pub confirm_s: f64,
     /// A decision not confirmed within this long is cancelled, s.
@@ -139,9 +137,10 @@ impl LiveOptions {
             calibration,
             wait_for_slam: true,
             tpose_s: 2.0,
-            hold_min_s: 1.0,
-            hold_max_s: 4.0,
-            end_s: 0.1,
+            hold: HoldParams {
+                end_s: 0.1,
+                ..HoldParams::default()
+            },
             confirm_s: 1.0,
             decided_timeout_s: 30.0,
         }
@@ -217,8 +216,7 @@ pub enum Event {
     },
 }
 
-/// The most frames a hold keeps (4 s at 120 frames/s, and its lead-in).
-pub const MAX_HOLD_FRAMES: usize = 720;
+pub use deixis_core::hold::MAX_HOLD_FRAMES;
 
 /// The procedure's state machine.
 pub struct Controller {
@@ -228,27 +226,18 @@ pub struct Controller {
     /// The general model, until a T-pose calibrates.
     fallback: Calibration,
     tracker: UserTracker,
-    /// The tracked user, per frame: (t, skeleton).
-    recent: VecDeque<(f64, Skeleton)>,
-    /// Log frames of the current hold (and the `hold_min_s` before it).
+    /// Where the user's holds start and end.
+    finder: HoldFinder,
+    /// Log frames of the current hold (and the `min_s` before it).
     frames: VecDeque<(LogFrame, Option<Se3>)>,
     tpose_since: Option<f64>,
     tpose: Vec<Skeleton>,
-    hold: Option<Hold>,
     holds: usize,
     target: Option<Target>,
     decided_at: f64,
     confirm_since: Option<f64>,
     scratch: gesture::Scratch,
-    window: Vec<Skeleton>,
     last_t: f64,
-}
-
-#[derive(Debug, Clone, Copy)]
-struct Hold {
-    arm: Arm,
-    start: f64,
-    last_extended: f64,
 }
 
 impl Controller {
@@ -269,23 +258,22 @@ impl Controller {
         } else {
             Controller::after_slam(&opts)
         };
+        let hold = opts.hold;
         Controller {
             opts,
             state,
             calibration,
             fallback,
             tracker: UserTracker::gated(),
-            recent: VecDeque::new(),
+            finder: HoldFinder::new(hold),
             frames: VecDeque::new(),
             tpose_since: None,
             tpose: Vec::new(),
-            hold: None,
             holds: 0,
             target: None,
             decided_at: 0.0,
             confirm_since: None,
             scratch: gesture::Scratch::default(),
-            window: Vec::new(),
             last_t: 0.0,
         }
     }
@@ -335,7 +323,7 @@ impl Controller {
             return false;
         }
         let t = self.last_t;
-        self.hold = None;
+        self.finder.reset();
         self.target = None;
         self.go(t, State::Cancelled, format!("cancelled by {by}"), out);
         true
@@ -357,19 +345,12 @@ impl Controller {
         // A button's or a command's state lasts one frame.
         if matches!(self.state, State::Cancelled | State::CommandSent) {
             // A new hold is made of what the user does from now on.
-            self.recent.clear();
+            self.finder.reset();
             self.go(t, State::Ready, "ready for the next point", out);
         }
         let user = self.tracker.pick(&f.people).map(|i| f.people[i]);
-        let keep = self.opts.hold_max_s + self.opts.hold_min_s + 1.0;
-        while self.recent.front().is_some_and(|(t0, _)| t - t0 > keep) {
-            self.recent.pop_front();
-        }
-        if let Some(u) = user {
-            self.recent.push_back((t, u));
-        }
         if self.state != State::Pointing {
-            let lead = self.opts.hold_min_s + 0.5;
+            let lead = self.opts.hold.min_s + 0.5;
             while self.frames.front().is_some_and(|g| t - g.0.t > lead) {
                 self.frames.pop_front();
             }
@@ -384,7 +365,7 @@ impl Controller {
                 }
             }
             State::Calibrating => self.calibrating(t, user, out),
-            State::Ready => self.ready(t, out),
+            State::Ready => self.ready(t, user, out),
             State::Pointing => self.pointing(header, t, user, out),
             State::Decided => self.decided(t, user, out),
             State::Confirmed | State::Cancelled | State::CommandSent => {}
@@ -425,100 +406,39 @@ impl Controller {
         self.calibration.clone().unwrap_or_else(|| self.fallback.clone())
     }
 
-    /// The last `span` seconds of the tracked user, into `self.window`.
-    fn last(&mut self, t: f64, span: f64) -> f64 {
-        self.window.clear();
-        let mut first = t;
-        for (ti, s) in self.recent.iter().rev() {
-            if t - ti > span {
-                break;
-            }
-            first = *ti;
-            self.window.push(*s);
-        }
-        self.window.reverse();
-        t - first
-    }
-
-    fn assess_last(&mut self, t: f64, span: f64) -> Option<(Assessment, f64)> {
-        let covered = self.last(t, span);
-        // Too few frames or too short a stretch is no hold.
-        if self.window.len() < 5 || covered < 0.8 * span {
-            return None;
-        }
+    fn ready(&mut self, t: f64, user: Option<Skeleton>, out: &mut Vec<Event>) {
         let cal = self.cal();
-        Some((gesture::assess_with(&self.window, &cal, &mut self.scratch), t - covered))
-    }
-
-    fn ready(&mut self, t: f64, out: &mut Vec<Event>) {
-        let Some((a, start)) = self.assess_last(t, self.opts.hold_min_s) else {
-            return;
-        };
-        if a.pointing == Some(true) && a.may_decide() {
-            // A hand held straight up is the confirm gesture, not a point.
-            let cal = self.cal();
-            let up = a.arm.is_some_and(|arm| {
-                let raised = self
-                    .window
-                    .iter()
-                    .filter(|s| gesture::arm_raised(s, &cal, arm) == Some(true))
-                    .count();
-                2 * raised > self.window.len()
-            });
-            if let Some(arm) = a.arm.filter(|_| !up) {
-                // The hold starts at its first frame with the arm extended.
-                let first = self
-                    .recent
-                    .iter()
-                    .filter(|(ti, _)| *ti >= start - 1e-9)
-                    .find(|(_, s)| gesture::arm_extended(s, &cal, arm) == Some(true))
-                    .map_or(start, |(ti, _)| *ti);
-                self.hold = Some(Hold {
-                    arm,
-                    start: first,
-                    last_extended: t,
-                });
-                out.push(Event::HoldStarted { t, arm });
-                self.go(t, State::Pointing, "a pointing hold", out);
-            }
+        if let HoldStep::Started { arm, .. } = self.finder.push(t, user, &cal) {
+            out.push(Event::HoldStarted { t, arm });
+            self.go(t, State::Pointing, "a pointing hold", out);
         }
     }
 
     fn pointing(&mut self, header: &Header, t: f64, user: Option<Skeleton>, out: &mut Vec<Event>) {
-        let Some(mut hold) = self.hold else {
-            self.go(t, State::Ready, "no hold", out);
-            return;
-        };
         let cal = self.cal();
-        if user.and_then(|u| gesture::arm_extended(&u, &cal, hold.arm)) == Some(true) {
-            hold.last_extended = t;
-        }
-        self.hold = Some(hold);
-        let ended = t - hold.last_extended >= self.opts.end_s;
-        // Also bounded in frames: a stream whose clock hardly moves must not
-        // grow the hold without end.
-        let full = hold.last_extended - hold.start >= self.opts.hold_max_s || self.frames.len() >= MAX_HOLD_FRAMES;
-        if ended || full {
-            self.decide(header, &cal, hold, t, out);
+        let span = match self.finder.push(t, user, &cal) {
+            HoldStep::Ended(s) => Some(s),
+            // Also bounded in frames: a stream whose clock hardly moves must
+            // not grow the hold without end.
+            HoldStep::Holding if self.frames.len() >= MAX_HOLD_FRAMES => self.finder.end_now(true),
+            HoldStep::Holding => None,
+            HoldStep::Idle | HoldStep::Started { .. } => {
+                self.go(t, State::Ready, "no hold", out);
+                None
+            }
+        };
+        if let Some(s) = span {
+            self.decide_hold(header, &cal, s, t, out);
         }
     }
 
-    fn decide(&mut self, header: &Header, cal: &Calibration, hold: Hold, t: f64, out: &mut Vec<Event>) {
-        self.decide_hold(header, cal, hold, t, out);
-        // A new hold is made of what the user does after this one.
-        self.recent.clear();
-    }
-
-    fn decide_hold(&mut self, header: &Header, cal: &Calibration, hold: Hold, t: f64, out: &mut Vec<Event>) {
-        self.hold = None;
+    fn decide_hold(&mut self, header: &Header, cal: &Calibration, hold: Span, t: f64, out: &mut Vec<Event>) {
         self.holds += 1;
         let name = format!("hold-{}", self.holds);
-        let (t0, t1) = (hold.start, hold.last_extended);
+        let (t0, t1) = (hold.start, hold.end);
         // The hold's skeletons must still pass the rule as a whole.
-        let span = t1 - t0;
-        let whole = self.last(t1, span);
-        let skeletons = self.window.len();
-        let a = (skeletons >= 5 && whole > 0.0).then(|| gesture::assess_with(&self.window, cal, &mut self.scratch));
+        let skeletons = self.finder.hold_skeletons();
+        let a = (skeletons.len() >= 5 && t1 > t0).then(|| gesture::assess_with(skeletons, cal, &mut self.scratch));
         if !a.is_some_and(|a| a.pointing == Some(true) && a.may_decide()) {
             out.push(Event::NoWindow {
                 t,
