@@ -190,7 +190,10 @@ impl HoldFinder {
     /// Follows the tracked user (`None`: not seen) at time `t`.
     pub fn push(&mut self, t: f64, user: Option<Skeleton>, cal: &Calibration) -> HoldStep {
         let keep = self.params.max_s + self.params.min_s + 1.0;
-        while self.recent.front().is_some_and(|(t0, _)| t - t0 > keep || *t0 > t) {
+        while self.recent.front().is_some_and(|(t0, _)| t - t0 > keep || *t0 > t)
+            || self.recent.len() >= MAX_HOLD_FRAMES
+        {
+            // Bounded in frames too: a clock that hardly moves keeps them all.
             self.recent.pop_front();
         }
         if let Some(u) = user {
@@ -453,5 +456,23 @@ impl HoldEngine {
             d.span_s = Some([s.start, s.end]);
             d
         })
+    }
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used, clippy::expect_used)]
+mod tests {
+    use super::*;
+    use crate::camera::Camera;
+
+    #[test]
+    fn a_clock_that_does_not_move_keeps_the_buffers_bounded() {
+        let cal = Calibration::general(&Camera::BEBOP2, None);
+        let mut f = HoldFinder::new(HoldParams::default());
+        let s = Skeleton::default();
+        for _ in 0..5 * MAX_HOLD_FRAMES {
+            f.push(1.0, Some(s), &cal);
+        }
+        assert!(f.recent.len() <= MAX_HOLD_FRAMES);
     }
 }
