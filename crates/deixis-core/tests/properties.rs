@@ -120,6 +120,21 @@ proptest! {
     }
 
     #[test]
+    fn hold_engine_never_panics(users in proptest::collection::vec(skeleton(), 1..4), windows in boxes(), map in points(), m in 0usize..3, dts in proptest::collection::vec(-0.5..0.5f64, 1..80)) {
+        // Frames without a trial, on a clock that may stall or run back.
+        let mut t = 0.0;
+        let frames: Vec<log::Frame> = dts.iter().enumerate().map(|(i, dt)| { t += dt; log::Frame { trial: None, t, people: if i % 5 == 4 { Vec::new() } else { users.clone() }, windows: windows.clone(), map_points: map.clone(), world_from_camera: None } }).collect();
+        let header = log::Header { camera: Camera::BEBOP2, calibration: None, keypoints: None, meta: None };
+        let cal = Calibration::general(&Camera::BEBOP2, None);
+        let opts = SelectOptions { method: Method::ALL[m], ..SelectOptions::default() };
+        deixis_core::hold::HoldEngine::new(opts, deixis_core::hold::HoldParams::default()).run(&header, &cal, &frames, |d| {
+            let [a, b] = d.span_s.unwrap();
+            assert!(a.is_finite() && b.is_finite() && d.trial.starts_with("hold-"));
+            if let Some(c) = d.confidence { assert!((0.0..=1.0).contains(&c.of_decision())); }
+        });
+    }
+
+    #[test]
     fn projection_round_trip(x in -50.0..50.0f64, y in -50.0..50.0f64, z in 0.1..200.0f64) {
         let cam = Camera::BEBOP2;
         let [u, v] = cam.project([x, y, z]).unwrap();
