@@ -526,7 +526,11 @@ fn in_a_real_browser_the_page_shows_the_decision_and_confirm_sends_it() {
     let _one = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     deps();
     let dir = tempfile::tempdir().unwrap();
-    let (flight, _) = render(dir.path(), Some("slide:1.5,t-pose:2.5,stand:1,point:3,stand:2"));
+    // A longer slide and T-pose than the other flights: this run's file
+    // source is the first live run of the binary, and on a loaded CI machine
+    // a 1.5-s slide once left no time to calibrate before the point
+    // (stop 17's CI: no decision in 60 s).
+    let (flight, _) = render(dir.path(), Some("slide:2.5,t-pose:3,stand:1,point:3,stand:2"));
     let (_autopilot, ap_port, rec) = autopilot(dir.path(), false);
     let http_addr = format!("127.0.0.1:{}", free_tcp());
     let events = dir.path().join("events.jsonl");
@@ -556,6 +560,12 @@ fn in_a_real_browser_the_page_shows_the_decision_and_confirm_sends_it() {
         .output()
         .expect("node runs");
     let said: Value = serde_json::from_slice(o.stdout.trim_ascii()).unwrap_or(Value::Null);
+    if !o.status.success() {
+        // What the run went through, for the failure's message.
+        for e in lines(&events) {
+            eprintln!("event: {e}");
+        }
+    }
     assert!(o.status.success(), "{said} {}", String::from_utf8_lossy(&o.stderr));
     assert_eq!(said["confirm_enabled"], true);
     assert!(
