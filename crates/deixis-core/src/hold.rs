@@ -314,18 +314,9 @@ impl HoldFinder {
         if 2 * raised > self.window.len() {
             return None;
         }
-        let mut xs: Vec<f64> = self
-            .window
-            .iter()
-            .filter_map(|s| wrist_at(s, arm))
-            .map(|w| w[0])
-            .collect();
-        let mut ys: Vec<f64> = self
-            .window
-            .iter()
-            .filter_map(|s| wrist_at(s, arm))
-            .map(|w| w[1])
-            .collect();
+        let wrists: Vec<[f64; 2]> = self.window.iter().filter_map(|s| wrist_at(s, arm)).collect();
+        let mut xs: Vec<f64> = wrists.iter().map(|w| w[0]).collect();
+        let mut ys: Vec<f64> = wrists.iter().map(|w| w[1]).collect();
         let (Some(x), Some(y)) = (
             crate::select::fused::median(&mut xs),
             crate::select::fused::median(&mut ys),

@@ -52,22 +52,16 @@ fn main() -> Result<(), String> {
             window,
             none: none[0],
         };
-        let pairs: Vec<(f64, bool)> = held
-            .iter()
-            .filter(of)
-            .map(|j| {
-                let c = model.assess(&features(&j.decision), j.decision.window.is_some());
-                (c.of_decision(), j.right())
-            })
-            .collect();
-        let train_pairs: Vec<(f64, bool)> = train
-            .iter()
-            .filter(of)
-            .map(|j| {
-                let c = model.assess(&features(&j.decision), j.decision.window.is_some());
-                (c.of_decision(), j.right())
-            })
-            .collect();
+        let judge = |set: &[Judged]| -> Vec<(f64, bool)> {
+            set.iter()
+                .filter(of)
+                .map(|j| {
+                    let c = model.assess(&features(&j.decision), j.decision.window.is_some());
+                    (c.of_decision(), j.right())
+                })
+                .collect()
+        };
+        let (pairs, train_pairs) = (judge(&held), judge(&train));
         let train_ece = ece(&reliability(&train_pairs, BINS)).unwrap_or(f64::NAN);
         println!("  on its own trials (seed {fit_seed}): ECE {train_ece:.4}");
         let curve = reliability(&pairs, BINS);
@@ -109,7 +103,14 @@ fn main() -> Result<(), String> {
         methods: models,
     };
     let text = serde_json::to_string_pretty(&model).map_err(|e| e.to_string())?;
-    std::fs::write(out, text + "\n").map_err(|e| format!("{out}: {e}"))?;
+    // Beside the target, then renamed over it: never half-written; and
+    // never over a FIFO, a device or a folder.
+    if std::fs::metadata(out).is_ok_and(|m| !m.is_file()) {
+        return Err(format!("{out}: not a regular file; not replaced"));
+    }
+    let tmp = format!("{out}.tmp");
+    std::fs::write(&tmp, text + "\n").map_err(|e| format!("{tmp}: {e}"))?;
+    std::fs::rename(&tmp, out).map_err(|e| format!("{out}: {e}"))?;
     println!("wrote {out}");
     Ok(())
 }
