@@ -6,8 +6,7 @@
 use crate::anthropometry::{self, DEFAULT_HEIGHT_M};
 use crate::camera::Camera;
 use crate::error::FormatError;
-use crate::json::{as_object, req, req_f64, At};
-use crate::log::{keypoints_json, parse_keypoints};
+use crate::json::{as_object, keypoints_json, parse_keypoints, req, req_f64, At};
 use crate::skeleton::{joint, pointing_arm, Keypoint, Skeleton, JOINTS};
 use serde_json::{json, Value};
 

@@ -2,7 +2,8 @@
 //! every mismatch into a [`FormatError`] naming the line and the field.
 
 use crate::error::FormatError;
-use serde_json::{Map, Value};
+use crate::skeleton::{Skeleton, JOINTS};
+use serde_json::{json, Map, Value};
 
 /// Where a value sits: the line and the dotted field path.
 #[derive(Clone, Copy)]
@@ -91,5 +92,46 @@ pub(crate) fn opt_str(
             join(prefix, key),
             format!("expected a string, found {}", kind(v)),
         )),
+    }
+}
+
+/// Parses a 75-number keypoint array at `field`.
+pub(crate) fn parse_keypoints(v: &Value, lineno: usize, field: &str) -> Result<Skeleton, FormatError> {
+    let at = At { line: lineno, field };
+    let arr = as_array(v, at)?;
+    if arr.len() != 3 * JOINTS {
+        return Err(at.err(format!(
+            "expected 75 numbers (x, y, c for 25 BODY_25 joints), found {}",
+            arr.len()
+        )));
+    }
+    let mut flat = [0.0; 3 * JOINTS];
+    for (i, x) in arr.iter().enumerate() {
+        let f = format!("{field}[{i}]");
+        flat[i] = as_f64(
+            x,
+            At {
+                line: lineno,
+                field: &f,
+            },
+        )?;
+    }
+    Skeleton::from_flat(&flat).map_err(|e| at.err(e.to_string()))
+}
+
+/// A skeleton as its 75-number keypoint array (x, y, c per BODY_25 joint;
+/// a missing joint is three zeros, as in OpenPose).
+pub(crate) fn keypoints_json(s: &Skeleton) -> Value {
+    Value::Array(s.to_flat().iter().map(|&x| finite(x)).collect())
+}
+
+/// A number as JSON; a non-finite one as null.
+pub(crate) fn finite(x: f64) -> Value {
+    // Our own writers never hold NaN (it never leaves a function), but a
+    // writer must not emit invalid JSON either.
+    if x.is_finite() {
+        json!(x)
+    } else {
+        Value::Null
     }
 }

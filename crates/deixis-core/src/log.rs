@@ -7,8 +7,8 @@
 use crate::calibration::Calibration;
 use crate::camera::Camera;
 use crate::error::FormatError;
-use crate::json::{as_array, as_f64, as_object, join, opt_str, req, req_f64, At};
-use crate::skeleton::{Skeleton, JOINTS};
+use crate::json::{as_array, as_f64, as_object, join, finite, keypoints_json, opt_str, parse_keypoints, req, req_f64, At};
+use crate::skeleton::Skeleton;
 use serde_json::{json, Map, Value};
 
 /// The format name on line 1.
@@ -260,30 +260,6 @@ fn parse_camera(cam: &Map<String, Value>, lineno: usize) -> Result<Camera, Forma
     };
     camera.validate().map_err(|m| FormatError::line(lineno, "camera", m))?;
     Ok(camera)
-}
-
-/// Parses a 75-number keypoint array at `field`.
-pub(crate) fn parse_keypoints(v: &Value, lineno: usize, field: &str) -> Result<Skeleton, FormatError> {
-    let at = At { line: lineno, field };
-    let arr = as_array(v, at)?;
-    if arr.len() != 3 * JOINTS {
-        return Err(at.err(format!(
-            "expected 75 numbers (x, y, c for 25 BODY_25 joints), found {}",
-            arr.len()
-        )));
-    }
-    let mut flat = [0.0; 3 * JOINTS];
-    for (i, x) in arr.iter().enumerate() {
-        let f = format!("{field}[{i}]");
-        flat[i] = as_f64(
-            x,
-            At {
-                line: lineno,
-                field: &f,
-            },
-        )?;
-    }
-    Skeleton::from_flat(&flat).map_err(|e| at.err(e.to_string()))
 }
 
 /// The largest |t| of a frame, seconds: Unix time (1.8e9 s in 2027) fits,
@@ -605,16 +581,6 @@ pub fn read_log(text: &str) -> Result<Log, FormatError> {
     Ok(Log { header, frames })
 }
 
-fn finite(x: f64) -> Value {
-    // Our own writers never hold NaN (it never leaves a function), but a
-    // writer must not emit invalid JSON either.
-    if x.is_finite() {
-        json!(x)
-    } else {
-        Value::Null
-    }
-}
-
 /// The header as a JSON line (no trailing newline).
 pub fn header_to_json(h: &Header) -> String {
     let c = &h.camera;
@@ -640,10 +606,6 @@ pub fn header_to_json(h: &Header) -> String {
         o.insert("meta".into(), m.clone());
     }
     Value::Object(o).to_string()
-}
-
-pub(crate) fn keypoints_json(s: &Skeleton) -> Value {
-    Value::Array(s.to_flat().iter().map(|&x| finite(x)).collect())
 }
 
 /// A frame as a JSON line (no trailing newline).

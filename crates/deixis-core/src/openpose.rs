@@ -3,8 +3,7 @@
 //! Face and hand arrays are ignored; only BODY_25 is read.
 
 use crate::error::FormatError;
-use crate::json::{as_array, as_object, At};
-use crate::log::parse_keypoints;
+use crate::json::{as_array, as_object, parse_keypoints, At};
 use crate::skeleton::Skeleton;
 use serde_json::Value;
 
