@@ -7,7 +7,9 @@
 use crate::calibration::Calibration;
 use crate::camera::Camera;
 use crate::error::FormatError;
-use crate::json::{as_array, as_f64, as_object, join, finite, keypoints_json, opt_str, parse_keypoints, req, req_f64, At};
+use crate::json::{
+    as_array, as_f64, as_object, finite, join, keypoints_json, opt_str, parse_keypoints, req, req_f64, At,
+};
 use crate::skeleton::Skeleton;
 use serde_json::{json, Map, Value};
 

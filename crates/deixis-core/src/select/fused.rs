@@ -19,6 +19,11 @@
 //! point, or none when the ray mostly misses the facade or the point falls in
 //! no window.
 
+mod trial;
+pub use trial::{
+    fused_sigma, FusedTrial, MAX_SNAP_BOX, MAX_TRIAL_POINTS, MIN_BOX_PRESENCE, SIGMA_FLOOR_BOX, SNAP_SIGMAS,
+};
+
 use super::{box_containing, FrameInput, Workspace};
 use crate::camera::Camera;
 use crate::skeleton::{arm_angles, joint, Arm, Keypoint, Skeleton};

@@ -2,7 +2,7 @@
 //! Eq. 1): the line from the elbow through the wrist to the image border; of
 //! the boxes it crosses, the one whose centre is nearest the line.
 
-use super::{FrameEstimate, FrameInput};
+use super::{FrameEstimate, FrameInput, TrialDecision, TrialEnd, TrialFrame, TrialState};
 use crate::skeleton::pointing_arm;
 
 /// Whether the ray `o + t·d`, t ≥ 0, meets the box `[x1, y1, x2, y2]` (slab test).
@@ -59,4 +59,27 @@ pub fn select(input: &FrameInput) -> Option<FrameEstimate> {
         target_px: None,
         weight: e.c.min(w.c),
     })
+}
+
+/// `paper-2d` keeps nothing of a trial but the votes: the mode decides.
+#[derive(Debug, Default)]
+pub struct Paper2dTrial;
+
+impl TrialState for Paper2dTrial {
+    fn reset(&mut self) {}
+
+    fn frame(&mut self, f: &TrialFrame) -> (Option<u32>, Option<[f64; 2]>) {
+        let Some(user) = f.user else { return (None, None) };
+        match select(&f.input(user)) {
+            Some(e) => (e.window.map(|i| f.ids[i]), None),
+            None => (None, None),
+        }
+    }
+
+    fn decide(&mut self, end: &TrialEnd) -> TrialDecision {
+        TrialDecision {
+            window: end.votes.winner(),
+            ..TrialDecision::default()
+        }
+    }
 }

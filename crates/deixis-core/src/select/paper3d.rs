@@ -4,7 +4,8 @@
 //! image position without the perspective shift, and the depth chain mixes
 //! pixel scales taken at D_f and D_c.
 
-use super::{box_containing, FrameEstimate, FrameInput};
+use super::{box_containing, FrameEstimate, FrameInput, TrialDecision, TrialEnd, TrialFrame, TrialState};
+use crate::select::fused::median;
 use crate::skeleton::{joint, pointing_arm, Arm, Skeleton};
 
 /// Intermediate quantities of one frame, for tests and reports.
@@ -118,4 +119,45 @@ pub fn select(input: &FrameInput) -> Option<FrameEstimate> {
         target_px: Some(t.target_px),
         weight: 1.0,
     })
+}
+
+/// `paper-3d` over a trial: the mode of the votes decides; the target
+/// reported is the median of the frames' T_P.
+#[derive(Debug, Default)]
+pub struct Paper3dTrial {
+    targets_u: Vec<f64>,
+    targets_v: Vec<f64>,
+}
+
+impl TrialState for Paper3dTrial {
+    fn reset(&mut self) {
+        self.targets_u.clear();
+        self.targets_v.clear();
+    }
+
+    fn frame(&mut self, f: &TrialFrame) -> (Option<u32>, Option<[f64; 2]>) {
+        let Some(user) = f.user else { return (None, None) };
+        match select(&f.input(user)) {
+            Some(e) => {
+                if let Some(t) = e.target_px {
+                    self.targets_u.push(t[0]);
+                    self.targets_v.push(t[1]);
+                }
+                (e.window.map(|i| f.ids[i]), e.target_px)
+            }
+            None => (None, None),
+        }
+    }
+
+    fn decide(&mut self, end: &TrialEnd) -> TrialDecision {
+        let target_px = match (median(&mut self.targets_u), median(&mut self.targets_v)) {
+            (Some(u), Some(v)) => Some([u, v]),
+            _ => None,
+        };
+        TrialDecision {
+            window: end.votes.winner(),
+            target_px,
+            window_camera_m: None,
+        }
+    }
 }
