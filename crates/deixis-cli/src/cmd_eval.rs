@@ -4,7 +4,7 @@ use crate::io::read;
 use crate::report::{fmt, metrics_json, pct, table};
 use anyhow::{bail, Context, Result};
 use deixis_core::log::{read_decisions, read_truth};
-use deixis_core::metrics::{outcome, Confusion};
+use deixis_core::metrics::{judge, Confusion};
 use std::collections::{BTreeMap, HashMap};
 use std::path::PathBuf;
 
@@ -40,41 +40,14 @@ pub fn run(a: Args) -> Result<()> {
     }
     let truth = read_truth(&read(&a.truth)?).with_context(|| format!("{}", a.truth.display()))?;
     let decisions = read_decisions(&read(&a.decisions)?).with_context(|| format!("{}", a.decisions.display()))?;
-    let mut by_trial: HashMap<&str, Option<&str>> = HashMap::new();
-    for d in &decisions {
-        let t = &d.trial;
-        if by_trial.insert(t.as_str(), d.window.as_deref()).is_some() {
-            bail!("{}: trial `{t}` is decided twice", a.decisions.display());
-        }
-    }
-    let mut seen: HashMap<&str, usize> = HashMap::new();
-    for (i, t) in truth.iter().enumerate() {
-        if let Some(first) = seen.insert(t.trial.as_str(), i + 1) {
-            bail!(
-                "{}: trial `{}` is in the truth twice (entries {first} and {}); it would be scored twice",
-                a.truth.display(),
-                t.trial,
-                i + 1
-            );
-        }
-    }
-    let missing: Vec<&str> = truth
-        .iter()
-        .filter(|t| !by_trial.contains_key(t.trial.as_str()))
-        .map(|t| t.trial.as_str())
-        .collect();
-    if !missing.is_empty() {
-        bail!(
-            "{} of {} truth trials have no decision (first: `{}`); were the decisions made on the same logs?",
-            missing.len(),
-            truth.len(),
-            missing[0]
-        );
-    }
+    let judged = judge(
+        &truth,
+        decisions.iter().map(|d| (d.trial.as_str(), d.window.as_deref())),
+    )
+    .with_context(|| format!("{} against {}", a.decisions.display(), a.truth.display()))?;
     let mut groups: BTreeMap<String, Confusion> = BTreeMap::new();
     let mut total = Confusion::default();
-    for t in &truth {
-        let o = outcome(t.window.as_deref(), by_trial.get(t.trial.as_str()).copied().flatten());
+    for (t, &o) in truth.iter().zip(&judged.outcomes) {
         total.add(o);
         let key = match a.by.as_deref() {
             Some("row") => Some(t.row.map_or("(none)".to_string(), |r| format!("row {r}"))),
@@ -85,7 +58,7 @@ pub fn run(a: Args) -> Result<()> {
             groups.entry(k).or_default().add(o);
         }
     }
-    let extra = decisions.len() - truth.len().min(decisions.len());
+    let extra = judged.extra;
     let calibration = calibration(&truth, &decisions);
     if a.json {
         let g: serde_json::Map<String, serde_json::Value> =

@@ -5,9 +5,9 @@ use crate::report::{fmt, metrics_json, table};
 use anyhow::{bail, Context, Result};
 use deixis_core::engine::SelectOptions;
 use deixis_core::log::{decision_to_json, truth_to_json, Decision};
-use deixis_core::metrics::Confusion;
+use deixis_core::metrics::{Confusion, Judgement};
 use deixis_core::select::Method;
-use deixis_sim::experiment::{decide, score, table2_columns, table3_columns, Column};
+use deixis_sim::experiment::{decide, judge_decisions, table2_columns, table3_columns, Column};
 use deixis_sim::protocol::{self, CalibrationMode, Protocol, SimRun};
 use std::path::PathBuf;
 use std::time::Instant;
@@ -142,6 +142,9 @@ struct Outcome {
     protocol: Protocol,
     run: SimRun,
     decisions: Vec<(Method, Vec<Decision>)>,
+    /// Each method's decisions scored against the truth (as `deixis eval`
+    /// scores them), in the order of `decisions`.
+    judged: Vec<Judgement>,
     /// At pixel level: the stages against the rendered truth.
     account: Option<deixis_pipeline::pixels::StageAccount>,
 }
@@ -156,7 +159,14 @@ fn progress_bar(total: usize, label: &str) -> indicatif::ProgressBar {
     pb
 }
 
-fn simulate(p: Protocol, seed: u64, mode: CalibrationMode, ms: &[Method], smooth: usize, started: Instant) -> Outcome {
+fn simulate(
+    p: Protocol,
+    seed: u64,
+    mode: CalibrationMode,
+    ms: &[Method],
+    smooth: usize,
+    started: Instant,
+) -> Result<Outcome> {
     let pb = progress_bar(p.trials.len(), &p.name);
     let run = protocol::run(&p, seed, mode, |i, _| {
         // Show the bar only when the run is slow enough to need it.
@@ -185,7 +195,7 @@ fn simulate_pixels(
         pb.set_position(i as u64);
     })?;
     pb.finish_and_clear();
-    Ok(decide_all(p, r.run, Some(r.account), ms, smooth))
+    decide_all(p, r.run, Some(r.account), ms, smooth)
 }
 
 fn decide_all(
@@ -194,8 +204,8 @@ fn decide_all(
     account: Option<deixis_pipeline::pixels::StageAccount>,
     ms: &[Method],
     smooth: usize,
-) -> Outcome {
-    let decisions = ms
+) -> Result<Outcome> {
+    let decisions: Vec<(Method, Vec<Decision>)> = ms
         .iter()
         .map(|&m| {
             (
@@ -211,12 +221,18 @@ fn decide_all(
             )
         })
         .collect();
-    Outcome {
+    let mut judged = Vec::with_capacity(decisions.len());
+    for (m, d) in &decisions {
+        let j = judge_decisions(&run.truth, d).with_context(|| format!("{}: scoring {}", p.name, m.name()))?;
+        judged.push(j);
+    }
+    Ok(Outcome {
         protocol: p,
         run,
         decisions,
+        judged,
         account,
-    }
+    })
 }
 
 fn columns_for(p: &Protocol) -> Vec<Column> {
@@ -252,7 +268,8 @@ fn columns_for(p: &Protocol) -> Vec<Column> {
 fn scores(o: &Outcome, col: &Column) -> Vec<(Method, Confusion)> {
     o.decisions
         .iter()
-        .map(|(m, d)| (*m, score(&o.run.truth, d, |t| col.keeps(t))))
+        .zip(&o.judged)
+        .map(|((m, _), j)| (*m, j.confusion(&o.run.truth, |t| col.keeps(t))))
         .collect()
 }
 
@@ -265,9 +282,9 @@ fn in_sight(o: &Outcome, acc: &deixis_pipeline::pixels::StageAccount) -> String 
         o.run.truth.iter().filter(|t| !hidden(t)).count(),
         o.run.truth.len()
     );
-    for (m, d) in &o.decisions {
-        let all = score(&o.run.truth, d, |_| true);
-        let seen = score(&o.run.truth, d, |t| !hidden(t));
+    for ((m, _), j) in o.decisions.iter().zip(&o.judged) {
+        let all = j.confusion(&o.run.truth, |_| true);
+        let seen = j.confusion(&o.run.truth, |t| !hidden(t));
         s.push_str(&format!(
             "\n  {:<10} F1 {} in sight (TP/TN/FP/FN {}/{}/{}/{}), {} over all",
             m.name(),
@@ -462,10 +479,10 @@ fn sweep(a: &Args, ms: &[Method]) -> Result<()> {
             &[0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0],
             a.repeat,
             a.seed,
-        ));
+        )?);
     }
     if which == "distance" || which == "all" {
-        sweeps.push(deixis_sim::experiment::sweep_distance(ms, a.repeat, a.seed));
+        sweeps.push(deixis_sim::experiment::sweep_distance(ms, a.repeat, a.seed)?);
     }
     if sweeps.is_empty() {
         bail!("unknown --sweep `{which}` (noise, distance, all)");
@@ -563,7 +580,7 @@ pub fn run(a: Args) -> Result<()> {
     for p in protocols {
         outs.push(match &pixels {
             Some(o) => simulate_pixels(p, o, &ms, a.smooth)?,
-            None => simulate(p, a.seed, mode, &ms, a.smooth, started),
+            None => simulate(p, a.seed, mode, &ms, a.smooth, started)?,
         });
     }
     if let Some(dir) = &a.write {

@@ -163,7 +163,7 @@ fn reduced_pixel_level_table2() {
                 window_s: 4.0,
             },
         );
-        deixis_sim::experiment::score(&run.truth, &d, |_| true)
+        deixis_sim::experiment::score(&run.truth, &d, |_| true).expect("every trial decided once")
     };
     let c = score(&r.run, deixis_core::select::Method::FusedRay);
     println!("oracles: fused-ray {c:?}\n{}", r.account.summary());

@@ -68,8 +68,15 @@ fn main() {
     }
     if args.iter().any(|a| a == "score") {
         for (name, d) in [("paper3d", &d3), ("fused", &df)] {
-            let c = deixis_sim::experiment::score(&run.truth, d, |_| true);
-            let r4 = deixis_sim::experiment::score(&run.truth, d, |t| t.row == Some(4));
+            let judged = match deixis_sim::experiment::judge_decisions(&run.truth, d) {
+                Ok(j) => j,
+                Err(e) => {
+                    eprintln!("{name}: {e}");
+                    std::process::exit(1);
+                }
+            };
+            let c = judged.confusion(&run.truth, |_| true);
+            let r4 = judged.confusion(&run.truth, |t| t.row == Some(4));
             println!("{name}: F1 {:?} MCC {:?} | row4 F1 {:?}", c.f1(), c.mcc(), r4.f1());
         }
         return;

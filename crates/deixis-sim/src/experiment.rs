@@ -5,7 +5,7 @@ use crate::protocol::SimRun;
 use deixis_core::calibration::Calibration;
 use deixis_core::engine::{Engine, SelectOptions};
 use deixis_core::log::{Decision, Truth};
-use deixis_core::metrics::{outcome, Confusion};
+use deixis_core::metrics::{judge, Confusion, Judgement, ScoreError};
 use deixis_core::select::Method;
 use std::collections::HashMap;
 
@@ -23,18 +23,16 @@ pub fn decide(run: &SimRun, opts: SelectOptions) -> Vec<Decision> {
     out
 }
 
-/// Counts the outcomes of the trials `keep` accepts.
-pub fn score(truth: &[Truth], decisions: &[Decision], keep: impl Fn(&Truth) -> bool) -> Confusion {
-    let by: HashMap<&str, Option<&str>> = decisions
-        .iter()
-        .map(|d| (d.trial.as_str(), d.window.as_deref()))
-        .collect();
-    let mut c = Confusion::default();
-    for t in truth.iter().filter(|t| keep(t)) {
-        let d = by.get(t.trial.as_str()).copied().flatten();
-        c.add(outcome(t.window.as_deref(), d));
-    }
-    c
+/// Counts the outcomes of the trials `keep` accepts, scored as `deixis eval`
+/// scores them ([`deixis_core::metrics::judge`]): a truth trial without a
+/// decision, or decided twice, is an error.
+pub fn score(truth: &[Truth], decisions: &[Decision], keep: impl Fn(&Truth) -> bool) -> Result<Confusion, ScoreError> {
+    Ok(judge_decisions(truth, decisions)?.confusion(truth, keep))
+}
+
+/// Every truth trial's outcome under `decisions` ([`deixis_core::metrics::judge`]).
+pub fn judge_decisions(truth: &[Truth], decisions: &[Decision]) -> Result<Judgement, ScoreError> {
+    judge(truth, decisions.iter().map(|d| (d.trial.as_str(), d.window.as_deref())))
 }
 
 /// The paper's published figures for one column of its tables (None where
@@ -206,7 +204,7 @@ pub struct Sweep {
 
 /// F1 against keypoint noise on Table 2's Exp1–3: the independent part takes
 /// each σ, the correlated part keeps its default ratio to it (1.5 : 2).
-pub fn sweep_noise(methods: &[Method], sigmas_px: &[f64], repeat: usize, seed: u64) -> Sweep {
+pub fn sweep_noise(methods: &[Method], sigmas_px: &[f64], repeat: usize, seed: u64) -> Result<Sweep, ScoreError> {
     let mut f1: Vec<(Method, Vec<Option<f64>>)> = methods.iter().map(|m| (*m, Vec::new())).collect();
     let mut trials = Vec::new();
     for &s in sigmas_px {
@@ -223,20 +221,20 @@ pub fn sweep_noise(methods: &[Method], sigmas_px: &[f64], repeat: usize, seed: u
                     ..SelectOptions::default()
                 },
             );
-            v.push(score(&run.truth, &d, keep).f1());
+            v.push(score(&run.truth, &d, keep)?.f1());
         }
         trials.push(run.truth.iter().filter(|t| keep(t)).count());
     }
-    Sweep {
+    Ok(Sweep {
         x_label: "keypoint noise σ (px)".into(),
         xs: sigmas_px.to_vec(),
         f1,
         trials,
-    }
+    })
 }
 
 /// F1 against the user's distance from the building: Table 3 by row.
-pub fn sweep_distance(methods: &[Method], repeat: usize, seed: u64) -> Sweep {
+pub fn sweep_distance(methods: &[Method], repeat: usize, seed: u64) -> Result<Sweep, ScoreError> {
     let p = crate::protocol::table3(repeat, seed);
     let run = crate::protocol::run(&p, seed, crate::protocol::CalibrationMode::True, |_, _| {});
     let decisions: Vec<(Method, Vec<Decision>)> = methods
@@ -255,27 +253,25 @@ pub fn sweep_distance(methods: &[Method], repeat: usize, seed: u64) -> Sweep {
         })
         .collect();
     let rows = [1i64, 2, 3, 4];
-    let f1 = decisions
-        .iter()
-        .map(|(m, d)| {
-            (
-                *m,
-                rows.iter()
-                    .map(|&r| score(&run.truth, d, |t| t.row == Some(r)).f1())
-                    .collect(),
-            )
-        })
-        .collect();
+    let mut f1 = Vec::with_capacity(decisions.len());
+    for (m, d) in &decisions {
+        let judged = judge_decisions(&run.truth, d)?;
+        let by_row = rows
+            .iter()
+            .map(|&r| judged.confusion(&run.truth, |t| t.row == Some(r)).f1())
+            .collect();
+        f1.push((*m, by_row));
+    }
     let trials = rows
         .iter()
         .map(|&r| run.truth.iter().filter(|t| t.row == Some(r)).count())
         .collect();
-    Sweep {
+    Ok(Sweep {
         x_label: "user–building distance (m)".into(),
         xs: vec![10.0, 15.0, 20.0, 25.0],
         f1,
         trials,
-    }
+    })
 }
 
 /// A decision beside the window truly pointed at (for fitting and checking

@@ -7,8 +7,10 @@
 use deixis_core::anthropometry::Proportions;
 use deixis_core::camera::Camera;
 use deixis_core::engine::SelectOptions;
+use deixis_core::log::{Decision, Truth};
+use deixis_core::metrics::Confusion;
 use deixis_core::select::Method;
-use deixis_sim::experiment::{decide, score};
+use deixis_sim::experiment::decide;
 use deixis_sim::geom::UavCamera;
 use deixis_sim::human::{Human, Pose};
 use deixis_sim::observe::{Noise, TrialSpec};
@@ -16,6 +18,12 @@ use deixis_sim::protocol::{self, point_at, CalibrationMode, Protocol, User};
 use deixis_sim::scene::Building;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+
+/// The trials `keep` accepts, scored; every trial of a simulated run is
+/// decided exactly once.
+fn score(truth: &[Truth], decisions: &[Decision], keep: impl Fn(&Truth) -> bool) -> Confusion {
+    deixis_sim::experiment::score(truth, decisions, keep).expect("every trial decided once")
+}
 
 /// The bar of issue 2 for the default method.
 const MIN_F1: f64 = 0.90;
