@@ -6,7 +6,7 @@ use deixis_core::calibration::Calibration;
 use deixis_core::camera::Camera;
 use deixis_core::engine::{Engine, SelectOptions};
 use deixis_core::log::{self, MapPoint, WindowBox};
-use deixis_core::select::fused::{depth_at_length, facade_plane, torso_depth, weighted_median, Plane};
+use deixis_core::select::fused::{depth_at_length, facade_plane, torso_depth, trimmed_mean, weighted_median, Plane};
 use deixis_core::select::paper2d::ray_meets_box;
 use deixis_core::select::{fused, paper2d, paper3d, FrameInput, Method, Workspace};
 use deixis_core::skeleton::{Keypoint, Skeleton};
@@ -211,6 +211,30 @@ proptest! {
         let below: f64 = v.iter().filter(|p| p.0 < m).map(|p| p.1).sum();
         let above: f64 = v.iter().filter(|p| p.0 > m).map(|p| p.1).sum();
         prop_assert!(below <= 0.5 * total + 1e-9 && above <= 0.5 * total + 1e-9);
+    }
+
+    #[test]
+    fn trimmed_mean_runs_from_the_mean_to_the_median_and_resists_a_wild_value(
+        v in proptest::collection::vec(-100.0..100.0f64, 1..40),
+        trim in 0.0..1.0f64,
+    ) {
+        let mut w = v.clone();
+        let t = trimmed_mean(&mut w, trim).unwrap();
+        let (lo, hi) = (w[0], w[w.len() - 1]);
+        prop_assert!(t >= lo - 1e-9 && t <= hi + 1e-9);
+        // No trim is the mean; a full trim is the median.
+        let mean = v.iter().sum::<f64>() / v.len() as f64;
+        prop_assert!((trimmed_mean(&mut v.clone(), 0.0).unwrap() - mean).abs() < 1e-9);
+        let mut m = v.clone();
+        let med = deixis_core::select::fused::median(&mut m).unwrap();
+        prop_assert_eq!(trimmed_mean(&mut v.clone(), 1.0).unwrap(), med);
+        // One wild value among many moves a 20%-trimmed mean by little.
+        if v.len() >= 10 {
+            let mut wild = v.clone();
+            wild[0] = 1e12;
+            let a = trimmed_mean(&mut wild, 0.2).unwrap();
+            prop_assert!(a.abs() <= 100.0 + 1e-9, "{}", a);
+        }
     }
 }
 

@@ -90,9 +90,26 @@ fn main() {
             .map(|x| x.0);
         let f = &df[i];
         let q = &d3[i];
+        // The box of the window meant (or of every window, for none), from
+        // the trial's first frame.
+        let boxes: Vec<[f64; 4]> = run
+            .logs
+            .iter()
+            .flat_map(|l| &l.1.frames)
+            .find(|fr| fr.trial.as_deref() == Some(&t.trial))
+            .map(|fr| {
+                fr.windows
+                    .iter()
+                    .filter(|b| t.window.is_none() || b.id == t.window)
+                    .map(|b| [b.x1, b.y1, b.x2, b.y2].map(f64::round))
+                    .collect()
+            })
+            .unwrap_or_default();
         println!(
-            "{:28} truth {:6} fused {:6} paper3d {:6} | true_px {:?} fused_px {:?} p3_px {:?}",
+            "{:28} row {:?} boxes {:?} truth {:6} fused {:6} paper3d {:6} | true_px {:?} fused_px {:?} p3_px {:?}",
             t.trial,
+            t.row,
+            boxes,
             t.window.clone().unwrap_or("-".into()),
             f.window.clone().unwrap_or("-".into()),
             q.window.clone().unwrap_or("-".into()),

@@ -317,8 +317,8 @@ fn one_trial() {
                 .map_points
                 .iter()
                 .filter(|m| {
-                    let n = u.get(1).unwrap();
-                    (m.u - n.x).abs() < 15.0 && m.v > n.y && m.v < n.y + 45.0
+                    u.get(1)
+                        .is_some_and(|n| (m.u - n.x).abs() < 15.0 && m.v > n.y && m.v < n.y + 45.0)
                 })
                 .count();
             eprintln!(
@@ -459,11 +459,11 @@ fn non_pointing_trials_decide_none_and_the_tables_keep_their_f1() {
         .filter(|x| x.window.is_some())
         .map(|x| x.trial.as_str())
         .collect();
-    // Measured (seed 1): 620 of 624 none (99.4%); the four left are side-on
+    // Measured (seed 1): 621 of 624 none (99.5%); the three left are side-on
     // views (a wave seen edge-on looks like a raised still arm, and one
     // T-pose side on). The bar is 97%.
     eprintln!("named a window: {named:?}");
-    assert!(named.len() <= 4 + 3, "{} of 624 named a window: {named:?}", named.len());
+    assert!(named.len() <= 3 + 3, "{} of 624 named a window: {named:?}", named.len());
     assert!(named.iter().all(|t| t.contains("-side-")), "{named:?}");
     let f1 = |p: &Protocol, exps: &[&str]| {
         let run = protocol::run(p, 1, CalibrationMode::True, |_, _| {});
@@ -474,12 +474,13 @@ fn non_pointing_trials_decide_none_and_the_tables_keep_their_f1() {
         .f1()
         .unwrap()
     };
-    // Measured (seed 1): Table 2 Exp1-3 0.947 (45/30/5/0), Table 3 0.899.
+    // Measured (seed 1): Table 2 Exp1-3 0.948, Table 3 0.949 (0.899 with the
+    // trial's median skeleton and no held bias in the snap).
     let t2 = f1(&protocol::table2(1), &["exp1", "exp2", "exp3"]);
     let t3 = f1(&protocol::table3(1, 1), &["table3"]);
     eprintln!("Table 2 Exp1-3 F1 {t2:.3}, Table 3 F1 {t3:.3}");
-    assert!((t2 - 0.947).abs() < 0.015, "{t2}");
-    assert!((t3 - 0.899).abs() < 0.015, "{t3}");
+    assert!((t2 - 0.948).abs() < 0.015, "{t2}");
+    assert!((t3 - 0.949).abs() < 0.015, "{t3}");
 }
 
 /// A log whose shoulder keypoints sit above the arm's pivots, as BlazePose's
@@ -526,12 +527,12 @@ fn a_log_that_gives_its_shoulder_drop_decides_as_the_joints_do() {
     eprintln!("Table 3 F1: joints {f_base:.3}, shoulders raised {f_unsaid:.3}, raised and said {f_said:.3}");
     let same = said.iter().zip(&base).filter(|(a, b)| a.window == b.window).count();
     eprintln!("{same} of {} decisions as with the joints", base.len());
-    // Measured (seed 1, 396 trials): joints 0.899, raised 0.658, raised and
-    // said 0.894 with 388 of 396 decisions unchanged (the gesture rules
-    // judge the arm from the keypoints as given, and change 8).
+    // Measured (seed 1, 396 trials): joints 0.949, raised 0.730, raised and
+    // said 0.950 with 395 of 396 decisions unchanged (the gesture rules
+    // judge the arm from the keypoints as given, and change one).
     assert!((f_said - f_base).abs() < 0.01, "{f_said} {f_base}");
-    assert!((f_unsaid - 0.658).abs() < 0.02, "{f_unsaid}");
-    assert!(same >= 385, "{same}");
+    assert!((f_unsaid - 0.730).abs() < 0.02, "{f_unsaid}");
+    assert!(same >= 392, "{same}");
 }
 
 /// BlazePose heavy's measured drop (`deixis_vision::blazepose::

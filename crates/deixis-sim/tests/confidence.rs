@@ -11,12 +11,12 @@ use deixis_sim::experiment::{judged_trials, reliability_of, Judged};
 /// 1124 trials per method) as `fit_confidence` measured it when it wrote
 /// `data/confidence.json`, and on Table 2 and 3 alone (500 trials).
 const ECE_ALL: [(Method, f64); 3] = [
-    (Method::FusedRay, 0.0167),
+    (Method::FusedRay, 0.0074),
     (Method::Paper2d, 0.0348),
     (Method::Paper3d, 0.0617),
 ];
 const ECE_POINTING: [(Method, f64); 3] = [
-    (Method::FusedRay, 0.0428),
+    (Method::FusedRay, 0.0202),
     (Method::Paper2d, 0.0934),
     (Method::Paper3d, 0.1400),
 ];

@@ -16,7 +16,7 @@ use deixis_sim::protocol::{untrimmed, STREAM_S};
 const STREAMS: usize = 24;
 const EVENTS: usize = 119;
 /// `fused-ray`: TP, FP, FN and the quiet stretches.
-const FUSED: (usize, usize, usize, usize, usize) = (92, 5, 27, 153, 153);
+const FUSED: (usize, usize, usize, usize, usize) = (104, 7, 15, 153, 153);
 /// A few events either way (a change of a hold's edges moves one or two).
 const EVENT_TOL: usize = 3;
 

@@ -14,14 +14,17 @@
 //!    user (robust least squares, fronto-parallel fallback).
 //! 5. The shoulder→wrist ray meets the plane; the hit projects to T_P.
 //!
-//! Over the decision window, hits are fused by a confidence-weighted median,
-//! boxes by per-window medians, and the decision is the box holding the fused
-//! point, or none when the ray mostly misses the facade or the point falls in
-//! no window.
+//! Over the decision window ([`FusedTrial`]): the user's skeletons are averaged
+//! (a trimmed mean per joint) and cast once against all the trial's map
+//! points, boxes are fused by per-window medians, and the decision is the box
+//! holding the fused point, or the nearest within two standard errors (the
+//! hits' scatter and a held keypoint bias carried through the ray), or none
+//! when the ray mostly misses the facade or the point is far from every box.
 
 mod trial;
 pub use trial::{
-    fused_sigma, FusedTrial, MAX_SNAP_BOX, MAX_TRIAL_POINTS, MIN_BOX_PRESENCE, SIGMA_FLOOR_BOX, SNAP_SIGMAS,
+    fused_sigma, trimmed_mean, FusedTrial, HELD_BIAS_PX, MAX_SNAP_BOX, MAX_TRIAL_POINTS, MIN_BOX_PRESENCE,
+    SIGMA_FLOOR_BOX, SNAP_SIGMAS, TRIAL_TRIM,
 };
 
 use super::{box_containing, FrameInput, Workspace};

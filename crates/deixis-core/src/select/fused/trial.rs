@@ -7,7 +7,7 @@ use crate::log::{MapPoint, WindowBox};
 use crate::select::{
     box_containing, FrameInput, TrialDecision, TrialEnd, TrialFrame, TrialState, Workspace, MAX_TRIAL_SKELETONS,
 };
-use crate::skeleton::{Keypoint, Skeleton, JOINTS};
+use crate::skeleton::{joint, Keypoint, Skeleton, JOINTS};
 
 /// `fused-ray` takes a window whose box the fused point misses by at most
 /// this many standard errors of the fused point (estimated from the scatter
@@ -40,6 +40,41 @@ pub const MAX_TRIAL_POINTS: usize = 20_000;
 /// boxes to take part in `fused-ray`'s decision: a false box of a frame or two
 /// must not catch the fused point.
 pub const MIN_BOX_PRESENCE: f64 = 0.3;
+
+/// A keypoint bias that stays over a trial (the pose stage's error for this
+/// body and pose, which the hits' scatter does not show), px per axis on each
+/// joint the trial's ray reads (shoulder, wrist, neck, mid-hip). Its effect
+/// on the trial's point, found by moving each joint and axis, joins the
+/// scatter's standard error before the snap. Measured on the simulated
+/// Tables 2 and 3 (3 repeats, seeds 1 and 2) with 0.25, 0.5, 1 and 1.5 px:
+/// 0.5 px raised Table 3's F1 from 0.917 to 0.948 on seed 1 (0.876 to 0.947
+/// on seed 2) and cost Table 2's Exp1–3 0.006 (seed 1; none on seed 2);
+/// 1 px and more trade Table 2's wall trials for Table 3.
+pub const HELD_BIAS_PX: f64 = 0.5;
+
+/// The share of a trial's skeletons dropped (half from each end, per joint
+/// and axis) before the rest are averaged into the trial's skeleton: nearly
+/// the mean's precision on a held pose, and a few wrong frames (a swapped
+/// arm, another person) cannot move it. Measured against the median (1.0),
+/// 0.5 and the mean (0): 0.2 gave Table 3 0.917 F1 against the median's
+/// 0.903 (seed 1, 3 repeats), Table 2 unchanged.
+pub const TRIAL_TRIM: f64 = 0.2;
+
+/// The mean of the middle of `v` (reordered in place): `trim` of the values
+/// dropped, half from each end; the median when nothing is left.
+pub fn trimmed_mean(v: &mut [f64], trim: f64) -> Option<f64> {
+    if v.is_empty() {
+        return None;
+    }
+    v.sort_unstable_by(f64::total_cmp);
+    let n = v.len();
+    let cut = ((0.5 * trim.clamp(0.0, 1.0)) * n as f64).floor() as usize;
+    if 2 * cut >= n {
+        return median(v);
+    }
+    let mid = &v[cut..n - cut];
+    Some(mid.iter().sum::<f64>() / mid.len() as f64)
+}
 
 /// Standard error of the median of a time series of (value, weight) pairs,
 /// px: robust spread (MAD) over the square root of the effective sample size,
@@ -161,13 +196,15 @@ impl TrialState for FusedTrial {
         };
         let consolidated = self.consolidated_boxes();
         let boxes: Vec<WindowBox> = consolidated.iter().map(|c| c.1.clone()).collect();
-        // The trial's evidence fused before the geometry: the user's median
-        // skeleton (the pose is held) and every map point of the trial give
-        // one ray. Averaging keypoints first keeps the depth of a foreshortened
-        // arm unbiased; the median of per-frame hits is the fallback.
-        let (u, v, facade) = match self.trial_ray(end, &boxes) {
-            Some((t, plane)) => (t[0], t[1], Some(plane)),
-            None => (u, v, None),
+        // The trial's evidence fused before the geometry: the user's skeleton
+        // averaged over the trial (the pose is held) and every map point of
+        // the trial give one ray. Averaging keypoints first keeps the depth of
+        // a foreshortened arm unbiased; the median of per-frame hits is the
+        // fallback. The snap's standard error adds what a held keypoint bias
+        // does to that ray to the scatter of the hits.
+        let (u, v, facade, (su, sv)) = match self.trial_ray(end, &boxes) {
+            Some((t, plane, held)) => (t[0], t[1], Some(plane), (su.hypot(held[0]), sv.hypot(held[1]))),
+            None => (u, v, None, (su, sv)),
         };
         let w = box_containing(&boxes, u, v)
             .map(|k| consolidated[k].0)
@@ -248,13 +285,16 @@ impl FusedTrial {
         consolidated
     }
 
-    /// The hit of the trial's median skeleton against all its map points.
-    fn trial_ray(&mut self, end: &TrialEnd, boxes: &[WindowBox]) -> Option<([f64; 2], Plane)> {
+    /// The hit of the trial's skeleton (each joint's trimmed mean over the
+    /// trial, [`TRIAL_TRIM`]) against all its map points,
+    /// with the standard error (px, per image axis) that a keypoint bias of
+    /// [`HELD_BIAS_PX`] on each of the joints the ray reads gives it.
+    fn trial_ray(&mut self, end: &TrialEnd, boxes: &[WindowBox]) -> Option<([f64; 2], Plane, [f64; 2])> {
         let n = self.users.len();
         if n == 0 {
             return None;
         }
-        let mut median_user = Skeleton::default();
+        let mut trial_user = Skeleton::default();
         for j in 0..JOINTS {
             let mut k = [0.0f64; 3];
             let mut count = 0;
@@ -267,23 +307,54 @@ impl FusedTrial {
                         .map(|p| [p.x, p.y, p.c][c]),
                 );
                 count = self.scratch.len();
-                *slot = median(&mut self.scratch).unwrap_or(0.0);
+                *slot = trimmed_mean(&mut self.scratch, TRIAL_TRIM).unwrap_or(0.0);
             }
             // A joint seen in under half the frames stays missing.
             if 2 * count >= n && k[2] > 0.0 {
-                median_user.joints[j] = Some(Keypoint {
+                trial_user.joints[j] = Some(Keypoint {
                     x: k[0],
                     y: k[1],
                     c: k[2],
                 });
             }
         }
+        let (target_px, facade) = self.hit(end, boxes, &trial_user)?;
+        // The bias's effect, by central differences over each joint and axis
+        // (independent biases: their squared effects add).
+        let mut var = [0.0f64; 2];
+        let [s, _, w] = super::our_arm(&trial_user)?.joints();
+        for j in [s, w, joint::NECK, joint::MID_HIP] {
+            let Some(k) = trial_user.joints[j] else { continue };
+            for axis in 0..2 {
+                let mut ends = [[0.0; 2]; 2];
+                for (e, sign) in ends.iter_mut().zip([1.0, -1.0]) {
+                    let mut moved = trial_user;
+                    let mut m = k;
+                    if axis == 0 {
+                        m.x += sign * HELD_BIAS_PX;
+                    } else {
+                        m.y += sign * HELD_BIAS_PX;
+                    }
+                    moved.joints[j] = Some(m);
+                    // A push that loses the hit says nothing of the spread.
+                    *e = self.hit(end, boxes, &moved).map_or(target_px, |h| h.0);
+                }
+                for (c, slot) in var.iter_mut().enumerate() {
+                    *slot += (0.5 * (ends[0][c] - ends[1][c])).powi(2);
+                }
+            }
+        }
+        Some((target_px, facade, var.map(f64::sqrt)))
+    }
+
+    /// The hit of one skeleton's ray against all the trial's map points.
+    fn hit(&mut self, end: &TrialEnd, boxes: &[WindowBox], user: &Skeleton) -> Option<([f64; 2], Plane)> {
         // The ray from the arm's pivot (the log's keypoint definition).
-        let median_user = median_user.shoulders_lowered(end.header.shoulder_drop());
+        let user = user.shoulders_lowered(end.header.shoulder_drop());
         let input = FrameInput {
             camera: &end.header.camera,
             calibration: end.calibration,
-            user: &median_user,
+            user: &user,
             windows: boxes,
             map_points: &self.points,
         };
