@@ -29,6 +29,16 @@ fn score(truth: &[Truth], decisions: &[Decision], keep: impl Fn(&Truth) -> bool)
 const MIN_F1: f64 = 0.90;
 const MIN_MCC: f64 = 0.75;
 
+/// Off-centre F1 and MCC as measured (seeds 21–23, 480 trials a setting;
+/// README, "Our method"): independent 2 px, 3 px, and 2 px with 1.5 px
+/// persisting. A trial or two either way moves F1 by about 0.005.
+const OFF_CENTRE_MEASURED: [(f64, f64, f64, f64); 3] = [
+    (2.0, 0.0, 0.970, 0.945),
+    (3.0, 0.0, 0.960, 0.929),
+    (2.0, 1.5, 0.949, 0.909),
+];
+const OFF_CENTRE_TOL: f64 = 0.012;
+
 fn off_centre(seed: u64, trials: usize, sigma_px: f64) -> Protocol {
     off_centre_with(seed, trials, sigma_px, Noise::default().keypoint_corr_sigma_px)
 }
@@ -172,28 +182,31 @@ fn pooled(
 #[test]
 fn fused_ray_is_accurate_off_centre() {
     // 480 trials per setting (3 seeds × 160).
-    for sigma in [2.0, 3.0] {
-        let (ours, paper) = pooled(sigma, 0.0, 21..24);
+    for (sigma, corr, f1, mcc) in OFF_CENTRE_MEASURED {
+        let (ours, paper) = pooled(sigma, corr, 21..24);
+        let (f, m) = (ours.f1().unwrap(), ours.mcc().unwrap());
         eprintln!(
-            "iid {sigma} px: fused-ray F1 {:?} MCC {:?} ({ours:?}); paper-3d F1 {:?}",
-            ours.f1(),
-            ours.mcc(),
+            "iid {sigma} px + AR(1) {corr} px: fused-ray F1 {f:.3} MCC {m:.3} ({ours:?}); paper-3d F1 {:?}",
             paper.f1()
         );
-        assert!(ours.f1().unwrap() >= MIN_F1, "σ {sigma}: F1 {:?}", ours.f1());
-        assert!(ours.mcc().unwrap() >= MIN_MCC, "σ {sigma}: MCC {:?}", ours.mcc());
-        assert!(ours.f1().unwrap() > paper.f1().unwrap_or(0.0) + 0.5);
+        assert!(
+            (f - f1).abs() <= OFF_CENTRE_TOL,
+            "σ {sigma}/{corr}: F1 {f:.3}, measured {f1}"
+        );
+        assert!(
+            (m - mcc).abs() <= OFF_CENTRE_TOL,
+            "σ {sigma}/{corr}: MCC {m:.3}, measured {mcc}"
+        );
+        let (min_f1, min_mcc) = if corr > 0.0 {
+            (MIN_F1_CORRELATED, MIN_MCC_CORRELATED)
+        } else {
+            (MIN_F1, MIN_MCC)
+        };
+        assert!(f >= min_f1 && m >= min_mcc, "the bar: {ours:?}");
+        if corr == 0.0 {
+            assert!(f > paper.f1().unwrap_or(0.0) + 0.5);
+        }
     }
-    let (ours, _) = pooled(2.0, 1.5, 21..24);
-    eprintln!(
-        "iid 2 px + AR(1) 1.5 px: fused-ray F1 {:?} MCC {:?}",
-        ours.f1(),
-        ours.mcc()
-    );
-    assert!(
-        ours.f1().unwrap() >= MIN_F1_CORRELATED && ours.mcc().unwrap() >= MIN_MCC_CORRELATED,
-        "{ours:?}"
-    );
 }
 
 #[test]
