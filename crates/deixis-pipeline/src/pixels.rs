@@ -188,10 +188,12 @@ pub struct PixelRun {
     pub account: StageAccount,
 }
 
-/// The arms of a simulated pose on the rig, and the pointing direction
-/// re-aimed from the rig's own shoulder at the point the protocol's ray
-/// meets the facade (so that the rendered arm points where the trial says).
-fn arms_for(body: &Body, h: &Human, facade_y: f64) -> (ArmsPose, Option<(V3, V3)>) {
+/// The arms of a simulated pose on the rig at `t` seconds into its trial (a
+/// moving gesture moves as the skeleton simulator moves it), and the
+/// pointing direction re-aimed from the rig's own shoulder at the point the
+/// protocol's ray meets the facade (so that the rendered arm points where
+/// the trial says).
+fn arms_for(body: &Body, h: &Human, facade_y: f64, t: f64) -> (ArmsPose, Option<(V3, V3)>) {
     let hang = |right: bool| {
         let d = unit([if right { HANG[0] } else { -HANG[0] }, HANG[1], HANG[2]]);
         (d, d)
@@ -212,7 +214,7 @@ fn arms_for(body: &Body, h: &Human, facade_y: f64) -> (ArmsPose, Option<(V3, V3)
             None,
         ),
         Pose::Gesture(g) => {
-            let [right, left] = g.arms_at(0.0);
+            let [right, left] = g.arms_at(t);
             (ArmsPose { right, left }, None)
         }
         Pose::Point { right, dir } => {
@@ -408,7 +410,7 @@ fn calibrate(
         pose: Pose::TPose,
         proportions: deixis_core::anthropometry::Proportions::AVERAGE,
     };
-    let (arms, _) = arms_for(body, &h, facade.building.distance_m);
+    let (arms, _) = arms_for(body, &h, facade.building.distance_m, 0.0);
     let posed = body.pose(&arms, h.position_m, h.heading_rad);
     let mut p = perception(
         &cam,
@@ -555,7 +557,7 @@ pub fn run(
             pose: Pose::Hanging,
             ..spec0.human
         };
-        let (arms, _) = arms_for(body, &stand, b.distance_m);
+        let (arms, _) = arms_for(body, &stand, b.distance_m, 0.0);
         let posed = body.pose(&arms, stand.position_m, stand.heading_rad);
         let right = spec0.camera.axes()[0];
         for k in 0..opts.slide_frames {
@@ -580,8 +582,9 @@ pub fn run(
         let windows = b.windows();
         for &ti in clip {
             let (spec, _) = &p.trials[ti];
-            let (arms, ray) = arms_for(body, &spec.human, b.distance_m);
-            let posed: Posed = body.pose(&arms, spec.human.position_m, spec.human.heading_rad);
+            let (arms, ray) = arms_for(body, &spec.human, b.distance_m, 0.0);
+            let mut posed: Posed = body.pose(&arms, spec.human.position_m, spec.human.heading_rad);
+            let moves = matches!(spec.human.pose, Pose::Gesture(g) if g.moves());
             let truth_window = match (spec.human.pose, ray) {
                 (Pose::Point { .. }, Some((o, d))) => ground_truth(b, &windows, &spec.camera, o, d),
                 _ => None,
@@ -598,9 +601,13 @@ pub fn run(
                 _ => None,
             };
             let (mut seen, mut hidden) = (0usize, 0usize);
-            for _ in 0..n {
+            for k in 0..n {
                 let cam = frame_cam(index);
                 let t = index as f64 / fps;
+                if moves && k > 0 {
+                    let (arms, _) = arms_for(body, &spec.human, b.distance_m, k as f64 / fps);
+                    posed = body.pose(&arms, spec.human.position_m, spec.human.heading_rad);
+                }
                 let people = [(body, &posed)];
                 let trial = Some(spec.name.as_str());
                 let mut got = shoot(

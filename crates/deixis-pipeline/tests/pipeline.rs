@@ -247,3 +247,56 @@ fn the_pipeline_decides_as_trials_end() {
         .to_string();
     assert!(e.contains("100000x480") && e.contains("4096"), "{e}");
 }
+
+/// The gestures at pixel level (issue 13): six non-pointing trials of the
+/// gestures protocol's first clip, rendered with the rig moving as the
+/// skeleton simulator moves it, through BlazePose, the detector and the
+/// SLAM: `fused-ray` decides none in each, and the wave's wrist, as
+/// BlazePose finds it, sweeps where the arms held out stay.
+#[test]
+fn reduced_pixel_level_gestures_decide_none() {
+    const KEEP: [&str; 6] = [
+        "g-user1-s1-r1-away-wave-right",
+        "g-user1-s1-r1-away-both-out",
+        "g-user1-s1-r1-away-phone-right",
+        "g-user1-s1-r1-away-move-left",
+        "g-user1-s1-r1-camera-point",
+        "g-user1-s1-r1-side-wave-right",
+    ];
+    let mut p = deixis_sim::protocol::gestures(1, 1);
+    p.trials.retain(|(spec, _)| KEEP.contains(&spec.name.as_str()));
+    assert_eq!(p.trials.len(), KEEP.len());
+    let mut o = PixelOptions::new(default_model_dir());
+    o.gesture_frames = Some(16);
+    o.slide_frames = 24;
+    let r = deixis_pipeline::pixels::run(&p, &o, |_, _| {}).unwrap();
+    let d = deixis_sim::experiment::decide(&r.run, deixis_core::engine::SelectOptions::default());
+    println!("{}", r.account.summary());
+    for x in &d {
+        println!(
+            "{} {:?} {:?}",
+            x.trial,
+            x.window,
+            x.gesture.map(|g| (g.pointing, g.facing))
+        );
+    }
+    assert_eq!(d.len(), KEEP.len());
+    assert!(d.iter().all(|x| x.window.is_none()), "a window named");
+    // The right wrist's horizontal spread over the trial (BlazePose's, px).
+    let spread = |trial: &str| {
+        let xs: Vec<f64> = r
+            .run
+            .logs
+            .iter()
+            .flat_map(|l| &l.1.frames)
+            .filter(|f| f.trial.as_deref() == Some(trial))
+            .filter_map(|f| f.people.first().and_then(|s| s.joints[joint::R_WRIST]).map(|k| k.x))
+            .collect();
+        assert!(xs.len() >= 8, "{trial}: the right wrist in {} frames", xs.len());
+        xs.iter().cloned().fold(f64::NEG_INFINITY, f64::max) - xs.iter().cloned().fold(f64::INFINITY, f64::min)
+    };
+    // Measured: the wave 35.5 px, the arms held out 4.0 px (pose noise).
+    let (wave, out) = (spread(KEEP[0]), spread(KEEP[1]));
+    println!("right wrist spread: wave {wave:.1} px, arms out {out:.1} px");
+    assert!(wave > 25.0 && out < 6.0, "wave {wave}, arms out {out}");
+}
