@@ -362,13 +362,10 @@ pub fn up_from_facade(normal: Option<[f64; 3]>) -> [f64; 3] {
     scale(v, 1.0 / l)
 }
 
-/// One frame of `fused-ray`. `None`: no estimate (no arm, no map points on the
-/// user or the facade).
-pub fn select(input: &FrameInput, ws: &mut Workspace) -> Option<Ray> {
-    let u = input.user;
+/// The facade plane in SLAM units, from the map points inside a window box
+/// and off the user's box.
+fn facade_in_slam(input: &FrameInput, body: [f64; 4], ws: &mut Workspace) -> Option<Plane> {
     let cam = input.camera;
-    let body = u.bbox()?;
-    // Facade points in SLAM units: inside a window box, off the user.
     ws.points.clear();
     for p in input.map_points {
         let on_user = p.u >= body[0] && p.u <= body[2] && p.v >= body[1] && p.v <= body[3];
@@ -378,13 +375,11 @@ pub fn select(input: &FrameInput, ws: &mut Workspace) -> Option<Ray> {
         ws.points.push(scale(cam.ray(p.u, p.v), p.depth));
     }
     // The plane's orientation does not depend on the unknown SLAM scale.
-    let slam_plane = facade_plane(&ws.points, &mut ws.resid)?;
-    let up =
-        up_from_facade((slam_plane.a != 0.0 || slam_plane.b != 0.0).then_some([-slam_plane.a, -slam_plane.b, 1.0]));
-    let arm = arm_ray(input, up)?;
-    let (ps, pw, weight) = (arm.shoulder, arm.wrist, arm.weight);
-    // SLAM scale: median depth of the map points on the torso (the box of
-    // shoulders, neck and hips; the body occludes what lies behind it).
+    facade_plane(&ws.points, &mut ws.resid)
+}
+
+/// The image box of the torso's joints (shoulders, neck and hips).
+fn torso_box(u: &Skeleton) -> [f64; 4] {
     let mut tb = [f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY];
     for j in [
         joint::NECK,
@@ -398,6 +393,13 @@ pub fn select(input: &FrameInput, ws: &mut Workspace) -> Option<Ray> {
             tb = [tb[0].min(k.x), tb[1].min(k.y), tb[2].max(k.x), tb[3].max(k.y)];
         }
     }
+    tb
+}
+
+/// The user's depth in SLAM units: the median depth of the map points on the
+/// torso box (the body occludes what lies behind it); without any, of the
+/// nearest third of the points in the body box.
+fn user_depth_slam(input: &FrameInput, tb: [f64; 4], body: [f64; 4], ws: &mut Workspace) -> Option<f64> {
     ws.depths.clear();
     for p in input.map_points {
         if p.u >= tb[0] && p.u <= tb[2] && p.v >= tb[1] && p.v <= tb[3] {
@@ -405,9 +407,8 @@ pub fn select(input: &FrameInput, ws: &mut Workspace) -> Option<Ray> {
         }
     }
     if ws.depths.is_empty() {
-        // No point on the torso: the nearest third of the points in the
-        // user's whole box (the body hides what lies behind it, so its points
-        // are the nearest there).
+        // The body hides what lies behind it, so its points are the nearest
+        // there.
         for p in input.map_points {
             if p.u >= body[0] && p.u <= body[2] && p.v >= body[1] && p.v <= body[3] {
                 ws.depths.push(p.depth);
@@ -417,7 +418,52 @@ pub fn select(input: &FrameInput, ws: &mut Workspace) -> Option<Ray> {
         let third = ws.depths.len().div_ceil(3);
         ws.depths.truncate(third);
     }
-    let user_slam = median(&mut ws.depths)?;
+    median(&mut ws.depths)
+}
+
+/// One frame of `fused-ray`. `None`: no estimate (no arm, no map points on the
+/// user or the facade).
+pub fn select(input: &FrameInput, ws: &mut Workspace) -> Option<Ray> {
+    select_reusing(input, ws, &mut MapMemo::default())
+}
+
+/// What [`select_reusing`] keeps between casts against the same map points
+/// and boxes: the facade plane found for a body box, and the user's SLAM depth
+/// found for a torso box and body box. Valid for one set of map points and
+/// boxes only (a trial's ray, cast again with a joint moved).
+#[derive(Debug, Clone, Default)]
+pub(crate) struct MapMemo {
+    plane: Option<([f64; 4], Option<Plane>)>,
+    user: Option<([f64; 4], [f64; 4], Option<f64>)>,
+}
+
+/// [`select`], reusing what `memo` holds when the user's boxes are the same:
+/// the same result, without refitting the facade.
+pub(crate) fn select_reusing(input: &FrameInput, ws: &mut Workspace, memo: &mut MapMemo) -> Option<Ray> {
+    let u = input.user;
+    let cam = input.camera;
+    let body = u.bbox()?;
+    let slam_plane = match memo.plane {
+        Some((b, p)) if b == body => p,
+        _ => {
+            let p = facade_in_slam(input, body, ws);
+            memo.plane = Some((body, p));
+            p
+        }
+    }?;
+    let up =
+        up_from_facade((slam_plane.a != 0.0 || slam_plane.b != 0.0).then_some([-slam_plane.a, -slam_plane.b, 1.0]));
+    let arm = arm_ray(input, up)?;
+    let (ps, pw, weight) = (arm.shoulder, arm.wrist, arm.weight);
+    let tb = torso_box(u);
+    let user_slam = match memo.user {
+        Some((t, b, d)) if t == tb && b == body => d,
+        _ => {
+            let d = user_depth_slam(input, tb, body, ws);
+            memo.user = Some((tb, body, d));
+            d
+        }
+    }?;
     // SLAM sees the body's surface, which lies in front of the joint centres
     // by about half the torso's depth: SLAM units to metres.
     let surface_m = (arm.neck_depth_m - crate::anthropometry::SURFACE_OFFSET * input.calibration.height_m).max(0.1);

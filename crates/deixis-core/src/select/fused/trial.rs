@@ -2,7 +2,7 @@
 //! trial-level decision: the hits of every frame, the boxes, the user's raw
 //! skeletons and the map points, fused into one ray and one window.
 
-use super::{median, select, weighted_median, Plane, Ray};
+use super::{median, select, select_reusing, weighted_median, MapMemo, Plane, Ray};
 use crate::log::{MapPoint, WindowBox};
 use crate::select::{
     box_containing, FrameInput, TrialDecision, TrialEnd, TrialFrame, TrialState, Workspace, MAX_TRIAL_SKELETONS,
@@ -318,7 +318,9 @@ impl FusedTrial {
                 });
             }
         }
-        let (target_px, facade) = self.hit(end, boxes, &trial_user)?;
+        // One facade fit serves every cast below while the user's boxes stay.
+        let mut memo = MapMemo::default();
+        let (target_px, facade) = self.hit(end, boxes, &trial_user, &mut memo)?;
         // The bias's effect, by central differences over each joint and axis
         // (independent biases: their squared effects add).
         let mut var = [0.0f64; 2];
@@ -337,7 +339,7 @@ impl FusedTrial {
                     }
                     moved.joints[j] = Some(m);
                     // A push that loses the hit says nothing of the spread.
-                    *e = self.hit(end, boxes, &moved).map_or(target_px, |h| h.0);
+                    *e = self.hit(end, boxes, &moved, &mut memo).map_or(target_px, |h| h.0);
                 }
                 for (c, slot) in var.iter_mut().enumerate() {
                     *slot += (0.5 * (ends[0][c] - ends[1][c])).powi(2);
@@ -348,7 +350,13 @@ impl FusedTrial {
     }
 
     /// The hit of one skeleton's ray against all the trial's map points.
-    fn hit(&mut self, end: &TrialEnd, boxes: &[WindowBox], user: &Skeleton) -> Option<([f64; 2], Plane)> {
+    fn hit(
+        &mut self,
+        end: &TrialEnd,
+        boxes: &[WindowBox],
+        user: &Skeleton,
+        memo: &mut MapMemo,
+    ) -> Option<([f64; 2], Plane)> {
         // The ray from the arm's pivot (the log's keypoint definition).
         let user = user.shoulders_lowered(end.header.shoulder_drop());
         let input = FrameInput {
@@ -358,7 +366,7 @@ impl FusedTrial {
             windows: boxes,
             map_points: &self.points,
         };
-        match select(&input, &mut self.ws)? {
+        match select_reusing(&input, &mut self.ws, memo)? {
             Ray::Hit {
                 target_px, facade_m, ..
             } => Some((target_px, facade_m)),
