@@ -96,19 +96,31 @@ class Block(nn.Module):
         return x + self.pw(self.dw(x))
 
 
+def sep(ci, co):
+    """A cheap 3x3: 1x1 to co channels, then a depthwise 3x3."""
+    return nn.Sequential(nn.Conv2d(ci, co, 1, bias=False), nn.BatchNorm2d(co), nn.SiLU(),
+                         nn.Conv2d(co, co, 3, 1, 1, groups=co, bias=False), nn.BatchNorm2d(co), nn.SiLU())
+
+
 class Net(nn.Module):
+    """arch "fpn3x3" (the stop-15 weights): full 3x3 convolutions in the FPN
+    and the head, which at stride 8 are two thirds of the compute;
+    "fpnsep": the same backbone with the FPN's and the head's 3x3s made
+    separable (1x1 then depthwise), about half the compute, so that a larger
+    input fits the same time."""
     STRIDE = 8
 
-    def __init__(self, w=(16, 32, 64, 96, 128)):
+    def __init__(self, w=(16, 32, 64, 96, 128), arch="fpn3x3"):
         super().__init__()
         self.s2 = conv(3, w[0], 2)
         self.s4 = nn.Sequential(conv(w[0], w[1], 2), Block(w[1]))
         self.s8 = nn.Sequential(conv(w[1], w[2], 2), Block(w[2]), Block(w[2]))
         self.s16 = nn.Sequential(conv(w[2], w[3], 2), Block(w[3]), Block(w[3]))
         self.s32 = nn.Sequential(conv(w[3], w[4], 2), Block(w[4]), Block(w[4]))
-        self.lat16 = conv(w[4] + w[3], w[3])
-        self.lat8 = conv(w[3] + w[2], 64)
-        self.head = nn.Sequential(conv(64, 64), Block(64), nn.Conv2d(64, 5, 1))
+        c3 = {"fpn3x3": conv, "fpnsep": sep}[arch]
+        self.lat16 = c3(w[4] + w[3], w[3])
+        self.lat8 = c3(w[3] + w[2], 64)
+        self.head = nn.Sequential(c3(64, 64), Block(64), nn.Conv2d(64, 5, 1))
         nn.init.constant_(self.head[-1].bias[:1], -4.0)
 
     def raw(self, x):
@@ -285,6 +297,7 @@ def main():
     ap.add_argument("--scale", type=float, nargs=2, default=[0.55, 1.6])
     ap.add_argument("--perspective", type=float, default=4e-4)
     ap.add_argument("--noise", type=float, default=0.0)
+    ap.add_argument("--arch", choices=["fpn3x3", "fpnsep"], default="fpn3x3")
     a = ap.parse_args()
     global SCALE, PERSPECTIVE, NOISE
     SCALE, PERSPECTIVE, NOISE = tuple(a.scale), a.perspective, a.noise
@@ -307,38 +320,61 @@ def main():
         boxes += bx
     imgs = torch.from_numpy(np.concatenate(all_imgs))
     print(f"{len(boxes)} training images, {sum(len(b) for b in boxes)} windows, cached in {time.time() - t0:.1f} s", flush=True)
-    net = Net()
+    net = Net(arch=a.arch)
     print(f"{sum(p.numel() for p in net.parameters())} parameters", flush=True)
     opt = torch.optim.AdamW(net.parameters(), lr=a.lr, weight_decay=5e-4)
     steps = a.epochs * math.ceil(len(boxes) / a.batch)
     sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=a.lr, total_steps=steps, pct_start=0.1)
     losses = []
+    bn_buffers = [b for m in net.modules() if isinstance(m, nn.BatchNorm2d) for b in (m.running_mean, m.running_var)]
     for ep in range(a.epochs):
         net.train()
         order = rng.permutation(len(boxes))
         tot = [0.0, 0.0, 0]
+        skipped = 0
         te = time.time()
         for k in range(0, len(order), a.batch):
             idx = order[k:k + a.batch]
             x, bx = warp_batch(imgs[idx], [boxes[i] for i in idx], rng, a.size)
             pos, tb = targets(bx, a.size)
+            # BatchNorm's running statistics move in the forward pass, before
+            # the loss is known: kept so that a skipped batch leaves none.
+            stats = [b.clone() for b in bn_buffers]
             loss, lc, lb = loss_fn(net.raw(x), pos, tb)
             opt.zero_grad()
             loss.backward()
-            torch.nn.utils.clip_grad_norm_(net.parameters(), 10.0)
+            gn = torch.nn.utils.clip_grad_norm_(net.parameters(), 10.0)
+            if not (torch.isfinite(loss) and torch.isfinite(gn)):
+                # One infinite gradient would turn every weight into NaN
+                # (clipping multiplies it by 0), and one non-finite batch
+                # mean every running statistic: skip the batch, say so.
+                with torch.no_grad():
+                    for b, v in zip(bn_buffers, stats):
+                        b.copy_(v)
+                skipped += 1
+                sched.step()
+                continue
             opt.step()
             sched.step()
             tot[0] += lc
             tot[1] += lb
             tot[2] += 1
-        line = f"epoch {ep + 1}/{a.epochs}: cls {tot[0] / tot[2]:.3f} box {tot[1] / tot[2]:.3f} ({time.time() - te:.1f} s)"
+        line = f"epoch {ep + 1}/{a.epochs}: cls {tot[0] / max(tot[2], 1):.3f} box {tot[1] / max(tot[2], 1):.3f} ({time.time() - te:.1f} s)"
+        if skipped:
+            line += f", {skipped} batches skipped (non-finite loss or gradient)"
         losses.append(line)
         print(line, flush=True)
     net.eval()
     os.makedirs(os.path.dirname(a.out) or ".", exist_ok=True)
+    # The weights before BatchNorm is folded into the convolutions, so that
+    # the same net can be exported at another input size without training.
+    torch.save(net.state_dict(), os.path.splitext(a.out)[0] + ".pt")
+    bad = [n for n, t in net.state_dict().items() if t.is_floating_point() and not torch.isfinite(t).all()]
+    if bad:
+        raise SystemExit(f"non-finite weights after training: {bad[:4]}")
     torch.onnx.export(Export(net, a.size), torch.zeros(1, 3, a.size, a.size), a.out, input_names=["images"],
                       output_names=["output0"], opset_version=13, dynamo=False)
-    cfg = dict(vars(a), model="fcos-lite stride 8, light FPN", parameters=sum(p.numel() for p in net.parameters()),
+    cfg = dict(vars(a), model=f"fcos-lite stride 8, light FPN ({a.arch})", parameters=sum(p.numel() for p in net.parameters()),
                classes="window (labels 0 and 4 of --data, 0 of the others)", sources=sources,
                train_seconds=round(time.time() - t0), torch=torch.__version__, epoch_losses=losses)
     with open(os.path.splitext(a.out)[0] + ".json", "w") as f:

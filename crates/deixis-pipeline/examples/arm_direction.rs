@@ -52,6 +52,7 @@ fn main() {
     let k = Camera::BEBOP2;
     let (mut e2d, mut elen, mut ewl, mut ewi, mut ez, mut found) = (vec![], vec![], vec![], vec![], vec![], 0);
     let (mut eel, mut emix) = (vec![], vec![]);
+    let (mut esh, mut emir, mut epair, mut ejit, mut ejit1) = (vec![], vec![], vec![], vec![], vec![]);
     let mut drop_s = vec![];
     for t in 0..trials {
         let r = |i: i64| value_hash(seed, t as i64, i);
@@ -166,6 +167,74 @@ fn main() {
         // (a'') both, averaged as unit vectors.
         let m = deixis_sim::geom::add(unit(d_len), unit(d_el));
         emix.push(angle(m, d_true));
+        // (a3) the same with BlazePose's shoulder too (at the true depth),
+        // from the view, the mirrored view, their mean, and the mean over
+        // jittered regions (shifted, scaled, turned) with their mirrors.
+        let from_px = |sx: f64, sy: f64, wx: f64, wy: f64| {
+            let rs = k.ray(sx, sy);
+            let s_est = [rs[0] * s3[2], rs[1] * s3[2], s3[2]];
+            let ray = k.ray(wx, wy);
+            let (aa, bb, cc) = (dot(ray, ray), -2.0 * dot(ray, s_est), dot(s_est, s_est) - l * l);
+            let disc = bb * bb - 4.0 * aa * cc;
+            let z = if disc >= 0.0 {
+                (-bb + disc.sqrt()) / (2.0 * aa)
+            } else {
+                -bb / (2.0 * aa)
+            };
+            angle(sub([ray[0] * z, ray[1] * z, z], s_est), d_true)
+        };
+        esh.push(from_px(ls.x, ls.y, lw.x, lw.y));
+        let views: Vec<deixis_vision::blazepose::Person> = {
+            let mut v = vec![];
+            let jit = [
+                (0.0, 0.0, 1.0, 0.0),
+                (0.04, -0.03, 0.92, 0.08),
+                (-0.04, 0.03, 1.08, -0.08),
+                (0.03, 0.04, 1.0, 0.12),
+                (-0.03, -0.04, 0.96, -0.12),
+            ];
+            for (i, &(jx, jy, js, jr)) in jit.iter().enumerate() {
+                let roi = deixis_vision::pose::Roi {
+                    cx: p.roi.cx + jx * p.roi.size,
+                    cy: p.roi.cy + jy * p.roi.size,
+                    size: p.roi.size * js,
+                    rotation: p.roi.rotation + jr,
+                };
+                for mirror in [false, true] {
+                    if let Ok(Some((q, _))) = pose.landmarks_in(&img, &roi, mirror) {
+                        v.push((i, mirror, q));
+                    }
+                }
+            }
+            v.into_iter().map(|(_, _, q)| q).collect()
+        };
+        let mean_of = |qs: &[&deixis_vision::blazepose::Person]| {
+            let n = qs.len() as f64;
+            let m = |i: usize| {
+                (
+                    qs.iter().map(|q| q.landmarks[i].x).sum::<f64>() / n,
+                    qs.iter().map(|q| q.landmarks[i].y).sum::<f64>() / n,
+                )
+            };
+            (m(12), m(16))
+        };
+        if views.len() >= 2 {
+            let q = &views[1];
+            emir.push(from_px(
+                q.landmarks[12].x,
+                q.landmarks[12].y,
+                q.landmarks[16].x,
+                q.landmarks[16].y,
+            ));
+            let ((sx, sy), (wx, wy)) = mean_of(&[&views[0], &views[1]]);
+            epair.push(from_px(sx, sy, wx, wy));
+            let all: Vec<_> = views.iter().collect();
+            let ((sx, sy), (wx, wy)) = mean_of(&all);
+            ejit.push(from_px(sx, sy, wx, wy));
+            let plain: Vec<_> = views.iter().step_by(2).collect();
+            let ((sx, sy), (wx, wy)) = mean_of(&plain);
+            ejit1.push(from_px(sx, sy, wx, wy));
+        }
         // (b) world landmarks: camera-aligned metric directions.
         ewl.push(angle(sub(p.world[16], p.world[12]), d_true));
         ewi.push(angle(sub(p.world[20], p.world[12]), d_true));
@@ -194,6 +263,11 @@ fn main() {
         ("2D shoulder-wrist (image)", &mut e2d),
         ("depth from true arm length", &mut elen),
         ("depth from length, via elbow", &mut eel),
+        ("length, BlazePose shoulder too", &mut esh),
+        ("  the mirrored view", &mut emir),
+        ("  mean of view and mirror", &mut epair),
+        ("  mean of 5 jittered regions", &mut ejit1),
+        ("  mean of 5 jittered + mirrors", &mut ejit),
         ("mean of wrist and elbow rays", &mut emix),
         ("world landmarks shoulder-wrist", &mut ewl),
         ("world landmarks shoulder-index", &mut ewi),

@@ -16,6 +16,24 @@ fn bench(c: &mut Criterion) {
     c.bench_function("windows/builtin-856x480", |b| {
         b.iter(|| det.detect(black_box(&img)).unwrap())
     });
+    // Models to set beside it (`DEIXIS_BENCH_DETECTORS=a.onnx,b.onnx`), on
+    // tract, in the same run: a candidate's cost as a ratio, not a guess.
+    for path in std::env::var("DEIXIS_BENCH_DETECTORS")
+        .unwrap_or_default()
+        .split(',')
+        .filter(|s| !s.is_empty())
+    {
+        let mut d = WindowDetector::load_onnx(std::path::Path::new(path), DetectOptions::default()).unwrap();
+        let name = std::path::Path::new(path)
+            .file_stem()
+            .unwrap()
+            .to_string_lossy()
+            .into_owned();
+        d.detect(&img).unwrap();
+        c.bench_function(&format!("windows/{name}-856x480"), |b| {
+            b.iter(|| d.detect(black_box(&img)).unwrap())
+        });
+    }
     // The same model on ONNX Runtime (one intra-op thread), as `deixis live
     // --backend ort` runs it.
     #[cfg(feature = "ort")]

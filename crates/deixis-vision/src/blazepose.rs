@@ -301,6 +301,18 @@ pub fn refine_with_heatmap(xy: &mut [[f64; 2]], heatmap: &[f32]) {
     }
 }
 
+/// The landmark that BlazePose landmark `k` becomes in a mirror: left and
+/// right swapped (the nose and the alignment points stay).
+pub fn mirrored(k: usize) -> usize {
+    match k {
+        1..=3 => k + 3,
+        4..=6 => k - 3,
+        7..=32 if k % 2 == 1 => k + 1,
+        8..=32 => k - 1,
+        _ => k,
+    }
+}
+
 /// The region for the next frame from a person's alignment landmarks (33:
 /// hips centre, 34: the point fixing size and rotation), as
 /// `pose_landmarks_to_roi.pbtxt` makes it.
@@ -514,14 +526,31 @@ impl PoseEstimator {
     /// Runs the landmark model on one region; `None` when its pose flag says
     /// nobody is there.
     pub fn landmarks(&mut self, img: &RgbImage, roi: &Roi) -> Result<Option<(Person, Roi)>, PoseError> {
+        self.landmarks_in(img, roi, false)
+    }
+
+    /// [`Self::landmarks`] on the region seen in a mirror (`mirror`): the
+    /// model sees the crop flipped left to right, and its landmarks are
+    /// flipped back and their left and right sides swapped, so that the
+    /// person is the same person. The network's error on a mirrored view
+    /// is not the mirror of its error on the view, so averaging the two
+    /// averages part of it away.
+    pub fn landmarks_in(
+        &mut self,
+        img: &RgbImage,
+        roi: &Roi,
+        mirror: bool,
+    ) -> Result<Option<(Person, Roi)>, PoseError> {
         if !(roi.size.is_finite() && roi.size > 1.0 && roi.cx.is_finite() && roi.cy.is_finite()) {
             return Ok(None);
         }
+        // A negative width samples the rectangle from right to left.
+        let sx = if mirror { -roi.size } else { roi.size };
         warp_into(
             img,
             Border::Replicate,
             (roi.cx, roi.cy),
-            (roi.size, roi.size),
+            (sx, roi.size),
             roi.rotation,
             LANDMARK_INPUT,
             LANDMARK_INPUT,
@@ -554,6 +583,16 @@ impl PoseEstimator {
             ];
         }
         refine_with_heatmap(&mut xy, heat);
+        let mut m = [0usize; MODEL_LANDMARKS];
+        for (k, v) in m.iter_mut().enumerate() {
+            *v = if mirror { mirrored(k) } else { k };
+        }
+        if mirror {
+            for p in &mut xy {
+                p[0] = 1.0 - p[0];
+            }
+        }
+        let sign = if mirror { -1.0 } else { 1.0 };
         let mut landmarks = [Landmark {
             x: 0.0,
             y: 0.0,
@@ -563,21 +602,23 @@ impl PoseEstimator {
         let mut z = [0f64; 33];
         let mut wl = [[0f64; 3]; 33];
         let (s, c) = roi.rotation.sin_cos();
-        for k in 0..33 {
+        for (o, &k) in m.iter().enumerate().take(33) {
+            // Landmark `o` of the person is the model's landmark `k` (its
+            // mirror image when the view is mirrored).
             let (x, y) = roi.to_image(xy[k][0], xy[k][1]);
-            landmarks[k] = Landmark {
+            landmarks[o] = Landmark {
                 x,
                 y,
                 visibility: sigmoid(lm[k * 5 + 3]),
                 presence: sigmoid(lm[k * 5 + 4]),
             };
-            z[k] = f64::from(lm[k * 5 + 2]) / LANDMARK_INPUT as f64 * roi.size;
+            z[o] = f64::from(lm[k * 5 + 2]) / LANDMARK_INPUT as f64 * roi.size;
             let (wx, wy, wz) = (
-                f64::from(world[k * 3]),
+                sign * f64::from(world[k * 3]),
                 f64::from(world[k * 3 + 1]),
                 f64::from(world[k * 3 + 2]),
             );
-            wl[k] = [wx * c - wy * s, wx * s + wy * c, wz];
+            wl[o] = [wx * c - wy * s, wx * s + wy * c, wz];
         }
         let hip = roi.to_image(xy[33][0], xy[33][1]);
         let top = roi.to_image(xy[34][0], xy[34][1]);

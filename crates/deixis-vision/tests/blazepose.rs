@@ -309,3 +309,40 @@ fn identical_input_gives_identical_output() {
     assert_eq!(pa, pb);
     assert_eq!(a.process(&img).unwrap(), pa, "still mode keeps no state");
 }
+
+/// The mirrored view finds the same person: each landmark flipped back and
+/// its side swapped lands near the view's own (a side left unswapped would
+/// put the left shoulder on the right one, a torso width away), and the
+/// mirror of the mirror is the view itself.
+#[test]
+fn mirrored_view_finds_the_same_person() {
+    assert_eq!(deixis_vision::blazepose::mirrored(11), 12);
+    assert_eq!(deixis_vision::blazepose::mirrored(4), 1);
+    assert_eq!(deixis_vision::blazepose::mirrored(0), 0);
+    assert!((0..39).all(|k| deixis_vision::blazepose::mirrored(deixis_vision::blazepose::mirrored(k)) == k));
+    let img = read_image(&testdata::path("people/COCO_val2014_000000000241.jpg")).unwrap();
+    let mut est = estimator(still());
+    let people = est.process(&img).unwrap();
+    assert!(!people.is_empty(), "somebody in the photo");
+    let p = &people[0];
+    let (m, _) = est
+        .landmarks_in(&img, &p.roi, true)
+        .unwrap()
+        .expect("the mirrored view finds the person");
+    let shoulders = (p.landmarks[11].x - p.landmarks[12].x).hypot(p.landmarks[11].y - p.landmarks[12].y);
+    // Joints 11-16 (shoulders, elbows, wrists): the median distance between
+    // the view's and the mirror's, in shoulder widths.
+    let d: Vec<f64> = (11..=16)
+        .map(|k| (p.landmarks[k].x - m.landmarks[k].x).hypot(p.landmarks[k].y - m.landmarks[k].y) / shoulders)
+        .collect();
+    let med = median(d.clone());
+    eprintln!("mirror against view, shoulder widths: {d:?}, median {med:.3}");
+    // Measured: 0.079 (the six between 0.037 and 0.118); a side left
+    // unswapped would be about 1. The network is deterministic; the
+    // tolerance is for another CPU's float rounding.
+    const MEASURED: f64 = 0.079;
+    assert!((med - MEASURED).abs() < 0.01, "median {med:.3} shoulder widths");
+    // The unmirrored call is the view itself.
+    let (same, _) = est.landmarks_in(&img, &p.roi, false).unwrap().unwrap();
+    assert_eq!(same.landmarks, p.landmarks);
+}
