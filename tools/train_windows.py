@@ -368,17 +368,25 @@ def main():
     os.makedirs(os.path.dirname(a.out) or ".", exist_ok=True)
     # The weights before BatchNorm is folded into the convolutions, so that
     # the same net can be exported at another input size without training.
-    torch.save(net.state_dict(), os.path.splitext(a.out)[0] + ".pt")
     bad = [n for n, t in net.state_dict().items() if t.is_floating_point() and not torch.isfinite(t).all()]
     if bad:
         raise SystemExit(f"non-finite weights after training: {bad[:4]}")
-    torch.onnx.export(Export(net, a.size), torch.zeros(1, 3, a.size, a.size), a.out, input_names=["images"],
+    stem = os.path.splitext(a.out)[0]
+    for target in (a.out, stem + ".pt", stem + ".json"):
+        if os.path.exists(target) and not os.path.isfile(target):
+            raise SystemExit(f"{target} exists and is not a regular file: not replaced")
+    # Each file is written beside its name and renamed into place, so that an
+    # interrupted run leaves the previous files whole.
+    torch.save(net.state_dict(), stem + ".pt.part")
+    torch.onnx.export(Export(net, a.size), torch.zeros(1, 3, a.size, a.size), a.out + ".part", input_names=["images"],
                       output_names=["output0"], opset_version=13, dynamo=False)
     cfg = dict(vars(a), model=f"fcos-lite stride 8, light FPN ({a.arch})", parameters=sum(p.numel() for p in net.parameters()),
                classes="window (labels 0 and 4 of --data, 0 of the others)", sources=sources,
                train_seconds=round(time.time() - t0), torch=torch.__version__, epoch_losses=losses)
-    with open(os.path.splitext(a.out)[0] + ".json", "w") as f:
+    with open(stem + ".json.part", "w") as f:
         json.dump(cfg, f, indent=1)
+    for target in (stem + ".pt", a.out, stem + ".json"):
+        os.replace(target + ".part", target)
     print(f"wrote {a.out} after {time.time() - t0:.0f} s", flush=True)
 
 

@@ -26,6 +26,20 @@ fn angle(a: V3, b: V3) -> f64 {
     dot(unit(a), unit(b)).clamp(-1.0, 1.0).acos().to_degrees()
 }
 
+/// The joint at length `l` from `root` along the camera ray `ray` (z = 1),
+/// the farther root (the closest approach when the ray passes too far), as
+/// the vector root → joint.
+fn along_ray(ray: V3, root: V3, l: f64) -> V3 {
+    let (aa, bb, cc) = (dot(ray, ray), -2.0 * dot(ray, root), dot(root, root) - l * l);
+    let disc = bb * bb - 4.0 * aa * cc;
+    let z = if disc >= 0.0 {
+        (-bb + disc.sqrt()) / (2.0 * aa)
+    } else {
+        -bb / (2.0 * aa)
+    };
+    sub([ray[0] * z, ray[1] * z, z], root)
+}
+
 fn pct(v: &mut [f64], p: f64) -> f64 {
     v.sort_by(f64::total_cmp);
     if v.is_empty() {
@@ -140,14 +154,7 @@ fn main() {
         // (a) depth from the true length, farther root, true shoulder depth.
         let l = norm(d_true);
         let ray = k.ray(lw.x, lw.y);
-        let (aa, bb, cc) = (dot(ray, ray), -2.0 * dot(ray, s3), dot(s3, s3) - l * l);
-        let disc = bb * bb - 4.0 * aa * cc;
-        let z = if disc >= 0.0 {
-            (-bb + disc.sqrt()) / (2.0 * aa)
-        } else {
-            -bb / (2.0 * aa)
-        };
-        let d_len = sub([ray[0] * z, ray[1] * z, z], s3);
+        let d_len = along_ray(ray, s3, l);
         elen.push(angle(d_len, d_true));
         // (a') the same through the elbow: shoulder→elbow with the upper
         // arm's true length.
@@ -155,14 +162,7 @@ fn main() {
         let e3 = cam.to_camera(j[3]);
         let lu = norm(sub(e3, s3));
         let ray_e = k.ray(le.x, le.y);
-        let (aa, bb, cc) = (dot(ray_e, ray_e), -2.0 * dot(ray_e, s3), dot(s3, s3) - lu * lu);
-        let disc = bb * bb - 4.0 * aa * cc;
-        let ze = if disc >= 0.0 {
-            (-bb + disc.sqrt()) / (2.0 * aa)
-        } else {
-            -bb / (2.0 * aa)
-        };
-        let d_el = sub([ray_e[0] * ze, ray_e[1] * ze, ze], s3);
+        let d_el = along_ray(ray_e, s3, lu);
         eel.push(angle(d_el, d_true));
         // (a'') both, averaged as unit vectors.
         let m = deixis_sim::geom::add(unit(d_len), unit(d_el));
@@ -173,18 +173,12 @@ fn main() {
         let from_px = |sx: f64, sy: f64, wx: f64, wy: f64| {
             let rs = k.ray(sx, sy);
             let s_est = [rs[0] * s3[2], rs[1] * s3[2], s3[2]];
-            let ray = k.ray(wx, wy);
-            let (aa, bb, cc) = (dot(ray, ray), -2.0 * dot(ray, s_est), dot(s_est, s_est) - l * l);
-            let disc = bb * bb - 4.0 * aa * cc;
-            let z = if disc >= 0.0 {
-                (-bb + disc.sqrt()) / (2.0 * aa)
-            } else {
-                -bb / (2.0 * aa)
-            };
-            angle(sub([ray[0] * z, ray[1] * z, z], s_est), d_true)
+            angle(along_ray(k.ray(wx, wy), s_est, l), d_true)
         };
         esh.push(from_px(ls.x, ls.y, lw.x, lw.y));
-        let views: Vec<deixis_vision::blazepose::Person> = {
+        // (region, mirrored, person): a view the model finds nobody in is
+        // left out, and each figure takes only the views it names.
+        let views: Vec<(usize, bool, deixis_vision::blazepose::Person)> = {
             let mut v = vec![];
             let jit = [
                 (0.0, 0.0, 1.0, 0.0),
@@ -206,7 +200,7 @@ fn main() {
                     }
                 }
             }
-            v.into_iter().map(|(_, _, q)| q).collect()
+            v
         };
         let mean_of = |qs: &[&deixis_vision::blazepose::Person]| {
             let n = qs.len() as f64;
@@ -218,20 +212,20 @@ fn main() {
             };
             (m(12), m(16))
         };
-        if views.len() >= 2 {
-            let q = &views[1];
+        let view = |i: usize, mirror: bool| views.iter().find(|v| v.0 == i && v.1 == mirror).map(|v| &v.2);
+        if let (Some(v0), Some(v1)) = (view(0, false), view(0, true)) {
             emir.push(from_px(
-                q.landmarks[12].x,
-                q.landmarks[12].y,
-                q.landmarks[16].x,
-                q.landmarks[16].y,
+                v1.landmarks[12].x,
+                v1.landmarks[12].y,
+                v1.landmarks[16].x,
+                v1.landmarks[16].y,
             ));
-            let ((sx, sy), (wx, wy)) = mean_of(&[&views[0], &views[1]]);
+            let ((sx, sy), (wx, wy)) = mean_of(&[v0, v1]);
             epair.push(from_px(sx, sy, wx, wy));
-            let all: Vec<_> = views.iter().collect();
+            let all: Vec<_> = views.iter().map(|v| &v.2).collect();
             let ((sx, sy), (wx, wy)) = mean_of(&all);
             ejit.push(from_px(sx, sy, wx, wy));
-            let plain: Vec<_> = views.iter().step_by(2).collect();
+            let plain: Vec<_> = views.iter().filter(|v| !v.1).map(|v| &v.2).collect();
             let ((sx, sy), (wx, wy)) = mean_of(&plain);
             ejit1.push(from_px(sx, sy, wx, wy));
         }
