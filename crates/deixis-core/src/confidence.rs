@@ -248,7 +248,7 @@ pub fn fit<const K: usize>(samples: &[([f64; FEATURES], usize)], l2: f64, iterat
 
 /// Solves `a x = b` (`a` d×d, row-major) by Gaussian elimination with
 /// partial pivoting; `None` when `a` is singular. Overwrites both.
-fn solve(a: &mut [f64], b: &mut [f64], d: usize) -> Option<Vec<f64>> {
+pub(crate) fn solve(a: &mut [f64], b: &mut [f64], d: usize) -> Option<Vec<f64>> {
     for c in 0..d {
         let piv = (c..d).max_by(|&i, &j| a[i * d + c].abs().total_cmp(&a[j * d + c].abs()))?;
         if a[piv * d + c].abs() < 1e-14 {

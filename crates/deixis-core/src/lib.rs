@@ -20,6 +20,7 @@
 #![deny(missing_docs)]
 
 pub mod anthropometry;
+pub mod arm_fit;
 pub mod calibration;
 pub mod camera;
 pub mod confidence;

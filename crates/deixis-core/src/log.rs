@@ -53,12 +53,46 @@ pub struct Keypoints {
     /// The arm's pivot below the shoulder keypoint, in torso lengths
     /// (0 to [`MAX_SHOULDER_DROP`]).
     pub shoulder_drop: f64,
+    /// The name of a shipped arm fit ([`crate::arm_fit::ArmFit::builtins`])
+    /// that takes this estimator's shoulders and wrists to the arm's joints;
+    /// where a log names one, `fused-ray` casts its ray from the fitted
+    /// joints in place of the shoulder drop.
+    pub arm_fit: Option<String>,
 }
 
 impl Header {
     /// The shoulder keypoint's drop to the arm's pivot (0 when not said).
     pub fn shoulder_drop(&self) -> f64 {
         self.keypoints.as_ref().map_or(0.0, |k| k.shoulder_drop)
+    }
+
+    /// The user's arm as the ray should be cast from it, in the log's own
+    /// keypoint definition: the shipped arm fit the log names applied, or
+    /// else the shoulders moved down by the drop it gives (unchanged when
+    /// it says neither).
+    pub fn arm_pivots(&self, user: &crate::skeleton::Skeleton) -> crate::skeleton::Skeleton {
+        match self.arm_fit() {
+            Some(fit) => fit.apply(user),
+            None => user.shoulders_lowered(self.shoulder_drop()),
+        }
+    }
+
+    /// The calibration as the arm of [`Header::arm_pivots`] is measured: with
+    /// the arm fit the log names, its arms rescaled to the fit's joints
+    /// ([`crate::arm_fit::ArmFit::calibration`]); else as it is.
+    pub fn arm_calibration(&self, cal: &Calibration) -> Calibration {
+        match self.arm_fit() {
+            Some(fit) => fit.calibration(cal),
+            None => cal.clone(),
+        }
+    }
+
+    /// The shipped arm fit the log names, if any.
+    pub fn arm_fit(&self) -> Option<&'static crate::arm_fit::ArmFit> {
+        self.keypoints
+            .as_ref()
+            .and_then(|k| k.arm_fit.as_deref())
+            .and_then(crate::arm_fit::ArmFit::builtin)
     }
 }
 
@@ -227,9 +261,24 @@ pub fn parse_header(line: &str, lineno: usize) -> Result<Header, FormatError> {
                     format!("expected 0 to {MAX_SHOULDER_DROP} torso lengths, found {drop}"),
                 ));
             }
+            let arm_fit = opt_str(k, "arm_fit", lineno, "keypoints")?;
+            if let Some(name) = &arm_fit {
+                if crate::arm_fit::ArmFit::builtin(name).is_none() {
+                    let known: Vec<&str> = crate::arm_fit::ArmFit::builtins()
+                        .iter()
+                        .map(|f| f.name.as_str())
+                        .collect();
+                    return Err(FormatError::line(
+                        lineno,
+                        "keypoints.arm_fit",
+                        format!("no shipped arm fit is named {name:?} (this build has {known:?})"),
+                    ));
+                }
+            }
             Some(Keypoints {
                 estimator: opt_str(k, "estimator", lineno, "keypoints")?,
                 shoulder_drop: drop,
+                arm_fit,
             })
         }
     };
@@ -602,6 +651,9 @@ pub fn header_to_json(h: &Header) -> String {
             ko.insert("estimator".into(), json!(e));
         }
         ko.insert("shoulder_drop".into(), finite(k.shoulder_drop));
+        if let Some(a) = &k.arm_fit {
+            ko.insert("arm_fit".into(), json!(a));
+        }
         o.insert("keypoints".into(), Value::Object(ko));
     }
     if let Some(m) = &h.meta {

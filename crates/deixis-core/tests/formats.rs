@@ -448,6 +448,40 @@ fn keypoint_definition_in_the_header() {
         h.replace(r#"{"estimator":"blazepose-heavy","shoulder_drop":0.064}"#, "[1]")
     ));
     assert_eq!(f, "keypoints");
+    // A shipped arm fit by name: read, written back, and used in place of
+    // the drop; a name the build does not ship is refused by field.
+    let fitted = h.replace(
+        r#""shoulder_drop":0.064"#,
+        r#""shoulder_drop":0.064,"arm_fit":"blazepose-heavy""#,
+    );
+    let l = read_log(&format!("{fitted}\n")).unwrap();
+    assert_eq!(
+        l.header.keypoints.as_ref().unwrap().arm_fit.as_deref(),
+        Some("blazepose-heavy")
+    );
+    let back = read_log(&(log::header_to_json(&l.header) + "\n")).unwrap();
+    assert_eq!(back.header, l.header);
+    let mut user = Skeleton::default();
+    for (j, x, y) in [
+        (1, 400.0, 200.0),
+        (8, 402.0, 280.0),
+        (2, 430.0, 205.0),
+        (4, 447.0, 178.0),
+        (5, 370.0, 204.0),
+        (7, 360.0, 272.0),
+    ] {
+        user.joints[j] = Some(Keypoint { x, y, c: 0.9 });
+    }
+    let fit = deixis_core::arm_fit::ArmFit::builtin("blazepose-heavy").unwrap();
+    assert_eq!(l.header.arm_pivots(&user), fit.apply(&user));
+    assert_ne!(l.header.arm_pivots(&user), user.shoulders_lowered(0.064));
+    let plain = read_log(&format!("{h}\n")).unwrap();
+    assert_eq!(plain.header.arm_pivots(&user), user.shoulders_lowered(0.064));
+    for bad in [r#""arm_fit":"openpose""#, r#""arm_fit":3"#] {
+        let text = h.replace(r#""shoulder_drop":0.064"#, &format!(r#""shoulder_drop":0.064,{bad}"#));
+        let (line, f, message) = err_of(&format!("{text}\n"));
+        assert_eq!((line, f.as_str()), (1, "keypoints.arm_fit"), "{message}");
+    }
 }
 
 /// The shoulders move down the torso by the drop; the neck stays; without a

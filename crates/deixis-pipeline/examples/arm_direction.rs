@@ -12,6 +12,21 @@
 //! (heavy by default); with `ARM_BIAS=1` it also prints, per trial, where
 //! BlazePose puts the pointing arm's joints against the rig's (px and in
 //! torso lengths), and the median offset of the shoulder along the torso.
+//!
+//! With `ARM_VARIED=1` the pointing arm is the right or the left one, the
+//! user turns up to ±20° from the building (both drawn per trial) and the
+//! building has up to five floors, so that the people cover what Table 3
+//! renders; `ARM_WIDE=1` (varied) also puts the user 2-8 m ahead and up to
+//! 0.6 of that to the side, the drone 1.5-3.5 m up, and half the people
+//! pointing in a direction across Table 2's span rather than at a window; the test-time views are skipped. `ARM_DUMP=FILE` (varied)
+//! writes one CSV row a person found: the BODY_25 joints 0-8 and 15-18 as
+//! the pose stage gives them (x, y, c; NaN where missing), the rig's joints
+//! 1-8 projected, and the pointing arm's true shoulder, elbow and wrist in
+//! the camera frame. `ARM_FIT=FILE` (varied) fits the arm correction of
+//! `deixis_core::arm_fit` on the people found and writes it as the shipped
+//! file's content (`crates/deixis-core/data/arm_fit.json` is
+//! `ARM_FIT=... arm_direction 700 7`). Every run also reports the direction
+//! with the shipped fit applied to BlazePose's skeleton.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use deixis_core::camera::Camera;
@@ -38,6 +53,17 @@ fn along_ray(ray: V3, root: V3, l: f64) -> V3 {
         -bb / (2.0 * aa)
     };
     sub([ray[0] * z, ray[1] * z, z], root)
+}
+
+/// The ridge penalty of the arm fit (chosen on seed 7's people, leaving one
+/// outfit out at a time, among 0.01, 0.1, 1 and 10).
+const ARM_FIT_LAMBDA: f64 = 0.1;
+
+/// The BODY_25 joints a dump row carries.
+const DUMP_JOINTS: [usize; 13] = [0, 1, 2, 3, 4, 5, 6, 7, 8, 15, 16, 17, 18];
+
+fn body_outfit(assets: &BodyAssets, seed: u64) -> usize {
+    Look::seeded(assets, seed).outfit
 }
 
 fn pct(v: &mut [f64], p: f64) -> f64 {
@@ -68,15 +94,49 @@ fn main() {
     let (mut eel, mut emix) = (vec![], vec![]);
     let (mut esh, mut emir, mut epair, mut ejit, mut ejit1) = (vec![], vec![], vec![], vec![], vec![]);
     let mut drop_s = vec![];
+    let fit_out = std::env::var_os("ARM_FIT");
+    let wide = std::env::var_os("ARM_WIDE").is_some();
+    let varied =
+        wide || std::env::var_os("ARM_VARIED").is_some() || std::env::var_os("ARM_DUMP").is_some() || fit_out.is_some();
+    let shipped =
+        deixis_core::arm_fit::ArmFit::builtin(LandmarkModel::Heavy.keypoints().estimator.as_deref().unwrap_or(""));
+    let (mut fit_x, mut fit_y, mut efit, mut arm_scale) = (vec![], vec![], vec![], vec![]);
+    let mut dump = std::env::var_os("ARM_DUMP").map(|f| {
+        use std::io::Write;
+        let mut w = std::io::BufWriter::new(std::fs::File::create(f).unwrap());
+        let mut h = vec![
+            "trial".to_string(),
+            "right".into(),
+            "outfit".into(),
+            "back".into(),
+            "dist".into(),
+        ];
+        for j in DUMP_JOINTS {
+            h.extend([format!("x{j}"), format!("y{j}"), format!("c{j}")]);
+        }
+        for j in 1..=8 {
+            h.extend([format!("rx{j}"), format!("ry{j}")]);
+        }
+        for n in ["s", "e", "w"] {
+            h.extend([format!("{n}X"), format!("{n}Y"), format!("{n}Z")]);
+        }
+        writeln!(w, "{}", h.join(",")).unwrap();
+        w
+    });
     for t in 0..trials {
         let r = |i: i64| value_hash(seed, t as i64, i);
         let body = Body::new(&assets, &Look::seeded(&assets, seed ^ t), 1.6 + 0.25 * r(1)).unwrap();
         let dist = 10.0 + 15.0 * r(2);
-        let back = 2.0 + 3.0 * r(3);
-        let height = 1.7 + 1.3 * r(4);
+        // The wide scene also covers Table 2's views: the user up to 8 m
+        // ahead and off to the side, the drone 1.5-3.5 m up.
+        let back = if wide { 2.0 + 6.0 * r(3) } else { 2.0 + 3.0 * r(3) };
+        let height = if wide { 1.5 + 2.0 * r(4) } else { 1.7 + 1.3 * r(4) };
+        let user_x = if wide { (r(10) - 0.5) * 1.2 * back } else { 0.0 };
+        let right = !varied || r(7) < 0.5;
+        let heading = if varied { (r(8) - 0.5) * 40f64.to_radians() } else { 0.0 };
         let b = Building {
             distance_m: back + dist,
-            floors: 3,
+            floors: if varied { 3 + (r(9) * 3.0) as usize } else { 3 },
             columns: 5,
             pitch_m: 3.5,
             window_h_m: 1.5,
@@ -90,27 +150,58 @@ fn main() {
         };
         let ws = b.windows();
         let w = &ws[((r(6) * ws.len() as f64) as usize).min(ws.len() - 1)];
-        let target = w.centre(b.distance_m);
-        let user = [0.0, back];
-        let sh = body.shoulders()[0];
-        let s_world = [sh[0] + user[0], sh[1] + user[1], sh[2]];
-        let dir = unit(sub(target, s_world));
-        let arms = ArmsPose {
-            right: (dir, dir),
-            left: body.rest_arms().left,
+        let user = [user_x, back];
+        // Varied: half the people point at a window, half in a direction
+        // drawn from Table 2's span (±60° across, -15° to 45° up).
+        let target = if wide && r(11) < 0.5 {
+            let (az, el) = ((r(12) - 0.5) * 120f64.to_radians(), (-15.0 + 60.0 * r(13)).to_radians());
+            let s0 = [user[0], user[1], 1.4];
+            [
+                s0[0] + 10.0 * el.cos() * az.sin(),
+                s0[1] + 10.0 * el.cos() * az.cos(),
+                s0[2] + 10.0 * el.sin(),
+            ]
+        } else {
+            w.centre(b.distance_m)
         };
-        let posed = body.pose(&arms, user, 0.0);
+        let human = deixis_sim::human::Human {
+            position_m: user,
+            heading_rad: heading,
+            height_m: 1.7,
+            pose: deixis_sim::human::Pose::Hanging,
+            proportions: deixis_core::anthropometry::Proportions::AVERAGE,
+        };
+        let side = usize::from(!right);
+        let s_world = human.body_to_world(body.shoulders()[side]);
+        let dir = human.dir_to_body(unit(sub(target, s_world)));
+        let rest = body.rest_arms();
+        let arms = if right {
+            ArmsPose {
+                right: (dir, dir),
+                left: rest.left,
+            }
+        } else {
+            ArmsPose {
+                right: rest.right,
+                left: (dir, dir),
+            }
+        };
+        let posed = body.pose(&arms, user, heading);
+        // The pointing arm's BODY_25 joints (shoulder, elbow, wrist) and
+        // BlazePose's landmarks for them.
+        let (js, je, jw) = if right { (2, 3, 4) } else { (5, 6, 7) };
+        let (ms, me, mw) = if right { (12, 14, 16) } else { (11, 13, 15) };
         let img = render(&Facade::new(&b, seed ^ t), &cam, &[(&body, &posed)], 2.0, t);
         let img = image::RgbImage::from_raw(img.width as u32, img.height as u32, img.rgb).unwrap();
         pose.reset();
         let people = pose.process(&img).unwrap();
         let j = &posed.joints;
-        let (s3, w3) = (cam.to_camera(j[2]), cam.to_camera(j[4]));
+        let (s3, w3) = (cam.to_camera(j[js]), cam.to_camera(j[jw]));
         let d_true = sub(w3, s3);
         let Some(p) = people.iter().min_by(|x, y| {
             let d = |q: &deixis_vision::blazepose::Person| {
-                let (u, _) = cam.project(j[2]).unwrap();
-                (q.landmarks[12].x - u[0]).hypot(q.landmarks[12].y - u[1])
+                let (u, _) = cam.project(j[js]).unwrap();
+                (q.landmarks[ms].x - u[0]).hypot(q.landmarks[ms].y - u[1])
             };
             d(x).total_cmp(&d(y))
         }) else {
@@ -132,7 +223,7 @@ fn main() {
                     .map(|k| [k.x - px(i)[0], k.y - px(i)[1]])
                     .unwrap_or([f64::NAN; 2])
             };
-            let (os, oe, ow) = (off(2), off(3), off(4));
+            let (os, oe, ow) = (off(js), off(je), off(jw));
             // The shoulder's offset along the torso (neck → mid-hip), in
             // torso lengths: positive is below the rig's joint.
             let (n, h) = (px(1), px(8));
@@ -146,8 +237,8 @@ fn main() {
             );
         }
         // (2D) the image direction of shoulder→wrist.
-        let (ps, pw) = (cam.project(j[2]).unwrap().0, cam.project(j[4]).unwrap().0);
-        let (ls, lw) = (&p.landmarks[12], &p.landmarks[16]);
+        let (ps, pw) = (cam.project(j[js]).unwrap().0, cam.project(j[jw]).unwrap().0);
+        let (ls, lw) = (&p.landmarks[ms], &p.landmarks[mw]);
         let t2 = [pw[0] - ps[0], pw[1] - ps[1], 0.0];
         let g2 = [lw.x - ls.x, lw.y - ls.y, 0.0];
         e2d.push(angle(t2, g2));
@@ -158,8 +249,8 @@ fn main() {
         elen.push(angle(d_len, d_true));
         // (a') the same through the elbow: shoulder→elbow with the upper
         // arm's true length.
-        let le = &p.landmarks[14];
-        let e3 = cam.to_camera(j[3]);
+        let le = &p.landmarks[me];
+        let e3 = cam.to_camera(j[je]);
         let lu = norm(sub(e3, s3));
         let ray_e = k.ray(le.x, le.y);
         let d_el = along_ray(ray_e, s3, lu);
@@ -176,6 +267,81 @@ fn main() {
             angle(along_ray(k.ray(wx, wy), s_est, l), d_true)
         };
         esh.push(from_px(ls.x, ls.y, lw.x, lw.y));
+        // (a4) the same from the skeleton the log carries, with the shipped
+        // arm fit applied (shoulder and wrist moved to the fitted joints).
+        let bp = p.body25();
+        if let Some(fit) = shipped {
+            let m = fit.apply(&bp);
+            if let (Some(fs), Some(fw)) = (m.get(js), m.get(jw)) {
+                efit.push(from_px(fs.x, fs.y, fw.x, fw.y));
+            }
+        }
+        if fit_out.is_some() {
+            // The calibration's T-pose, 3 m ahead facing the drone (as the
+            // pixel simulator calibrates): BlazePose's arm against the
+            // rig's, in pixels of the same frame.
+            let tcam = UavCamera {
+                intrinsics: k,
+                position_m: [0.0, 0.0, 1.5],
+                yaw_rad: 0.0,
+                pitch_rad: 0.0,
+            };
+            let tpose = ArmsPose {
+                right: ([1.0, 0.0, 0.0], [1.0, 0.0, 0.0]),
+                left: ([-1.0, 0.0, 0.0], [-1.0, 0.0, 0.0]),
+            };
+            let tposed = body.pose(&tpose, [0.0, 3.0], std::f64::consts::PI);
+            let timg = render(&Facade::new(&b, seed ^ t), &tcam, &[(&body, &tposed)], 2.0, t);
+            let timg = image::RgbImage::from_raw(timg.width as u32, timg.height as u32, timg.rgb).unwrap();
+            pose.reset();
+            let rig_t = deixis_pipeline::pixels::rig_skeleton(&tcam, &tposed.joints);
+            if let Some(q) = pose.process(&timg).unwrap().first() {
+                let bt = q.body25();
+                let len = |sk: &deixis_core::skeleton::Skeleton, a: usize, b: usize| {
+                    let (p, q) = (sk.get(a)?, sk.get(b)?);
+                    Some((p.x - q.x).hypot(p.y - q.y))
+                };
+                for (a, e, w) in [(2, 3, 4), (5, 6, 7)] {
+                    if let (Some(r1), Some(r2), Some(b1), Some(b2)) =
+                        (len(&rig_t, a, e), len(&rig_t, e, w), len(&bt, a, e), len(&bt, e, w))
+                    {
+                        arm_scale.push((r1 + r2) / (b1 + b2));
+                    }
+                }
+            }
+            let rig = deixis_pipeline::pixels::rig_skeleton(&cam, j);
+            if let (Some((x, _)), Some(y)) = (
+                deixis_core::arm_fit::features(&bp, right),
+                deixis_core::arm_fit::target(&bp, &rig, right),
+            ) {
+                fit_x.push(x);
+                fit_y.push(y);
+            }
+        }
+        if let Some(w) = dump.as_mut() {
+            use std::io::Write;
+            let mut row = vec![
+                t as f64,
+                f64::from(u8::from(right)),
+                body_outfit(&assets, seed ^ t) as f64,
+                back,
+                dist,
+            ];
+            for jj in DUMP_JOINTS {
+                row.extend(bp.joints[jj].map_or([f64::NAN; 3], |k| [k.x, k.y, k.c]));
+            }
+            for q in &j[1..=8] {
+                row.extend(cam.project(*q).map_or([f64::NAN; 2], |(uv, _)| uv));
+            }
+            for q in [s3, cam.to_camera(j[je]), w3] {
+                row.extend(q);
+            }
+            let cells: Vec<String> = row.iter().map(|v| format!("{v:.4}")).collect();
+            writeln!(w, "{}", cells.join(",")).unwrap();
+        }
+        if varied {
+            continue;
+        }
         // (region, mirrored, person): a view the model finds nobody in is
         // left out, and each figure takes only the views it names.
         let views: Vec<(usize, bool, deixis_vision::blazepose::Person)> = {
@@ -210,15 +376,15 @@ fn main() {
                     qs.iter().map(|q| q.landmarks[i].y).sum::<f64>() / n,
                 )
             };
-            (m(12), m(16))
+            (m(ms), m(mw))
         };
         let view = |i: usize, mirror: bool| views.iter().find(|v| v.0 == i && v.1 == mirror).map(|v| &v.2);
         if let (Some(v0), Some(v1)) = (view(0, false), view(0, true)) {
             emir.push(from_px(
-                v1.landmarks[12].x,
-                v1.landmarks[12].y,
-                v1.landmarks[16].x,
-                v1.landmarks[16].y,
+                v1.landmarks[ms].x,
+                v1.landmarks[ms].y,
+                v1.landmarks[mw].x,
+                v1.landmarks[mw].y,
             ));
             let ((sx, sy), (wx, wy)) = mean_of(&[v0, v1]);
             epair.push(from_px(sx, sy, wx, wy));
@@ -230,8 +396,8 @@ fn main() {
             ejit1.push(from_px(sx, sy, wx, wy));
         }
         // (b) world landmarks: camera-aligned metric directions.
-        ewl.push(angle(sub(p.world[16], p.world[12]), d_true));
-        ewi.push(angle(sub(p.world[20], p.world[12]), d_true));
+        ewl.push(angle(sub(p.world[mw], p.world[ms]), d_true));
+        ewi.push(angle(sub(p.world[mw + 4], p.world[ms]), d_true));
         // (c) relative depth z (pixel scale of x), weak perspective.
         ez.push(angle([lw.x - ls.x, lw.y - ls.y, p.z[16] - p.z[12]], d_true));
         println!(
@@ -242,6 +408,33 @@ fn main() {
             ewi[ewi.len() - 1],
             ez[ez.len() - 1]
         );
+    }
+    if let Some(out) = fit_out {
+        let name = LandmarkModel::Heavy.keypoints().estimator.unwrap_or_default();
+        let provenance = serde_json::json!({
+            "people": trials,
+            "found": found,
+            "rows": fit_x.len(),
+            "seed": seed,
+            "scene": if wide {
+                "arm_direction's wide scene (ARM_WIDE): a rendered person 2-8 m ahead of the drone and off to the side, pointing with either arm at a window of a facade 10-25 m beyond or across Table 2's span, turned up to 20 degrees"
+            } else {
+                "arm_direction's varied scene (ARM_VARIED): a rendered person 2-5 m ahead of the drone pointing with either arm at a window of a facade 10-25 m beyond, turned up to 20 degrees"
+            },
+            "command": format!("ARM_FIT=FILE {}cargo run --release -p deixis-pipeline --example arm_direction -- {trials} {seed}", if wide { "ARM_WIDE=1 " } else { "" }),
+        });
+        let n_scale = arm_scale.len();
+        let scale = pct(&mut arm_scale, 0.5);
+        println!(
+            "calibration T-pose: the rig's arm / BlazePose's, median {scale:.4}, quartiles {:.4} {:.4}, {n_scale} arms",
+            pct(&mut arm_scale, 0.25),
+            pct(&mut arm_scale, 0.75)
+        );
+        let mut fit =
+            deixis_core::arm_fit::ArmFit::fit(&name, &fit_x, &fit_y, ARM_FIT_LAMBDA, provenance).expect("a fit");
+        fit.calibration_arm_scale = scale;
+        std::fs::write(&out, serde_json::to_string_pretty(&[fit]).unwrap() + "\n").unwrap();
+        println!("arm fit on {} arms written to {}", fit_x.len(), out.to_string_lossy());
     }
     if !drop_s.is_empty() {
         let n = drop_s.len();
@@ -258,6 +451,7 @@ fn main() {
         ("depth from true arm length", &mut elen),
         ("depth from length, via elbow", &mut eel),
         ("length, BlazePose shoulder too", &mut esh),
+        ("  the shipped arm fit applied", &mut efit),
         ("  the mirrored view", &mut emir),
         ("  mean of view and mirror", &mut epair),
         ("  mean of 5 jittered regions", &mut ejit1),
@@ -267,6 +461,9 @@ fn main() {
         ("world landmarks shoulder-index", &mut ewi),
         ("landmark z shoulder-wrist", &mut ez),
     ] {
+        if v.is_empty() {
+            continue;
+        }
         let (m, p90) = (pct(v, 0.5), pct(v, 0.9));
         println!("  {name:32} {m:6.1} {p90:6.1}");
     }

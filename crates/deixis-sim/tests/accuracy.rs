@@ -532,6 +532,7 @@ fn a_log_that_gives_its_shoulder_drop_decides_as_the_joints_do() {
     let (f_unsaid, _) = f1(&raised);
     for (_, log) in &mut raised.logs {
         log.header.keypoints = Some(Keypoints {
+            arm_fit: None,
             estimator: Some("test".into()),
             shoulder_drop: drop,
         });

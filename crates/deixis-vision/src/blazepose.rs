@@ -89,7 +89,8 @@ impl LandmarkModel {
 
     /// The keypoint definition its BODY_25 carries, for a log's header:
     /// where the arm's pivot lies below its shoulder keypoint
-    /// ([`SHOULDER_DROP_HEAVY`], [`SHOULDER_DROP_FULL`]).
+    /// ([`SHOULDER_DROP_HEAVY`], [`SHOULDER_DROP_FULL`]). No arm fit
+    /// ([`deixis_core::arm_fit`]) is named.
     pub fn keypoints(self) -> Keypoints {
         let (estimator, shoulder_drop) = match self {
             LandmarkModel::Full => ("blazepose-full", SHOULDER_DROP_FULL),
@@ -98,6 +99,10 @@ impl LandmarkModel {
         Keypoints {
             estimator: Some(estimator.into()),
             shoulder_drop,
+            // The shipped arm fit is not named: measured on the pixel-level
+            // tables it gains Table 3 and loses more of Table 2 (README,
+            // "The arm fit"). A log opts in by naming it.
+            arm_fit: None,
         }
     }
 }

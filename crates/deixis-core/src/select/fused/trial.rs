@@ -145,10 +145,11 @@ impl TrialState for FusedTrial {
             self.points.extend_from_slice(&frame.map_points);
         }
         let Some(user) = f.user else { return (None, None) };
+        let cal = f.header.arm_calibration(f.calibration);
         let input = FrameInput {
             camera: &f.header.camera,
-            calibration: f.calibration,
-            user: &user.shoulders_lowered(f.header.shoulder_drop()),
+            calibration: &cal,
+            user: &f.header.arm_pivots(user),
             windows: &frame.windows,
             map_points: &frame.map_points,
         };
@@ -358,10 +359,11 @@ impl FusedTrial {
         memo: &mut MapMemo,
     ) -> Option<([f64; 2], Plane)> {
         // The ray from the arm's pivot (the log's keypoint definition).
-        let user = user.shoulders_lowered(end.header.shoulder_drop());
+        let user = end.header.arm_pivots(user);
+        let cal = end.header.arm_calibration(end.calibration);
         let input = FrameInput {
             camera: &end.header.camera,
-            calibration: end.calibration,
+            calibration: &cal,
             user: &user,
             windows: boxes,
             map_points: &self.points,
