@@ -146,7 +146,14 @@ pub struct ArmFit {
 impl ArmFit {
     /// Reads a fit, checking its features.
     pub fn from_json(text: &str) -> Result<ArmFit, String> {
-        let m: ArmFit = serde_json::from_str(text).map_err(|e| format!("arm fit: {e}"))?;
+        serde_json::from_str::<ArmFit>(text)
+            .map_err(|e| format!("arm fit: {e}"))?
+            .checked()
+    }
+
+    /// The fit if its features are this build's and its numbers finite.
+    fn checked(self) -> Result<ArmFit, String> {
+        let m = self;
         if m.features != FEATURE_NAMES || m.coef.len() != FEATURES {
             return Err(format!(
                 "arm fit {:?}: features {:?} ({} rows), this build reads {:?}",
@@ -172,15 +179,11 @@ impl ArmFit {
     pub fn builtins() -> &'static [ArmFit] {
         static M: OnceLock<Vec<ArmFit>> = OnceLock::new();
         M.get_or_init(|| {
-            let text = include_str!("../data/arm_fit.json");
-            serde_json::from_str::<Vec<serde_json::Value>>(text)
-                .ok()
-                .map(|v| {
-                    v.iter()
-                        .filter_map(|f| ArmFit::from_json(&f.to_string()).ok())
-                        .collect()
-                })
+            serde_json::from_str::<Vec<ArmFit>>(include_str!("../data/arm_fit.json"))
                 .unwrap_or_default()
+                .into_iter()
+                .filter_map(|f| f.checked().ok())
+                .collect()
         })
     }
 

@@ -80,10 +80,10 @@ impl Header {
     /// The calibration as the arm of [`Header::arm_pivots`] is measured: with
     /// the arm fit the log names, its arms rescaled to the fit's joints
     /// ([`crate::arm_fit::ArmFit::calibration`]); else as it is.
-    pub fn arm_calibration(&self, cal: &Calibration) -> Calibration {
+    pub fn arm_calibration<'a>(&self, cal: &'a Calibration) -> std::borrow::Cow<'a, Calibration> {
         match self.arm_fit() {
-            Some(fit) => fit.calibration(cal),
-            None => cal.clone(),
+            Some(fit) => std::borrow::Cow::Owned(fit.calibration(cal)),
+            None => std::borrow::Cow::Borrowed(cal),
         }
     }
 

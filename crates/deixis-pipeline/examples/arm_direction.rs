@@ -62,10 +62,6 @@ const ARM_FIT_LAMBDA: f64 = 0.1;
 /// The BODY_25 joints a dump row carries.
 const DUMP_JOINTS: [usize; 13] = [0, 1, 2, 3, 4, 5, 6, 7, 8, 15, 16, 17, 18];
 
-fn body_outfit(assets: &BodyAssets, seed: u64) -> usize {
-    Look::seeded(assets, seed).outfit
-}
-
 fn pct(v: &mut [f64], p: f64) -> f64 {
     v.sort_by(f64::total_cmp);
     if v.is_empty() {
@@ -101,9 +97,13 @@ fn main() {
     let shipped =
         deixis_core::arm_fit::ArmFit::builtin(LandmarkModel::Heavy.keypoints().estimator.as_deref().unwrap_or(""));
     let (mut fit_x, mut fit_y, mut efit, mut arm_scale) = (vec![], vec![], vec![], vec![]);
+    // Both files are written whole at the end (beside their names, then
+    // renamed over them), and refused before the run if they are not
+    // regular files.
+    for f in [&fit_out, &std::env::var_os("ARM_DUMP")].into_iter().flatten() {
+        deixis_sim::check_replaceable(std::path::Path::new(f)).unwrap();
+    }
     let mut dump = std::env::var_os("ARM_DUMP").map(|f| {
-        use std::io::Write;
-        let mut w = std::io::BufWriter::new(std::fs::File::create(f).unwrap());
         let mut h = vec![
             "trial".to_string(),
             "right".into(),
@@ -120,12 +120,12 @@ fn main() {
         for n in ["s", "e", "w"] {
             h.extend([format!("{n}X"), format!("{n}Y"), format!("{n}Z")]);
         }
-        writeln!(w, "{}", h.join(",")).unwrap();
-        w
+        (f, h.join(",") + "\n")
     });
     for t in 0..trials {
         let r = |i: i64| value_hash(seed, t as i64, i);
-        let body = Body::new(&assets, &Look::seeded(&assets, seed ^ t), 1.6 + 0.25 * r(1)).unwrap();
+        let look = Look::seeded(&assets, seed ^ t);
+        let body = Body::new(&assets, &look, 1.6 + 0.25 * r(1)).unwrap();
         let dist = 10.0 + 15.0 * r(2);
         // The wide scene also covers Table 2's views: the user up to 8 m
         // ahead and off to the side, the drone 1.5-3.5 m up.
@@ -208,6 +208,8 @@ fn main() {
             continue;
         };
         found += 1;
+        // The skeleton as the pose stage writes it.
+        let bp = p.body25();
         if std::env::var_os("ARM_BIAS").is_some() {
             // BlazePose's right shoulder, elbow and wrist against the rig's,
             // image px, with the arm's elevation and the torso's length.
@@ -217,7 +219,6 @@ fn main() {
                 (n[0] - h[0]).hypot(n[1] - h[1])
             };
             let el = (target[2] - s_world[2]).atan2((target[1] - s_world[1]).hypot(target[0] - s_world[0]));
-            let bp = p.body25();
             let off = |i: usize| {
                 bp.joints[i]
                     .map(|k| [k.x - px(i)[0], k.y - px(i)[1]])
@@ -269,7 +270,6 @@ fn main() {
         esh.push(from_px(ls.x, ls.y, lw.x, lw.y));
         // (a4) the same from the skeleton the log carries, with the shipped
         // arm fit applied (shoulder and wrist moved to the fitted joints).
-        let bp = p.body25();
         if let Some(fit) = shipped {
             let m = fit.apply(&bp);
             if let (Some(fs), Some(fw)) = (m.get(js), m.get(jw)) {
@@ -318,15 +318,8 @@ fn main() {
                 fit_y.push(y);
             }
         }
-        if let Some(w) = dump.as_mut() {
-            use std::io::Write;
-            let mut row = vec![
-                t as f64,
-                f64::from(u8::from(right)),
-                body_outfit(&assets, seed ^ t) as f64,
-                back,
-                dist,
-            ];
+        if let Some((_, text)) = dump.as_mut() {
+            let mut row = vec![t as f64, f64::from(u8::from(right)), look.outfit as f64, back, dist];
             for jj in DUMP_JOINTS {
                 row.extend(bp.joints[jj].map_or([f64::NAN; 3], |k| [k.x, k.y, k.c]));
             }
@@ -337,7 +330,8 @@ fn main() {
                 row.extend(q);
             }
             let cells: Vec<String> = row.iter().map(|v| format!("{v:.4}")).collect();
-            writeln!(w, "{}", cells.join(",")).unwrap();
+            text.push_str(&cells.join(","));
+            text.push('\n');
         }
         if varied {
             continue;
@@ -409,6 +403,9 @@ fn main() {
             ez[ez.len() - 1]
         );
     }
+    if let Some((f, text)) = dump {
+        deixis_sim::write_replacing(std::path::Path::new(&f), &text).unwrap();
+    }
     if let Some(out) = fit_out {
         let name = LandmarkModel::Heavy.keypoints().estimator.unwrap_or_default();
         let provenance = serde_json::json!({
@@ -433,7 +430,11 @@ fn main() {
         let mut fit =
             deixis_core::arm_fit::ArmFit::fit(&name, &fit_x, &fit_y, ARM_FIT_LAMBDA, provenance).expect("a fit");
         fit.calibration_arm_scale = scale;
-        std::fs::write(&out, serde_json::to_string_pretty(&[fit]).unwrap() + "\n").unwrap();
+        deixis_sim::write_replacing(
+            std::path::Path::new(&out),
+            &(serde_json::to_string_pretty(&[fit]).unwrap() + "\n"),
+        )
+        .unwrap();
         println!("arm fit on {} arms written to {}", fit_x.len(), out.to_string_lossy());
     }
     if !drop_s.is_empty() {

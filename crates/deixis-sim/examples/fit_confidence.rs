@@ -24,6 +24,7 @@ fn main() -> Result<(), String> {
     let out = args
         .first()
         .ok_or("usage: fit_confidence OUT.json [FIT_SEED REPEAT HELD_OUT_SEED]")?;
+    deixis_sim::check_replaceable(std::path::Path::new(out))?;
     let num = |i: usize, d: u64| -> Result<u64, String> {
         args.get(i)
             .map_or(Ok(d), |s| s.parse().map_err(|e| format!("argument {i} `{s}`: {e}")))
@@ -105,12 +106,7 @@ fn main() -> Result<(), String> {
     let text = serde_json::to_string_pretty(&model).map_err(|e| e.to_string())?;
     // Beside the target, then renamed over it: never half-written; and
     // never over a FIFO, a device or a folder.
-    if std::fs::metadata(out).is_ok_and(|m| !m.is_file()) {
-        return Err(format!("{out}: not a regular file; not replaced"));
-    }
-    let tmp = format!("{out}.tmp");
-    std::fs::write(&tmp, text + "\n").map_err(|e| format!("{tmp}: {e}"))?;
-    std::fs::rename(&tmp, out).map_err(|e| format!("{out}: {e}"))?;
+    deixis_sim::write_replacing(std::path::Path::new(out), &(text + "\n"))?;
     println!("wrote {out}");
     Ok(())
 }

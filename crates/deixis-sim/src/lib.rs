@@ -23,3 +23,30 @@ pub mod protocol;
 pub mod render;
 pub mod scenario;
 pub mod scene;
+
+/// Refuses a path that exists and is not a regular file (a FIFO, a device,
+/// a folder): what the fitting examples never replace. Checked before a
+/// long run as well as at its end.
+pub fn check_replaceable(path: &std::path::Path) -> Result<(), String> {
+    match std::fs::metadata(path) {
+        Ok(m) if !m.is_file() => Err(format!("{}: not a regular file; not replaced", path.display())),
+        _ => Ok(()),
+    }
+}
+
+/// Writes `text` to `path` whole or not at all: into `PATH.tmp` beside it,
+/// then renamed over it; never over anything but a regular file.
+pub fn write_replacing(path: &std::path::Path, text: &str) -> Result<(), String> {
+    check_replaceable(path)?;
+    let mut tmp = path.as_os_str().to_owned();
+    tmp.push(".tmp");
+    let tmp = std::path::PathBuf::from(tmp);
+    if let Err(e) = std::fs::write(&tmp, text) {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(format!("{}: {e}", tmp.display()));
+    }
+    std::fs::rename(&tmp, path).map_err(|e| {
+        let _ = std::fs::remove_file(&tmp);
+        format!("{}: {e}", path.display())
+    })
+}
