@@ -73,10 +73,23 @@ fn lines(p: &Path) -> Vec<Value> {
         .collect()
 }
 
-fn wait_for(what: &str, limit: Duration, mut ok: impl FnMut() -> bool) {
+fn wait_for(what: &str, limit: Duration, ok: impl FnMut() -> bool) {
+    wait_or_show(what, limit, ok, None);
+}
+
+/// As [`wait_for`]; on giving up, also shows what `deixis live` said on
+/// stderr (its events as they happened), the last lines of `said`.
+fn wait_or_show(what: &str, limit: Duration, mut ok: impl FnMut() -> bool, said: Option<&Path>) {
     let t0 = Instant::now();
     while !ok() {
-        assert!(t0.elapsed() < limit, "gave up waiting for {what} after {limit:?}");
+        if t0.elapsed() >= limit {
+            let tail = said.map_or(String::new(), |p| {
+                let t = std::fs::read_to_string(p).unwrap_or_default();
+                let l: Vec<&str> = t.lines().collect();
+                l[l.len().saturating_sub(40)..].join("\n")
+            });
+            panic!("gave up waiting for {what} after {limit:?}\n{tail}");
+        }
         std::thread::sleep(Duration::from_millis(100));
     }
 }
@@ -172,12 +185,15 @@ fn autopilot_on(dir: &Path, tcp: bool, port: u16, record: &str) -> (Peer, PathBu
 }
 
 /// gst-rtsp-server serving `video` at rtsp://127.0.0.1:PORT/flight, once it
-/// listens.
+/// listens: one session, as a camera whose video ends. (Served again to a
+/// client that came back, the video would start over and the run would go
+/// on: stop 23's CI saw `deixis live` still running 60 s after the
+/// confirmation.)
 fn rtsp_server(port: u16, video: &Path) -> Peer {
     let p = Peer(
         Command::new("/usr/bin/python3")
             .arg(repo().join("scripts/rtsp_server.py"))
-            .args(["--port", &port.to_string(), "--timeout-s", "150", "--video"])
+            .args(["--port", &port.to_string(), "--timeout-s", "150", "--once", "--video"])
             .arg(video)
             .stdout(Stdio::null())
             .spawn()
@@ -325,6 +341,7 @@ fn over_rtsp_the_user_points_the_live_view_confirms_and_the_autopilot_gets_the_c
     let events = dir.path().join("events.jsonl");
     let log = dir.path().join("session.jsonl");
     let bag = dir.path().join("session.mcap");
+    let said = dir.path().join("stderr.txt");
     let mut live = Peer(
         Command::new(env!("CARGO_BIN_EXE_deixis"))
             .args([
@@ -344,7 +361,7 @@ fn over_rtsp_the_user_points_the_live_view_confirms_and_the_autopilot_gets_the_c
             .arg("--mcap")
             .arg(&bag)
             .arg("--mcap-images")
-            .stderr(Stdio::null())
+            .stderr(std::fs::File::create(&said).unwrap())
             .spawn()
             .unwrap(),
     );
@@ -360,12 +377,17 @@ fn over_rtsp_the_user_points_the_live_view_confirms_and_the_autopilot_gets_the_c
     assert_eq!(s, 200);
     assert_eq!(http("GET", &http_addr, "/confirm").map(|r| r.0), Some(405));
     let mut state = Value::Null;
-    wait_for("a decision", Duration::from_secs(60), || {
-        state = http("GET", &http_addr, "/state")
-            .and_then(|(_, b)| serde_json::from_slice(&b).ok())
-            .unwrap_or(Value::Null);
-        state["state"] == "decided"
-    });
+    wait_or_show(
+        "a decision",
+        Duration::from_secs(60),
+        || {
+            state = http("GET", &http_addr, "/state")
+                .and_then(|(_, b)| serde_json::from_slice(&b).ok())
+                .unwrap_or(Value::Null);
+            state["state"] == "decided"
+        },
+        Some(&said),
+    );
     let target = target_of(&state["target_body_m"]);
     // Nothing but heartbeats before the confirmation.
     let got = lines(&rec);
@@ -379,9 +401,12 @@ fn over_rtsp_the_user_points_the_live_view_confirms_and_the_autopilot_gets_the_c
         (s, String::from_utf8_lossy(&b).to_string()),
         (200, "{\"ok\":true}".to_string())
     );
-    wait_for("deixis live to end", Duration::from_secs(60), || {
-        live.0.try_wait().unwrap().is_some()
-    });
+    wait_or_show(
+        "deixis live to end",
+        Duration::from_secs(60),
+        || live.0.try_wait().unwrap().is_some(),
+        Some(&said),
+    );
     assert!(live.0.wait().unwrap().success());
     wait_for("the command at the autopilot", Duration::from_secs(10), || {
         commands(&lines(&rec)) == 2
