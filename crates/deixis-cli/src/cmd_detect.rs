@@ -59,6 +59,10 @@ pub struct Args {
     /// Under --eval, the label classes that count as windows.
     #[arg(long, default_value = "0,4")]
     truth_class: String,
+    /// Also look at an N × N grid of tiles overlapping by half, for small
+    /// windows (far facades); 1 + N² passes of the network, N at most 4.
+    #[arg(long, default_value_t = 1, value_name = "N")]
+    tiles: u32,
     /// Frame rate of a folder of images (timestamps).
     #[arg(long)]
     fps: Option<f64>,
@@ -75,6 +79,7 @@ pub struct Args {
 
 pub fn run(a: Args) -> Result<()> {
     crate::io::check_fps(a.fps)?;
+    crate::io::check_tiles(a.tiles)?;
     if let Some(s) = a.min_score {
         crate::io::in_range_f64("--min-score", s, 0.0, 1.0)?;
     }
@@ -84,6 +89,7 @@ pub fn run(a: Args) -> Result<()> {
         min_score: a
             .min_score
             .unwrap_or(if a.eval.is_empty() { defaults.min_score } else { 0.001 }),
+        tiles: a.tiles,
         ..defaults
     };
     let mut det = match &a.detector_model {

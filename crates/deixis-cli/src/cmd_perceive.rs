@@ -64,6 +64,10 @@ pub struct Args {
     /// Smallest window score kept [default: 0.5 built-in, 0.25 other models].
     #[arg(long)]
     min_score: Option<f64>,
+    /// Also look for windows in an N × N grid of tiles overlapping by half,
+    /// for far facades; 1 + N² passes of the detector, N at most 4.
+    #[arg(long, default_value_t = 1, value_name = "N")]
+    tiles: u32,
     /// Also write each frame with what was seen drawn on it, as PNG.
     #[arg(long, value_name = "DIR")]
     draw: Option<PathBuf>,
@@ -74,6 +78,7 @@ pub fn run(a: Args) -> Result<()> {
     if let Some(s) = a.min_score {
         crate::io::in_range_f64("--min-score", s, 0.0, 1.0)?;
     }
+    crate::io::check_tiles(a.tiles)?;
     let cf = crate::io::camera_file(&a.camera)?;
     let video = is_video(&a.input);
     let mut cfg = PerceptionConfig::new(cf, a.models.clone().unwrap_or_else(default_model_dir));
@@ -87,6 +92,7 @@ pub fn run(a: Args) -> Result<()> {
     cfg.detect = DetectOptions {
         classes: crate::io::classes(&a.window_class, "--window-class")?,
         min_score: a.min_score.unwrap_or(defaults.min_score),
+        tiles: a.tiles,
         ..defaults
     };
     cfg.detector_model = a.detector_model.clone();

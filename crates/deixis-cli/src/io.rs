@@ -97,6 +97,15 @@ pub fn check_fps(fps: Option<f64>) -> Result<()> {
     }
 }
 
+/// `--tiles`: from 1 (the whole image only) to the detector's most.
+pub fn check_tiles(n: u32) -> Result<()> {
+    let max = deixis_vision::windows::MAX_TILES;
+    if !(1..=max).contains(&n) {
+        anyhow::bail!("--tiles {n}: from 1 (the whole image only) to {max}");
+    }
+    Ok(())
+}
+
 /// An observation log as text, checked against our own reader first: a
 /// writer must not emit what the readers refuse (a `null` time, a NaN).
 pub fn log_text(log: &deixis_core::log::Log) -> Result<String> {

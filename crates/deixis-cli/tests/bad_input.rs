@@ -129,6 +129,12 @@ fn sizes_from_flags_are_bounded_before_allocating() {
         &["detect", "--input", s(d.path()), "--min-score", "NaN"],
         "--min-score NaN: must be a number from 0 to 1",
     );
+    for n in ["0", "5"] {
+        fails(
+            &["detect", "--input", s(d.path()), "--tiles", n],
+            &format!("--tiles {n}: from 1 (the whole image only) to 4"),
+        );
+    }
     fails(
         &["slam", "--input", s(d.path()), "--camera", s(&cam), "--fps", "1e-320"],
         "--fps 0.00000",

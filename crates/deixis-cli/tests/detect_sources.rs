@@ -71,6 +71,27 @@ fn the_detector_on_every_source_held_out() {
     check(&rows[0], &CMP_HELD_OUT);
     let rows = eval(&[rendered.to_str().unwrap(), "--truth-class", "0"]);
     check(&rows[0], &RENDERED);
+    // The same with a 2 × 2 grid of tiles besides the whole photo: small
+    // windows seen 1.5× larger. Two folders in one run, a row each.
+    let rows = eval(&[
+        spb.to_str().unwrap(),
+        rendered.to_str().unwrap(),
+        "--truth-class",
+        "0,4",
+        "--tiles",
+        "2",
+    ]);
+    check(&rows[0], &SPB_VAL_TILES2);
+    check(&rows[1], &RENDERED_TILES2);
+    let rows = eval(&[
+        cmp.to_str().unwrap(),
+        "--held-out",
+        "--truth-class",
+        "0",
+        "--tiles",
+        "2",
+    ]);
+    check(&rows[0], &CMP_HELD_OUT_TILES2);
 }
 
 /// Measured with the shipped weights (sha256 1ea358f0…; the previous model,
@@ -95,4 +116,24 @@ const RENDERED: Want = Want {
     ap50: 0.872,
     ap50_95: 0.477,
     ap50_small: 0.816,
+};
+
+/// `--tiles 2`, measured with the same weights.
+const SPB_VAL_TILES2: Want = Want {
+    ap50: 0.874,
+    ap50_95: 0.502,
+    ap50_small: 0.700,
+    ..SPB_VAL
+};
+const CMP_HELD_OUT_TILES2: Want = Want {
+    ap50: 0.789,
+    ap50_95: 0.424,
+    ap50_small: 0.727,
+    ..CMP_HELD_OUT
+};
+const RENDERED_TILES2: Want = Want {
+    ap50: 0.950,
+    ap50_95: 0.570,
+    ap50_small: 0.939,
+    ..RENDERED
 };

@@ -16,6 +16,15 @@ fn bench(c: &mut Criterion) {
     c.bench_function("windows/builtin-856x480", |b| {
         b.iter(|| det.detect(black_box(&img)).unwrap())
     });
+    // With a 2 × 2 grid of tiles (`--tiles 2`): five passes.
+    let mut tiled = WindowDetector::builtin(DetectOptions {
+        tiles: 2,
+        ..DetectOptions::default()
+    })
+    .unwrap();
+    c.bench_function("windows/builtin-856x480-tiles2", |b| {
+        b.iter(|| tiled.detect(black_box(&img)).unwrap())
+    });
     // Models to set beside it (`DEIXIS_BENCH_DETECTORS=a.onnx,b.onnx`), on
     // tract, in the same run: a candidate's cost as a ratio, not a guess.
     for path in std::env::var("DEIXIS_BENCH_DETECTORS")

@@ -59,6 +59,10 @@ pub struct DetectOptions {
     pub nms_iou: f64,
     /// The output layout; `None` tells it from the output's shape.
     pub layout: Option<Layout>,
+    /// Besides the whole image, look at an N × N grid of tiles overlapping
+    /// by half (each 2/(N+1) of the image's side), so that small windows are
+    /// seen larger; 1 looks at the whole image only. Costs 1 + N² passes.
+    pub tiles: u32,
 }
 
 impl Default for DetectOptions {
@@ -68,6 +72,7 @@ impl Default for DetectOptions {
             min_score: 0.25,
             nms_iou: 0.45,
             layout: None,
+            tiles: 1,
         }
     }
 }
@@ -221,29 +226,22 @@ impl WindowDetector {
         if img.width() == 0 || img.height() == 0 {
             return Ok(Vec::new());
         }
-        let lb = Letterbox::new(img.width(), img.height(), self.size);
-        letterbox_nchw(img, &lb, &mut self.input);
-        self.model.run(&self.input, &mut self.outputs)?;
-        let out = self
-            .outputs
-            .first()
-            .ok_or_else(|| DetectError("the model gave no output".into()))?;
-        let layout = self.options.layout.unwrap_or(Layout::V5);
-        let c = decode(
-            out,
-            &self.out_shape,
-            layout,
-            &self.options.classes,
-            self.options.min_score,
-        )
-        .map_err(DetectError)?;
+        let whole = Region::whole(img);
+        let n = self.options.tiles.clamp(1, MAX_TILES);
+        let mut c = self.candidates(img, whole)?;
+        if n > 1 {
+            for k in 0..n * n {
+                let r = whole.tile(n, k % n, k / n);
+                let inner = self.candidates(img, r)?;
+                c.extend(inner.into_iter().filter(|k| !r.cuts(&k.b, whole)));
+            }
+        }
         let kept = nms(c, self.options.nms_iou);
         let (w, h) = (f64::from(img.width()), f64::from(img.height()));
         Ok(kept
             .iter()
             .filter_map(|k: &Candidate| {
-                let (x1, y1) = lb.to_image(k.b[0], k.b[1]);
-                let (x2, y2) = lb.to_image(k.b[2], k.b[3]);
+                let [x1, y1, x2, y2] = k.b;
                 let (x1, y1, x2, y2) = (x1.clamp(0.0, w), y1.clamp(0.0, h), x2.clamp(0.0, w), y2.clamp(0.0, h));
                 (x2 > x1 && y2 > y1).then_some(Window {
                     x1,
@@ -255,6 +253,95 @@ impl WindowDetector {
                 })
             })
             .collect())
+    }
+
+    /// The network's candidates on region `r` of `img`, in image pixels,
+    /// before suppression.
+    fn candidates(&mut self, img: &RgbImage, r: Region) -> Result<Vec<Candidate>, DetectError> {
+        let lb = Letterbox::new(r.w, r.h, self.size);
+        letterbox_region_nchw(img, r, &lb, &mut self.input);
+        self.model.run(&self.input, &mut self.outputs)?;
+        let out = self
+            .outputs
+            .first()
+            .ok_or_else(|| DetectError("the model gave no output".into()))?;
+        let layout = self.options.layout.unwrap_or(Layout::V5);
+        let mut c = decode(
+            out,
+            &self.out_shape,
+            layout,
+            &self.options.classes,
+            self.options.min_score,
+        )
+        .map_err(DetectError)?;
+        let (ox, oy) = (f64::from(r.x), f64::from(r.y));
+        for k in &mut c {
+            let (x1, y1) = lb.to_image(k.b[0], k.b[1]);
+            let (x2, y2) = lb.to_image(k.b[2], k.b[3]);
+            k.b = [x1 + ox, y1 + oy, x2 + ox, y2 + oy];
+        }
+        Ok(c)
+    }
+}
+
+/// The most tiles a side ([`DetectOptions::tiles`]).
+pub const MAX_TILES: u32 = 4;
+
+/// A rectangle of an image, px.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Region {
+    /// Left.
+    pub x: u32,
+    /// Top.
+    pub y: u32,
+    /// Width (≥ 1).
+    pub w: u32,
+    /// Height (≥ 1).
+    pub h: u32,
+}
+
+impl Region {
+    /// The whole of `img`.
+    pub fn whole(img: &RgbImage) -> Region {
+        Region {
+            x: 0,
+            y: 0,
+            w: img.width().max(1),
+            h: img.height().max(1),
+        }
+    }
+
+    /// Tile (`i`, `j`) of an `n` × `n` grid overlapping by half: each tile
+    /// 2/(n+1) of the side, one every 1/(n+1).
+    pub fn tile(self, n: u32, i: u32, j: u32) -> Region {
+        let n = u64::from(n.max(1));
+        let part = |len: u32, k: u32| {
+            let len64 = u64::from(len);
+            let start = len64 * u64::from(k.min(n as u32 - 1)) / (n + 1);
+            let end = (len64 * (u64::from(k.min(n as u32 - 1)) + 2) / (n + 1)).min(len64);
+            (start as u32, ((end - start) as u32).max(1))
+        };
+        let (x, w) = part(self.w, i);
+        let (y, h) = part(self.h, j);
+        Region {
+            x: self.x + x,
+            y: self.y + y,
+            w,
+            h,
+        }
+    }
+
+    /// Whether box `b` (image px) touches an edge of this region that is
+    /// not an edge of `outer`: a window cut by the tile, seen whole in
+    /// another pass.
+    fn cuts(&self, b: &[f64; 4], outer: Region) -> bool {
+        const MARGIN: f64 = 2.0;
+        let (x0, y0) = (f64::from(self.x), f64::from(self.y));
+        let (x1, y1) = (x0 + f64::from(self.w), y0 + f64::from(self.h));
+        (self.x > outer.x && b[0] <= x0 + MARGIN)
+            || (self.y > outer.y && b[1] <= y0 + MARGIN)
+            || (self.x + self.w < outer.x + outer.w && b[2] >= x1 - MARGIN)
+            || (self.y + self.h < outer.y + outer.h && b[3] >= y1 - MARGIN)
     }
 }
 
@@ -273,25 +360,141 @@ fn taps(i: usize, pad: f64, scale: f64, n: usize) -> Option<(usize, usize, f32)>
 /// The letterboxed image as an NCHW RGB tensor in 0…1, grey (114) padding,
 /// bilinear resampling (pixel centres aligned).
 pub fn letterbox_nchw(img: &RgbImage, lb: &Letterbox, out: &mut Vec<f32>) {
+    letterbox_region_nchw(img, Region::whole(img), lb, out);
+}
+
+/// As [`letterbox_nchw`], of region `r` of `img` (`lb` made for its size).
+pub fn letterbox_region_nchw(img: &RgbImage, r: Region, lb: &Letterbox, out: &mut Vec<f32>) {
     let s = lb.size as usize;
     out.clear();
     out.resize(3 * s * s, 114.0 / 255.0);
-    let (iw, ih) = (img.width() as usize, img.height() as usize);
+    let iw = img.width() as usize;
+    let (rx, ry) = (r.x as usize, r.y as usize);
+    // The region, clipped to the image.
+    let rw = (r.w as usize).min(iw.saturating_sub(rx));
+    let rh = (r.h as usize).min((img.height() as usize).saturating_sub(ry));
+    if rw == 0 || rh == 0 {
+        return;
+    }
     let raw = img.as_raw();
     for y in 0..s {
-        let Some((y0, y1, fy)) = taps(y, lb.pad_y, lb.scale, ih) else {
+        let Some((y0, y1, fy)) = taps(y, lb.pad_y, lb.scale, rh) else {
             continue;
         };
         for x in 0..s {
-            let Some((x0, x1, fx)) = taps(x, lb.pad_x, lb.scale, iw) else {
+            let Some((x0, x1, fx)) = taps(x, lb.pad_x, lb.scale, rw) else {
                 continue;
             };
             for c in 0..3 {
-                let p = |xx: usize, yy: usize| f32::from(raw[(yy * iw + xx) * 3 + c]);
+                let p = |xx: usize, yy: usize| f32::from(raw[((yy + ry) * iw + xx + rx) * 3 + c]);
                 let top = p(x0, y0) * (1.0 - fx) + p(x1, y0) * fx;
                 let bottom = p(x0, y1) * (1.0 - fx) + p(x1, y1) * fx;
                 out[(c * s + y) * s + x] = (top * (1.0 - fy) + bottom * fy) / 255.0;
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used, clippy::expect_used)]
+    use super::*;
+
+    fn whole(w: u32, h: u32) -> Region {
+        Region { x: 0, y: 0, w, h }
+    }
+
+    #[test]
+    fn tiles_overlap_by_half_and_hold_every_small_window_whole() {
+        for (w, h) in [(856, 480), (1000, 1333), (7, 5)] {
+            for n in 2..=MAX_TILES {
+                let r = whole(w, h);
+                let tiles: Vec<Region> = (0..n * n).map(|k| r.tile(n, k % n, k / n)).collect();
+                for t in &tiles {
+                    assert!(t.x + t.w <= w && t.y + t.h <= h, "{t:?} in {w}x{h}");
+                    assert!(t.w >= 1 && t.h >= 1);
+                }
+                // Every box no larger than half a tile, anywhere, lies whole
+                // inside a tile and away from its cut edges.
+                let (bw, bh) = (
+                    f64::from(w) / f64::from(n + 1) - 5.0,
+                    f64::from(h) / f64::from(n + 1) - 5.0,
+                );
+                if bw < 1.0 || bh < 1.0 {
+                    continue;
+                }
+                for i in 0..20 {
+                    for j in 0..20 {
+                        let x = (f64::from(w) - bw) * f64::from(i) / 19.0;
+                        let y = (f64::from(h) - bh) * f64::from(j) / 19.0;
+                        let b = [x, y, x + bw, y + bh];
+                        assert!(
+                            tiles.iter().any(|t| {
+                                let inside = b[0] >= f64::from(t.x)
+                                    && b[1] >= f64::from(t.y)
+                                    && b[2] <= f64::from(t.x + t.w)
+                                    && b[3] <= f64::from(t.y + t.h);
+                                inside && !t.cuts(&b, r)
+                            }),
+                            "{b:?} in {w}x{h}, {n} tiles"
+                        );
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn a_box_on_a_tile_edge_is_cut_unless_the_edge_is_the_image_s() {
+        let r = whole(900, 600);
+        let t = r.tile(2, 1, 0); // the top right tile: x 300..900, y 0..400
+        assert_eq!(
+            t,
+            Region {
+                x: 300,
+                y: 0,
+                w: 600,
+                h: 400
+            }
+        );
+        assert!(
+            t.cuts(&[300.0, 100.0, 340.0, 140.0], r),
+            "on the left edge, inside the image"
+        );
+        assert!(t.cuts(&[500.0, 360.0, 540.0, 399.0], r), "on the bottom edge");
+        assert!(!t.cuts(&[860.0, 0.0, 900.0, 40.0], r), "on the image's own corner");
+        assert!(!t.cuts(&[500.0, 100.0, 540.0, 140.0], r), "inside");
+    }
+
+    #[test]
+    fn a_region_is_letterboxed_as_the_same_crop_would_be() {
+        let img = RgbImage::from_fn(64, 48, |x, y| {
+            image::Rgb([(x * 4) as u8, (y * 5) as u8, ((x + y) * 2) as u8])
+        });
+        let r = Region {
+            x: 10,
+            y: 6,
+            w: 40,
+            h: 30,
+        };
+        let crop = image::imageops::crop_imm(&img, r.x, r.y, r.w, r.h).to_image();
+        let lb = Letterbox::new(r.w, r.h, 32);
+        let (mut a, mut b) = (Vec::new(), Vec::new());
+        letterbox_region_nchw(&img, r, &lb, &mut a);
+        letterbox_nchw(&crop, &lb, &mut b);
+        assert_eq!(a, b);
+        // A region past the image's edge reads only the image.
+        letterbox_region_nchw(
+            &img,
+            Region {
+                x: 60,
+                y: 40,
+                w: 40,
+                h: 30,
+            },
+            &lb,
+            &mut a,
+        );
+        assert_eq!(a.len(), 3 * 32 * 32);
     }
 }
