@@ -91,6 +91,11 @@ pub struct Args {
     /// between (a hovering drone's windows hardly move).
     #[arg(long, default_value_t = 3, value_name = "N")]
     windows_every: usize,
+    /// Also look for windows in an N × N grid of tiles overlapping by half
+    /// (far facades): 1 + N² detector passes, on every --windows-every'th
+    /// frame. N at most 4.
+    #[arg(long, default_value_t = 1, value_name = "N")]
+    tiles: u32,
     /// A calibration file (JSON) from `deixis calibrate`.
     #[arg(long, value_name = "FILE", conflicts_with = "tpose_distance_m")]
     calibration: Option<PathBuf>,
@@ -501,6 +506,7 @@ pub fn run(a: Args) -> Result<()> {
     if !(1..=100).contains(&a.windows_every) {
         bail!("--windows-every {}: 1 to 100 frames", a.windows_every);
     }
+    crate::io::check_tiles(a.tiles)?;
     crate::io::in_range_f64("--standoff-m", a.standoff_m, 0.0, 100.0)?;
     crate::io::in_range_f64("--linger-s", a.linger_s, 0.0, 86_400.0)?;
     if let Some(m) = &a.mavlink {
@@ -528,6 +534,7 @@ pub fn run(a: Args) -> Result<()> {
     let mut cfg = PerceptionConfig::live(cf, a.models.clone().unwrap_or_else(default_model_dir), a.backend);
     cfg.pose.model = a.pose_model;
     cfg.windows_every = a.windows_every;
+    cfg.detect.tiles = a.tiles;
     let mut perception = Perception::new(cfg)?;
     let header = perception.header(Some(&a.source));
     let mut opts = LiveOptions::new(
