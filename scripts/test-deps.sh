@@ -30,6 +30,6 @@ if [ ! -d scripts/browser/node_modules/playwright-core ]; then
     (cd scripts/browser && npm ci --no-audit --no-fund --loglevel=error >/dev/null)
 fi
 python3 -c 'import pymavlink, mcap; print("test peers: pymavlink", pymavlink.__version__, "and mcap", mcap.__version__)'
-/usr/bin/python3 -c 'import gi; gi.require_version("GstRtspServer", "1.0"); from gi.repository import GstRtspServer; print("test peers: gst-rtsp-server")'
+/usr/bin/python3 -c 'import gi; gi.require_version("GstRtsp", "1.0"); gi.require_version("GstRtspServer", "1.0"); from gi.repository import GstRtsp, GstRtspServer; print("test peers: gst-rtsp-server")'
 gst-launch-1.0 --version >/dev/null && echo "test peers: gst-launch-1.0"
 /usr/bin/chromium --version >/dev/null 2>&1 && echo "test peers: chromium, playwright-core"

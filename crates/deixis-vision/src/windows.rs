@@ -61,7 +61,8 @@ pub struct DetectOptions {
     pub layout: Option<Layout>,
     /// Besides the whole image, look at an N × N grid of tiles overlapping
     /// by half (each 2/(N+1) of the image's side), so that small windows are
-    /// seen larger; 1 looks at the whole image only. Costs 1 + N² passes.
+    /// seen larger; 1 looks at the whole image only. Costs 1 + N² passes;
+    /// taken as at most [`MAX_TILES`].
     pub tiles: u32,
 }
 
@@ -314,11 +315,11 @@ impl Region {
     /// Tile (`i`, `j`) of an `n` × `n` grid overlapping by half: each tile
     /// 2/(n+1) of the side, one every 1/(n+1).
     pub fn tile(self, n: u32, i: u32, j: u32) -> Region {
-        let n = u64::from(n.max(1));
+        let n = n.max(1);
         let part = |len: u32, k: u32| {
-            let len64 = u64::from(len);
-            let start = len64 * u64::from(k.min(n as u32 - 1)) / (n + 1);
-            let end = (len64 * (u64::from(k.min(n as u32 - 1)) + 2) / (n + 1)).min(len64);
+            let (len, k, n) = (u64::from(len), u64::from(k.min(n - 1)), u64::from(n));
+            let start = len * k / (n + 1);
+            let end = (len * (k + 2) / (n + 1)).min(len);
             (start as u32, ((end - start) as u32).max(1))
         };
         let (x, w) = part(self.w, i);
