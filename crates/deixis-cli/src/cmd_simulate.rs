@@ -89,7 +89,14 @@ pub struct Args {
     /// perceive` (about 0.6 MB a frame).
     #[arg(long, value_name = "DIR")]
     write_frames: Option<PathBuf>,
+    /// With --pixels: clips rendered and perceived at once [default: the
+    /// number of cores]. The output is the same for any number.
+    #[arg(long, value_name = "N")]
+    jobs: Option<usize>,
 }
+
+/// The most clips `--pixels` runs at once.
+const MAX_JOBS: usize = 256;
 
 fn pixel_options(a: &Args) -> Result<deixis_pipeline::pixels::PixelOptions> {
     let mut o = deixis_pipeline::pixels::PixelOptions::new(
@@ -112,6 +119,11 @@ fn pixel_options(a: &Args) -> Result<deixis_pipeline::pixels::PixelOptions> {
         bail!("--gesture-frames must be 1 to 10000 and --slide-frames at most 10000");
     }
     o.every = a.every;
+    o.jobs = match a.jobs {
+        Some(n) if n == 0 || n > MAX_JOBS => bail!("--jobs must be 1 to {MAX_JOBS}"),
+        Some(n) => n,
+        None => std::thread::available_parallelism().map_or(1, |n| n.get()),
+    };
     o.gesture_frames = a.gesture_frames;
     o.slide_frames = a.slide_frames;
     o.backend = a.backend;

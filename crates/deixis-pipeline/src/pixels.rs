@@ -30,6 +30,7 @@ use deixis_vision::detect::iou;
 use deixis_vision::infer::Runtime;
 use serde_json::json;
 use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
 
 /// Which stages are replaced by their truth.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -67,11 +68,15 @@ pub struct PixelOptions {
     /// (the calibration's as `DIR/<log>-calibration/`), so that `deixis
     /// perceive` can be run on them.
     pub frames_dir: Option<PathBuf>,
+    /// Clips rendered and perceived at once, each on a thread of its own
+    /// (with its SLAM on another).
+    pub jobs: usize,
 }
 
 impl PixelOptions {
     /// Defaults: the real stages, the heavy landmark model, 30 slide frames,
-    /// the protocol's gesture length, every clip, σ = 2 sensor noise.
+    /// the protocol's gesture length, every clip, σ = 2 sensor noise, one
+    /// clip at a time.
     pub fn new(models: PathBuf) -> PixelOptions {
         PixelOptions {
             models,
@@ -84,6 +89,7 @@ impl PixelOptions {
             noise_sigma: 2.0,
             seed: 1,
             frames_dir: None,
+            jobs: 1,
         }
     }
 }
@@ -451,7 +457,37 @@ fn calibrate(
 /// The largest image side the pixel-level run renders (4K UHD is 3840).
 pub const MAX_SIDE_PX: u64 = 4096;
 
-/// Runs protocol `p` at pixel level. `progress(done, total)` after each
+/// What one clip gives: its frames (for the user's log), its trials'
+/// truth and its account.
+struct ClipOut {
+    frames: Vec<deixis_core::log::Frame>,
+    truth: Vec<Truth>,
+    account: StageAccount,
+}
+
+impl StageAccount {
+    /// Adds another part of the run's account (a clip's, a calibration's).
+    fn absorb(&mut self, o: StageAccount) {
+        self.frames += o.frames;
+        self.joint_err_px.extend(o.joint_err_px);
+        self.joints_missing += o.joints_missing;
+        self.user_found += o.user_found;
+        self.boxes_tp += o.boxes_tp;
+        self.boxes_fp += o.boxes_fp;
+        self.boxes_fn += o.boxes_fn;
+        self.slam_posed += o.slam_posed;
+        self.depth_err.extend(o.depth_err);
+        self.render_s += o.render_s;
+        self.perceive_s += o.perceive_s;
+        self.rendered += o.rendered;
+        self.wrist_frames += o.wrist_frames;
+        self.wrist_hidden += o.wrist_hidden;
+        self.hidden_trials.extend(o.hidden_trials);
+    }
+}
+
+/// Runs protocol `p` at pixel level, its clips on `opts.jobs` threads (the
+/// output does not depend on how many). `progress(done, total)` after each
 /// clip.
 pub fn run(
     p: &Protocol,
@@ -486,241 +522,109 @@ pub fn run(
     }
     let every = opts.every.max(1);
     let clips: Vec<Vec<usize>> = clips.into_iter().step_by(every).collect();
+    // Each user's body and calibration, before the clips: the users in the
+    // order their first clip comes, each calibrated in front of the facade
+    // of that clip.
+    let mut users: Vec<usize> = Vec::new();
+    for c in &clips {
+        let ui = p.trials[c[0]].1;
+        if !users.contains(&ui) {
+            users.push(ui);
+        }
+    }
+    // The first error stops the workers taking more clips.
+    let failed = AtomicBool::new(false);
+    let jobs = opts.jobs.max(1);
+    let calibrated = deixis_sim::par_map(
+        users.len(),
+        jobs,
+        |k| {
+            if failed.load(Ordering::Relaxed) {
+                return Err(PipelineError("stopped after another clip's error".into()));
+            }
+            let ui = users[k];
+            guard(
+                &failed,
+                (|| {
+                    let first = clips.iter().find(|c| p.trials[c[0]].1 == ui).map_or(0, |c| c[0]);
+                    let facade = Facade::new(
+                        &p.trials[first].0.building,
+                        trial_seed(opts.seed, &format!("facade-{}", p.name)),
+                    );
+                    let u = &p.users[ui];
+                    let look = Look::seeded(&assets, trial_seed(opts.seed, &format!("look-{}", u.name)));
+                    let body = Body::new(&assets, &look, u.height_m).map_err(|e| PipelineError(e.to_string()))?;
+                    let source = format!("{}-{}-calibration", p.name, u.name);
+                    let mut account = StageAccount::default();
+                    let cal = calibrate(&body, &facade, &p.camera, opts, &source, &mut account)?;
+                    Ok((body, cal, account))
+                })(),
+            )
+        },
+        |_| {},
+    )
+    .map_err(PipelineError)?;
     let mut account = StageAccount::default();
     let mut bodies: Vec<Option<(Body, Calibration)>> = vec![None; p.users.len()];
+    for (k, r) in calibrated.into_iter().enumerate() {
+        let (body, cal, a) = r?;
+        account.absorb(a);
+        bodies[users[k]] = Some((body, cal));
+    }
+    let total = clips.len();
+    let outs = deixis_sim::par_map(
+        total,
+        jobs,
+        |ci| {
+            if failed.load(Ordering::Relaxed) {
+                return Err(PipelineError("stopped after another clip's error".into()));
+            }
+            let clip = &clips[ci];
+            let ui = p.trials[clip[0]].1;
+            match &bodies[ui] {
+                Some((body, _)) => guard(
+                    &failed,
+                    run_clip(p, opts, clip, body, &format!("{}-{}", p.name, p.users[ui].name)),
+                ),
+                None => Err(PipelineError(format!("user {} was not calibrated", p.users[ui].name))),
+            }
+        },
+        |done| progress(done, total),
+    )
+    .map_err(PipelineError)?;
+    // The users' logs, in the order of their first clip, each clip's frames
+    // in clip order.
     let mut logs: Vec<(String, Log)> = Vec::new();
     let mut truth = Vec::new();
-    for (ci, clip) in clips.iter().enumerate() {
-        let (spec0, ui) = &p.trials[clip[0]];
-        let facade = Facade::new(&spec0.building, trial_seed(opts.seed, &format!("facade-{}", p.name)));
-        if bodies[*ui].is_none() {
-            let u = &p.users[*ui];
-            let look = Look::seeded(&assets, trial_seed(opts.seed, &format!("look-{}", u.name)));
-            let body = Body::new(&assets, &look, u.height_m).map_err(|e| PipelineError(e.to_string()))?;
-            let source = format!("{}-{}-calibration", p.name, u.name);
-            let cal = calibrate(&body, &facade, &p.camera, opts, &source, &mut account)?;
-            bodies[*ui] = Some((body, cal));
-        }
-        let Some((body, cal)) = &bodies[*ui] else {
-            continue;
-        };
-        let log_name = format!("{}-{}", p.name, p.users[*ui].name);
-        // The user's log: found once a clip, not once a frame.
+    for (clip, out) in clips.iter().zip(outs) {
+        let out = out?;
+        let ui = p.trials[clip[0]].1;
+        let log_name = format!("{}-{}", p.name, p.users[ui].name);
         let li = match logs.iter().position(|l| l.0 == log_name) {
             Some(i) => i,
             None => {
+                let cal = bodies[ui].as_ref().map(|b| b.1.clone());
                 logs.push((
-                log_name.clone(),
-                Log {
-                    header: Header {
-                        camera: p.camera,
-                        calibration: Some(cal.clone()),
-                        // The rig's joints are the pivots themselves.
-                        keypoints: (!opts.oracle.pose).then(|| opts.pose_model.keypoints()),
-                        meta: Some(json!({"source": "deixis-sim --pixels", "protocol": p.name,
-                            "user": p.users[*ui].name, "height_m": p.users[*ui].height_m, "seed": opts.seed,
-                            "oracle": {"pose": opts.oracle.pose, "windows": opts.oracle.windows, "map": opts.oracle.map}})),
+                    log_name,
+                    Log {
+                        header: Header {
+                            camera: p.camera,
+                            calibration: cal,
+                            // The rig's joints are the pivots themselves.
+                            keypoints: (!opts.oracle.pose).then(|| opts.pose_model.keypoints()),
+                            meta: Some(json!({"source": "deixis-sim --pixels", "protocol": p.name,
+                                "user": p.users[ui].name, "height_m": p.users[ui].height_m, "seed": opts.seed,
+                                "oracle": {"pose": opts.oracle.pose, "windows": opts.oracle.windows, "map": opts.oracle.map}})),
+                        },
+                        frames: Vec::new(),
                     },
-                    frames: Vec::new(),
-                },
-            ));
+                ));
                 logs.len() - 1
             }
         };
-        let mut perc = perception(
-            &spec0.camera,
-            opts,
-            Stages {
-                pose: !opts.oracle.pose,
-                windows: !opts.oracle.windows,
-                slam: !opts.oracle.map,
-            },
-        )?;
-        let b = &spec0.building;
-        let fps = spec0.fps;
-        let mut index = 0u64;
-        let drift = p.noise.drift_sigma_m > 0.0;
-        let frame_cam = |k: u64| {
-            let mut c = spec0.camera;
-            if drift {
-                let t = k as f64 / fps;
-                c.position_m[0] += 0.03 * (0.9 * t).sin();
-                c.position_m[1] += 0.03 * (0.6 * t + 0.5).sin();
-                c.position_m[2] += 0.015 * (1.3 * t).sin();
-                c.yaw_rad += 0.3f64.to_radians() * (0.7 * t).sin();
-            }
-            c
-        };
-        // The slide: 1 m to the right, ending where the gestures are seen
-        // from; the user stands with arms hanging.
-        let stand = Human {
-            pose: Pose::Hanging,
-            ..spec0.human
-        };
-        let (arms, _) = arms_for(body, &stand, b.distance_m, 0.0);
-        let posed = body.pose(&arms, stand.position_m, stand.heading_rad);
-        let right = spec0.camera.axes()[0];
-        for k in 0..opts.slide_frames {
-            let s = k as f64 / (opts.slide_frames.max(2) - 1) as f64 - 1.0;
-            let mut c = frame_cam(0);
-            c.position_m = add(c.position_m, mul(right, s));
-            let t = index as f64 / fps;
-            shoot(
-                &mut perc,
-                &facade,
-                &c,
-                &[(body, &posed)],
-                opts,
-                index,
-                t,
-                &log_name,
-                None,
-                &mut account,
-            )?;
-            index += 1;
-        }
-        let windows = b.windows();
-        for &ti in clip {
-            let (spec, _) = &p.trials[ti];
-            let (arms, ray) = arms_for(body, &spec.human, b.distance_m, 0.0);
-            let mut posed: Posed = body.pose(&arms, spec.human.position_m, spec.human.heading_rad);
-            let moves = matches!(spec.human.pose, Pose::Gesture(g) if g.moves());
-            let truth_window = match (spec.human.pose, ray) {
-                (Pose::Point { .. }, Some((o, d))) => ground_truth(b, &windows, &spec.camera, o, d),
-                _ => None,
-            };
-            truth.push(Truth {
-                trial: spec.name.clone(),
-                window: truth_window,
-                row: Some(spec.row),
-                experiment: Some(spec.experiment.clone()),
-            });
-            let n = opts.gesture_frames.unwrap_or(spec.frames);
-            let pointing_wrist = match spec.human.pose {
-                Pose::Point { right, .. } => Some(if right { joint::R_WRIST } else { joint::L_WRIST }),
-                _ => None,
-            };
-            let (mut seen, mut hidden) = (0usize, 0usize);
-            for k in 0..n {
-                let cam = frame_cam(index);
-                let t = index as f64 / fps;
-                if moves && k > 0 {
-                    let (arms, _) = arms_for(body, &spec.human, b.distance_m, k as f64 / fps);
-                    posed = body.pose(&arms, spec.human.position_m, spec.human.heading_rad);
-                }
-                let people = [(body, &posed)];
-                let trial = Some(spec.name.as_str());
-                let mut got = shoot(
-                    &mut perc,
-                    &facade,
-                    &cam,
-                    &people,
-                    opts,
-                    index,
-                    t,
-                    &log_name,
-                    trial,
-                    &mut account,
-                )?;
-                index += 1;
-                let rig = rig_skeleton(&cam, &posed.joints);
-                if let Some(j) = pointing_wrist {
-                    let c = cam.to_camera(posed.joints[j]);
-                    if let Some(k) = rig.joints[j] {
-                        seen += 1;
-                        let front = deixis_sim::pixels::body_depth(&cam, body, &posed, k.x, k.y);
-                        hidden += usize::from(front.is_some_and(|z| z < c[2] - HIDDEN_M));
-                    }
-                }
-                let tb = true_boxes(&cam, b, &windows);
-                // The account, against the truth.
-                account.frames += 1;
-                if opts.oracle.pose {
-                    got.frame.people = vec![rig];
-                }
-                let user = got.frame.people.iter().min_by(|a, c| {
-                    let d = |s: &Skeleton| match (s.joints[joint::NECK], rig.joints[joint::NECK]) {
-                        (Some(x), Some(y)) => x.dist(&y),
-                        _ => f64::INFINITY,
-                    };
-                    d(a).total_cmp(&d(c))
-                });
-                account.user_found += usize::from(user.is_some());
-                for j in 2..=7 {
-                    match (user.and_then(|s| s.joints[j]), rig.joints[j]) {
-                        (Some(a), Some(t)) => account.joint_err_px.push(a.dist(&t)),
-                        (None, Some(_)) => account.joints_missing += 1,
-                        _ => {}
-                    }
-                }
-                if opts.oracle.windows {
-                    got.frame.windows = tb
-                        .iter()
-                        .map(|(id, bx)| WindowBox {
-                            x1: bx[0],
-                            y1: bx[1],
-                            x2: bx[2],
-                            y2: bx[3],
-                            score: Some(1.0),
-                            id: Some(id.clone()),
-                        })
-                        .collect();
-                }
-                // Match found boxes to the true ones (IoU >= 0.5, best
-                // first); a matched box takes its window's name, as an
-                // annotator labels a detection, so that a decision can be
-                // scored against the truth's names (the box itself stays
-                // the detector's; unmatched boxes stay unnamed and the
-                // engine tracks them as `t1`, `t2`, …).
-                let mut used = vec![false; tb.len()];
-                for wb in &mut got.frame.windows {
-                    let bx = [wb.x1, wb.y1, wb.x2, wb.y2];
-                    let best = (0..tb.len())
-                        .filter(|&k| !used[k])
-                        .max_by(|&x, &y| iou(&bx, &tb[x].1).total_cmp(&iou(&bx, &tb[y].1)));
-                    match best {
-                        Some(k) if iou(&bx, &tb[k].1) >= 0.5 => {
-                            used[k] = true;
-                            account.boxes_tp += 1;
-                            wb.id = Some(tb[k].0.clone());
-                        }
-                        _ => account.boxes_fp += 1,
-                    }
-                }
-                account.boxes_fn += used.iter().filter(|u| !**u).count();
-                if opts.oracle.map {
-                    got.frame.map_points = oracle_map(&cam, b, &posed.joints, body.height_m, opts.seed ^ index);
-                } else {
-                    account.slam_posed += usize::from(got.slam.as_ref().is_some_and(|r| r.state.has_pose()));
-                }
-                // Depth error after the best scale, on points that show the
-                // building or the ground (off the person's joints' box).
-                let sk = rig;
-                let pts: Vec<(f64, f64)> = got
-                    .frame
-                    .map_points
-                    .iter()
-                    .filter(|m| !near_person(&sk, m.u, m.v))
-                    .filter_map(|m| deixis_sim::pixels::depth(&facade, &cam, m.u, m.v).map(|t| (m.depth, t)))
-                    .collect();
-                if pts.len() >= 10 {
-                    let ratios: Vec<f64> = pts.iter().map(|(m, t)| t / m).collect();
-                    if let Some(s) = median(&ratios) {
-                        let errs: Vec<f64> = pts.iter().map(|(m, t)| (s * m - t).abs() / t).collect();
-                        if let Some(e) = median(&errs) {
-                            account.depth_err.push(e);
-                        }
-                    }
-                }
-                logs[li].1.frames.push(got.frame);
-            }
-            account.wrist_frames += seen;
-            account.wrist_hidden += hidden;
-            if pointing_wrist.is_some() && 2 * hidden > seen {
-                account.hidden_trials.push(spec.name.clone());
-            }
-        }
-        progress(ci + 1, clips.len());
+        logs[li].1.frames.extend(out.frames);
+        truth.extend(out.truth);
+        account.absorb(out.account);
     }
     // Frames of one log must be in time order per user: clips of a user
     // restart the clock, so shift each clip after the last.
@@ -739,6 +643,224 @@ pub fn run(
         run: SimRun { logs, truth },
         account,
     })
+}
+
+/// `r`, with `failed` set when it is an error.
+fn guard<T>(failed: &AtomicBool, r: Result<T, PipelineError>) -> Result<T, PipelineError> {
+    if r.is_err() {
+        failed.store(true, Ordering::Relaxed);
+    }
+    r
+}
+
+/// One clip: the slide, then each of its trials' gestures, rendered and
+/// perceived by a perception of its own, with the account of its frames.
+fn run_clip(
+    p: &Protocol,
+    opts: &PixelOptions,
+    clip: &[usize],
+    body: &Body,
+    log_name: &str,
+) -> Result<ClipOut, PipelineError> {
+    let (spec0, _) = &p.trials[clip[0]];
+    let facade = Facade::new(&spec0.building, trial_seed(opts.seed, &format!("facade-{}", p.name)));
+    let mut account = StageAccount::default();
+    let mut frames = Vec::new();
+    let mut truth = Vec::new();
+    let mut perc = perception(
+        &spec0.camera,
+        opts,
+        Stages {
+            pose: !opts.oracle.pose,
+            windows: !opts.oracle.windows,
+            slam: !opts.oracle.map,
+        },
+    )?;
+    let b = &spec0.building;
+    let fps = spec0.fps;
+    let mut index = 0u64;
+    let drift = p.noise.drift_sigma_m > 0.0;
+    let frame_cam = |k: u64| {
+        let mut c = spec0.camera;
+        if drift {
+            let t = k as f64 / fps;
+            c.position_m[0] += 0.03 * (0.9 * t).sin();
+            c.position_m[1] += 0.03 * (0.6 * t + 0.5).sin();
+            c.position_m[2] += 0.015 * (1.3 * t).sin();
+            c.yaw_rad += 0.3f64.to_radians() * (0.7 * t).sin();
+        }
+        c
+    };
+    // The slide: 1 m to the right, ending where the gestures are seen
+    // from; the user stands with arms hanging.
+    let stand = Human {
+        pose: Pose::Hanging,
+        ..spec0.human
+    };
+    let (arms, _) = arms_for(body, &stand, b.distance_m, 0.0);
+    let posed = body.pose(&arms, stand.position_m, stand.heading_rad);
+    let right = spec0.camera.axes()[0];
+    for k in 0..opts.slide_frames {
+        let s = k as f64 / (opts.slide_frames.max(2) - 1) as f64 - 1.0;
+        let mut c = frame_cam(0);
+        c.position_m = add(c.position_m, mul(right, s));
+        let t = index as f64 / fps;
+        shoot(
+            &mut perc,
+            &facade,
+            &c,
+            &[(body, &posed)],
+            opts,
+            index,
+            t,
+            log_name,
+            None,
+            &mut account,
+        )?;
+        index += 1;
+    }
+    let windows = b.windows();
+    for &ti in clip {
+        let (spec, _) = &p.trials[ti];
+        let (arms, ray) = arms_for(body, &spec.human, b.distance_m, 0.0);
+        let mut posed: Posed = body.pose(&arms, spec.human.position_m, spec.human.heading_rad);
+        let moves = matches!(spec.human.pose, Pose::Gesture(g) if g.moves());
+        let truth_window = match (spec.human.pose, ray) {
+            (Pose::Point { .. }, Some((o, d))) => ground_truth(b, &windows, &spec.camera, o, d),
+            _ => None,
+        };
+        truth.push(Truth {
+            trial: spec.name.clone(),
+            window: truth_window,
+            row: Some(spec.row),
+            experiment: Some(spec.experiment.clone()),
+        });
+        let n = opts.gesture_frames.unwrap_or(spec.frames);
+        let pointing_wrist = match spec.human.pose {
+            Pose::Point { right, .. } => Some(if right { joint::R_WRIST } else { joint::L_WRIST }),
+            _ => None,
+        };
+        let (mut seen, mut hidden) = (0usize, 0usize);
+        for k in 0..n {
+            let cam = frame_cam(index);
+            let t = index as f64 / fps;
+            if moves && k > 0 {
+                let (arms, _) = arms_for(body, &spec.human, b.distance_m, k as f64 / fps);
+                posed = body.pose(&arms, spec.human.position_m, spec.human.heading_rad);
+            }
+            let people = [(body, &posed)];
+            let trial = Some(spec.name.as_str());
+            let mut got = shoot(
+                &mut perc,
+                &facade,
+                &cam,
+                &people,
+                opts,
+                index,
+                t,
+                log_name,
+                trial,
+                &mut account,
+            )?;
+            index += 1;
+            let rig = rig_skeleton(&cam, &posed.joints);
+            if let Some(j) = pointing_wrist {
+                let c = cam.to_camera(posed.joints[j]);
+                if let Some(k) = rig.joints[j] {
+                    seen += 1;
+                    let front = deixis_sim::pixels::body_depth(&cam, body, &posed, k.x, k.y);
+                    hidden += usize::from(front.is_some_and(|z| z < c[2] - HIDDEN_M));
+                }
+            }
+            let tb = true_boxes(&cam, b, &windows);
+            // The account, against the truth.
+            account.frames += 1;
+            if opts.oracle.pose {
+                got.frame.people = vec![rig];
+            }
+            let user = got.frame.people.iter().min_by(|a, c| {
+                let d = |s: &Skeleton| match (s.joints[joint::NECK], rig.joints[joint::NECK]) {
+                    (Some(x), Some(y)) => x.dist(&y),
+                    _ => f64::INFINITY,
+                };
+                d(a).total_cmp(&d(c))
+            });
+            account.user_found += usize::from(user.is_some());
+            for j in 2..=7 {
+                match (user.and_then(|s| s.joints[j]), rig.joints[j]) {
+                    (Some(a), Some(t)) => account.joint_err_px.push(a.dist(&t)),
+                    (None, Some(_)) => account.joints_missing += 1,
+                    _ => {}
+                }
+            }
+            if opts.oracle.windows {
+                got.frame.windows = tb
+                    .iter()
+                    .map(|(id, bx)| WindowBox {
+                        x1: bx[0],
+                        y1: bx[1],
+                        x2: bx[2],
+                        y2: bx[3],
+                        score: Some(1.0),
+                        id: Some(id.clone()),
+                    })
+                    .collect();
+            }
+            // Match found boxes to the true ones (IoU >= 0.5, best
+            // first); a matched box takes its window's name, as an
+            // annotator labels a detection, so that a decision can be
+            // scored against the truth's names (the box itself stays
+            // the detector's; unmatched boxes stay unnamed and the
+            // engine tracks them as `t1`, `t2`, …).
+            let mut used = vec![false; tb.len()];
+            for wb in &mut got.frame.windows {
+                let bx = [wb.x1, wb.y1, wb.x2, wb.y2];
+                let best = (0..tb.len())
+                    .filter(|&k| !used[k])
+                    .max_by(|&x, &y| iou(&bx, &tb[x].1).total_cmp(&iou(&bx, &tb[y].1)));
+                match best {
+                    Some(k) if iou(&bx, &tb[k].1) >= 0.5 => {
+                        used[k] = true;
+                        account.boxes_tp += 1;
+                        wb.id = Some(tb[k].0.clone());
+                    }
+                    _ => account.boxes_fp += 1,
+                }
+            }
+            account.boxes_fn += used.iter().filter(|u| !**u).count();
+            if opts.oracle.map {
+                got.frame.map_points = oracle_map(&cam, b, &posed.joints, body.height_m, opts.seed ^ index);
+            } else {
+                account.slam_posed += usize::from(got.slam.as_ref().is_some_and(|r| r.state.has_pose()));
+            }
+            // Depth error after the best scale, on points that show the
+            // building or the ground (off the person's joints' box).
+            let sk = rig;
+            let pts: Vec<(f64, f64)> = got
+                .frame
+                .map_points
+                .iter()
+                .filter(|m| !near_person(&sk, m.u, m.v))
+                .filter_map(|m| deixis_sim::pixels::depth(&facade, &cam, m.u, m.v).map(|t| (m.depth, t)))
+                .collect();
+            if pts.len() >= 10 {
+                let ratios: Vec<f64> = pts.iter().map(|(m, t)| t / m).collect();
+                if let Some(s) = median(&ratios) {
+                    let errs: Vec<f64> = pts.iter().map(|(m, t)| (s * m - t).abs() / t).collect();
+                    if let Some(e) = median(&errs) {
+                        account.depth_err.push(e);
+                    }
+                }
+            }
+            frames.push(got.frame);
+        }
+        account.wrist_frames += seen;
+        account.wrist_hidden += hidden;
+        if pointing_wrist.is_some() && 2 * hidden > seen {
+            account.hidden_trials.push(spec.name.clone());
+        }
+    }
+    Ok(ClipOut { frames, truth, account })
 }
 
 fn near_person(s: &Skeleton, u: f64, v: f64) -> bool {

@@ -136,10 +136,12 @@ fn a_frame_of_another_size_is_refused() {
     assert!(e.contains("64x48") && e.contains("856x480"), "{e}");
 }
 
-/// The reduced pixel-level run of CI: two clips of Table 2 (user at 3 m,
-/// the 3 fixed angles and the four windows), every stage's truth swapped in
+/// The reduced pixel-level run of CI: four clips of Table 2 (user at 3 m,
+/// the 3 fixed angles, each a clip, and the four windows), every stage's truth swapped in
 /// (so the scores are those of selection alone, the harness checked), then
-/// the real chain on the same clips with its per-stage account.
+/// the real chain on the same clips with its per-stage account. The clips
+/// run on two threads; the oracles' run on one gives the same logs, and the
+/// real chain's figures were measured one clip at a time.
 #[test]
 fn reduced_pixel_level_table2() {
     let p = deixis_sim::protocol::table2(1);
@@ -152,8 +154,15 @@ fn reduced_pixel_level_table2() {
         windows: true,
         map: true,
     };
-    let r = deixis_pipeline::pixels::run(&p, &o, |_, _| {}).unwrap();
+    o.jobs = 2;
+    let mut seen = Vec::new();
+    let r = deixis_pipeline::pixels::run(&p, &o, |done, total| seen.push((done, total))).unwrap();
+    assert_eq!(seen, (1..=4).map(|k| (k, 4)).collect::<Vec<_>>());
     assert_eq!(r.run.truth.len(), 3 * 3 + 4, "{:?}", r.run.truth);
+    o.jobs = 1;
+    let one = deixis_pipeline::pixels::run(&p, &o, |_, _| {}).unwrap();
+    assert!(one.run == r.run, "the logs depend on the number of jobs");
+    o.jobs = 2;
     let score = |run: &deixis_sim::protocol::SimRun, m| {
         let d = deixis_sim::experiment::decide(
             run,

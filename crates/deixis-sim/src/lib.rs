@@ -50,3 +50,88 @@ pub fn write_replacing(path: &std::path::Path, text: &str) -> Result<(), String>
         format!("{}: {e}", path.display())
     })
 }
+
+/// Runs `f(0)`, …, `f(n - 1)` on up to `jobs` threads, each taking the next
+/// index as it becomes free, and returns the results in index order, so the
+/// output does not depend on `jobs`. `done(k)` runs on the calling thread
+/// as the `k`-th result arrives. A worker's panic is an error, not a hang
+/// and not a result left out.
+pub fn par_map<R: Send>(
+    n: usize,
+    jobs: usize,
+    f: impl Fn(usize) -> R + Sync,
+    mut done: impl FnMut(usize),
+) -> Result<Vec<R>, String> {
+    use std::sync::atomic::{AtomicUsize, Ordering};
+    let jobs = jobs.clamp(1, n.max(1));
+    let next = AtomicUsize::new(0);
+    let mut out: Vec<Option<R>> = (0..n).map(|_| None).collect();
+    let panicked = std::thread::scope(|s| {
+        let (tx, rx) = std::sync::mpsc::channel();
+        let handles: Vec<_> = (0..jobs)
+            .map(|_| {
+                let (tx, next, f) = (tx.clone(), &next, &f);
+                s.spawn(move || loop {
+                    let i = next.fetch_add(1, Ordering::Relaxed);
+                    if i >= n || tx.send((i, f(i))).is_err() {
+                        break;
+                    }
+                })
+            })
+            .collect();
+        drop(tx);
+        for (k, (i, r)) in rx.into_iter().enumerate() {
+            out[i] = Some(r);
+            done(k + 1);
+        }
+        handles.into_iter().map(|h| h.join().is_err()).fold(false, |a, b| a | b)
+    });
+    if panicked {
+        return Err("a worker thread panicked".into());
+    }
+    out.into_iter()
+        .collect::<Option<Vec<R>>>()
+        .ok_or_else(|| "a worker thread ended without its result".into())
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used, clippy::expect_used)]
+    use super::par_map;
+
+    #[test]
+    fn par_map_keeps_the_order_for_any_number_of_jobs() {
+        let want: Vec<u64> = (0..37u64).map(|i| i * i + 1).collect();
+        for jobs in [0, 1, 2, 3, 8, 100] {
+            let mut calls = Vec::new();
+            // Uneven work, so that results arrive out of order.
+            let got = par_map(
+                37,
+                jobs,
+                |i| {
+                    std::thread::sleep(std::time::Duration::from_micros(((i * 7919) % 13) as u64 * 50));
+                    (i * i + 1) as u64
+                },
+                |k| calls.push(k),
+            )
+            .unwrap();
+            assert_eq!(got, want, "jobs {jobs}");
+            assert_eq!(calls, (1..=37).collect::<Vec<_>>(), "jobs {jobs}");
+        }
+        assert!(par_map(0, 2, |i| i, |_| {}).unwrap().is_empty());
+    }
+
+    #[test]
+    fn par_map_turns_a_workers_panic_into_an_error() {
+        let r = par_map(
+            8,
+            2,
+            |i| {
+                assert!(i != 5, "worker fails on 5");
+                i
+            },
+            |_| {},
+        );
+        assert_eq!(r.unwrap_err(), "a worker thread panicked");
+    }
+}
