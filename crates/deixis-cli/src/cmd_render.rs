@@ -271,25 +271,14 @@ fn facades(out: &std::path::Path, n: usize, seed: u64) -> Result<()> {
     let batch = 16 * threads;
     for start in (0..n).step_by(batch) {
         let end = (start + batch).min(n);
-        let rendered: Vec<(usize, deixis_sim::facades::Sample)> = std::thread::scope(|s| {
-            let handles: Vec<_> = (0..threads)
-                .map(|t| {
-                    s.spawn(move || {
-                        (start + t..end)
-                            .step_by(threads)
-                            .map(|i| (i, deixis_sim::facades::sample(seed, i as u64)))
-                            .collect::<Vec<_>>()
-                    })
-                })
-                .collect();
-            let mut all: Vec<_> = handles.into_iter().flat_map(|h| h.join().unwrap_or_default()).collect();
-            all.sort_by_key(|x| x.0);
-            all
-        });
-        if rendered.len() != end - start {
-            anyhow::bail!("a rendering thread failed");
-        }
-        for (i, s) in rendered {
+        let rendered = deixis_sim::par_map(
+            end - start,
+            threads,
+            |k| deixis_sim::facades::sample(seed, (start + k) as u64),
+            |_| {},
+        )
+        .map_err(|e| anyhow::anyhow!("rendering: {e}"))?;
+        for (i, s) in (start..end).zip(rendered) {
             let name = format!("facade_{seed}_{i:06}");
             let (w, h) = (s.frame.width, s.frame.height);
             let img = image::RgbImage::from_raw(w as u32, h as u32, s.frame.rgb)
