@@ -309,3 +309,74 @@ fn reduced_pixel_level_gestures_decide_none() {
     println!("right wrist spread: wave {wave:.1} px, arms out {out:.1} px");
     assert!(wave > 25.0 && out < 6.0, "wave {wave}, arms out {out}");
 }
+
+/// Far users (issue 12): one person 12 m and 16 m ahead of a hovering drone
+/// (75 and 52 px tall), seen from behind over 8 frames, BlazePose heavy in
+/// tracking mode as the pipeline runs it. The whole frame finds them in no
+/// frame; the tiled looks find them (within the frames the fine squares
+/// are spread over) and the crop around the last pose keeps them, near the
+/// rig's joints. (`examples/far_users.rs` measures 10 people
+/// a distance from 4 to 25 m.)
+#[test]
+fn far_users_are_found_in_tiles_and_kept() {
+    use deixis_vision::blazepose::{LandmarkModel, PoseEstimator, PoseOptions};
+    let a = BodyAssets::load(&default_dir()).unwrap();
+    let body = Body::new(&a, &Look::seeded(&a, 5), 1.75).unwrap();
+    let mut seen = Vec::new();
+    for d in [12.0, 16.0] {
+        let b = Building {
+            distance_m: d + 12.0,
+            floors: 3,
+            columns: 6,
+            ..Building::default()
+        };
+        let facade = Facade::new(&b, 3);
+        let posed = body.pose(&body.rest_arms(), [0.5, d], 0.0);
+        let mut found = [0; 2];
+        let (mut errs, mut first) = (Vec::new(), None);
+        for (k, tiles) in [false, true].into_iter().enumerate() {
+            let mut est = PoseEstimator::load_tract(
+                &default_model_dir(),
+                PoseOptions {
+                    tiles,
+                    model: LandmarkModel::Heavy,
+                    ..PoseOptions::default()
+                },
+            )
+            .unwrap();
+            for f in 0..8u64 {
+                let t = f as f64 / 16.0;
+                let cam = UavCamera {
+                    intrinsics: Camera::BEBOP2,
+                    position_m: [0.03 * (0.9 * t).sin(), 0.03 * (0.6 * t).sin(), 2.0],
+                    yaw_rad: 0.0,
+                    pitch_rad: 4f64.to_radians(),
+                };
+                let img = render(&facade, &cam, &[(&body, &posed)], 2.0, f);
+                let img = image::RgbImage::from_raw(img.width as u32, img.height as u32, img.rgb).unwrap();
+                let rig = rig_skeleton(&cam, &posed.joints);
+                let torso = rig.get(joint::NECK).unwrap().dist(&rig.get(joint::MID_HIP).unwrap());
+                for p in est.process(&img).unwrap() {
+                    let s = p.body25();
+                    if s.get(joint::NECK).unwrap().dist(&rig.get(joint::NECK).unwrap()) < torso {
+                        found[k] += 1;
+                        first = first.or(Some(f));
+                        errs.extend((2..=7).filter_map(|j| Some(s.get(j)?.dist(&rig.get(j)?))));
+                    }
+                }
+            }
+        }
+        errs.sort_by(f64::total_cmp);
+        let med = errs.get(errs.len() / 2).copied().unwrap_or(f64::NAN);
+        println!("{d} m: found {found:?} of 8 frames, from frame {first:?}, joints 2-7 median {med:.1} px");
+        // Once found, kept in every later frame.
+        assert_eq!(first.map(|f| 8 - f), Some(found[1]), "lost after frame {first:?}");
+        seen.push((found, med));
+    }
+    // Measured: found from the second frame (the first frame's share of the
+    // fine squares missed them), then kept; 1.0 and 0.8 px from the rig.
+    assert_eq!(seen.iter().map(|s| s.0).collect::<Vec<_>>(), vec![[0, 7], [0, 7]]);
+    for (_, med) in seen {
+        assert!(med < 1.5, "joint error {med}");
+    }
+}

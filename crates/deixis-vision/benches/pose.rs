@@ -2,7 +2,9 @@
 //! video, resized to the Bebop 2's frame size), per backend: the person
 //! detector alone, the landmark model alone (warp, model, decoding), and the
 //! whole per-frame stage in tracking mode (the detector does not run while
-//! the person is followed), with the full landmark model and the heavy one.
+//! the person is followed), with the full landmark model and the heavy one;
+//! and the stage on a frame with nobody in it, with and without the tiled
+//! looks for far people.
 //! tools/mediapipe_bench.py times MediaPipe's own
 //! solution on the same frame for the ratio.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
@@ -34,6 +36,29 @@ fn bench_backend(c: &mut Criterion, name: &str, load: fn(PoseOptions) -> PoseEst
     c.bench_function(&format!("pose/{name}/stage-tracking-856x480"), |b| {
         b.iter(|| est.process(black_box(&img)).unwrap())
     });
+    // A frame with nobody in it (a facade photo of the St Petersburg
+    // validation set, resized), in tracking mode: the whole frame, the
+    // coarse tiles and a share of the fine ones, against the whole frame
+    // alone. (Not a flat grey frame: near-zero inputs make denormal
+    // activations, which are slow on this CPU and not what a camera sees.)
+    let empty = image::imageops::resize(
+        &image::open(deixis_core::testdata::path("facades/val/images/img_1.jpg"))
+            .unwrap()
+            .to_rgb8(),
+        856,
+        480,
+        image::imageops::FilterType::Triangle,
+    );
+    assert!(est.detect(&empty).unwrap().is_empty(), "nobody in the facade photo");
+    for (label, tiles) in [("stage-empty-856x480", true), ("stage-empty-no-tiles-856x480", false)] {
+        let mut e = load(PoseOptions {
+            tiles,
+            ..PoseOptions::default()
+        });
+        c.bench_function(&format!("pose/{name}/{label}"), |b| {
+            b.iter(|| e.process(black_box(&empty)).unwrap())
+        });
+    }
     // The heavy landmark model (the pixel-level default), side by side.
     let mut heavy = load(PoseOptions {
         model: LandmarkModel::Heavy,

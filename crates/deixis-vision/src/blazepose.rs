@@ -359,6 +359,35 @@ impl From<InferError> for PoseError {
     }
 }
 
+/// Sides of the detector's tiled looks, as fractions of the frame's long
+/// side, coarse to fine. A square of half the side sees a person down to
+/// about 110 px tall in an 856-px frame (8 m from the Bebop 2); a quarter
+/// sees them at half that (`examples/far_users.rs` in `deixis-pipeline`).
+pub const TILE_SIDES: [f64; 2] = [0.5, 0.25];
+
+/// On a video, the finest tiles are spread over this many frames.
+pub const FINE_TILES_EVERY: usize = 4;
+
+/// Centres of squares of side `s` covering a `w` × `h` image, neighbours
+/// overlapping by a third of `s` at least (one centred square along a side
+/// no longer than `s`).
+pub fn tile_centres(w: f64, h: f64, s: f64) -> Vec<(f64, f64)> {
+    let steps = |len: f64| -> Vec<f64> {
+        if len <= s {
+            return vec![len / 2.0];
+        }
+        let n = ((len - s) / (0.66 * s)).ceil() as usize + 1;
+        (0..n)
+            .map(|i| s / 2.0 + (len - s) * i as f64 / (n - 1) as f64)
+            .collect()
+    };
+    let xs = steps(w);
+    steps(h)
+        .into_iter()
+        .flat_map(|cy| xs.iter().map(move |&cx| (cx, cy)))
+        .collect()
+}
+
 /// The pose stage: two models, the anchors, options and the people being
 /// tracked. Buffers are reused from frame to frame.
 pub struct PoseEstimator {
@@ -373,6 +402,9 @@ pub struct PoseEstimator {
     outputs: Vec<Vec<f32>>,
     /// Detector runs so far (for reports and tests).
     pub detector_runs: u64,
+    /// Looks that reached the finest tiles on a video (see
+    /// [`PoseEstimator::detect`]).
+    empty_looks: u64,
 }
 
 impl PoseEstimator {
@@ -404,6 +436,7 @@ impl PoseEstimator {
             input: Vec::new(),
             outputs: Vec::new(),
             detector_runs: 0,
+            empty_looks: 0,
         })
     }
 
@@ -455,6 +488,7 @@ impl PoseEstimator {
     pub fn reset(&mut self) {
         self.tracks.clear();
         self.frame = 0;
+        self.empty_looks = 0;
     }
 
     /// Runs the detector on the square of side `side` centred at `c` (px):
@@ -497,27 +531,37 @@ impl PoseEstimator {
 
     /// Runs the detector on the frame: regions of the people in it, best
     /// first. The whole frame first, as MediaPipe does; when that finds
-    /// nobody and [`PoseOptions::tiles`] is on, overlapping squares of half
-    /// the frame's long side, so that a person far from the drone (too small
-    /// for the 224-pixel view of the whole frame) is still found.
+    /// nobody and [`PoseOptions::tiles`] is on, overlapping squares of each
+    /// side of [`TILE_SIDES`] in turn (coarse to fine, until one finds
+    /// somebody), so that a person far from the drone (too small for the
+    /// 224-pixel view of the whole frame) is still found. On a video
+    /// (tracking on) each look that reaches the finest level takes the next
+    /// 1/[`FINE_TILES_EVERY`] of its squares, in turn, so that a frame with
+    /// nobody in it costs a little more than the coarse level, and every
+    /// square is looked at within [`FINE_TILES_EVERY`] frames; a still
+    /// image gets them all.
     pub fn detect(&mut self, img: &RgbImage) -> Result<Vec<(PersonDetection, Roi)>, PoseError> {
         let (w, h) = (f64::from(img.width()), f64::from(img.height()));
         let side = w.max(h);
         let mut dets = self.detect_square(img, (w / 2.0, h / 2.0), side)?;
-        if dets.is_empty() && self.options.tiles {
-            let s = side / 2.0;
-            let steps = |len: f64| -> Vec<f64> {
-                if len <= s {
-                    return vec![len / 2.0];
+        if self.options.tiles {
+            for (level, frac) in TILE_SIDES.into_iter().enumerate() {
+                if !dets.is_empty() {
+                    break;
                 }
-                let n = ((len - s) / (0.66 * s)).ceil() as usize + 1;
-                (0..n)
-                    .map(|i| s / 2.0 + (len - s) * i as f64 / (n - 1) as f64)
-                    .collect()
-            };
-            for cy in steps(h) {
-                for cx in steps(w) {
-                    dets.extend(self.detect_square(img, (cx, cy), s)?);
+                let centres = tile_centres(w, h, side * frac);
+                let (start, take) = if level + 1 == TILE_SIDES.len() && self.options.tracking {
+                    // A share of the finest squares a look, in turn.
+                    let take = centres.len().div_ceil(FINE_TILES_EVERY);
+                    let start = (self.empty_looks as usize).wrapping_mul(take) % centres.len().max(1);
+                    self.empty_looks += 1;
+                    (start, take)
+                } else {
+                    (0, centres.len())
+                };
+                for i in 0..take {
+                    let (cx, cy) = centres[(start + i) % centres.len()];
+                    dets.extend(self.detect_square(img, (cx, cy), side * frac)?);
                 }
             }
         }
