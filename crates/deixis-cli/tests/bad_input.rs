@@ -74,6 +74,9 @@ fn sizes_from_flags_are_bounded_before_allocating() {
         "--smooth 0: must be 1 to 1000",
     );
     fails(&["simulate", "--smooth", "0"], "--smooth 0: must be 1 to 1000");
+    for n in ["0", "100000"] {
+        fails(&["simulate", "--pixels", "--jobs", n], "--jobs must be 1 to 256");
+    }
     // A negative number is a value, refused by its range.
     fails(
         &["select", "--log", s(&log), "--window-s", "-1"],

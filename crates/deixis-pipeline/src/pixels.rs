@@ -539,27 +539,21 @@ pub fn run(
         users.len(),
         jobs,
         |k| {
-            if failed.load(Ordering::Relaxed) {
-                return Err(PipelineError("stopped after another clip's error".into()));
-            }
-            let ui = users[k];
-            guard(
-                &failed,
-                (|| {
-                    let first = clips.iter().find(|c| p.trials[c[0]].1 == ui).map_or(0, |c| c[0]);
-                    let facade = Facade::new(
-                        &p.trials[first].0.building,
-                        trial_seed(opts.seed, &format!("facade-{}", p.name)),
-                    );
-                    let u = &p.users[ui];
-                    let look = Look::seeded(&assets, trial_seed(opts.seed, &format!("look-{}", u.name)));
-                    let body = Body::new(&assets, &look, u.height_m).map_err(|e| PipelineError(e.to_string()))?;
-                    let source = format!("{}-{}-calibration", p.name, u.name);
-                    let mut account = StageAccount::default();
-                    let cal = calibrate(&body, &facade, &p.camera, opts, &source, &mut account)?;
-                    Ok((body, cal, account))
-                })(),
-            )
+            attempt(&failed, || {
+                let ui = users[k];
+                let first = clips.iter().find(|c| p.trials[c[0]].1 == ui).map_or(0, |c| c[0]);
+                let facade = Facade::new(
+                    &p.trials[first].0.building,
+                    trial_seed(opts.seed, &format!("facade-{}", p.name)),
+                );
+                let u = &p.users[ui];
+                let look = Look::seeded(&assets, trial_seed(opts.seed, &format!("look-{}", u.name)));
+                let body = Body::new(&assets, &look, u.height_m).map_err(|e| PipelineError(e.to_string()))?;
+                let source = format!("{}-{}-calibration", p.name, u.name);
+                let mut account = StageAccount::default();
+                let cal = calibrate(&body, &facade, &p.camera, opts, &source, &mut account)?;
+                Ok((body, cal, account))
+            })
         },
         |_| {},
     )
@@ -576,18 +570,14 @@ pub fn run(
         total,
         jobs,
         |ci| {
-            if failed.load(Ordering::Relaxed) {
-                return Err(PipelineError("stopped after another clip's error".into()));
-            }
-            let clip = &clips[ci];
-            let ui = p.trials[clip[0]].1;
-            match &bodies[ui] {
-                Some((body, _)) => guard(
-                    &failed,
-                    run_clip(p, opts, clip, body, &format!("{}-{}", p.name, p.users[ui].name)),
-                ),
-                None => Err(PipelineError(format!("user {} was not calibrated", p.users[ui].name))),
-            }
+            attempt(&failed, || {
+                let clip = &clips[ci];
+                let ui = p.trials[clip[0]].1;
+                match &bodies[ui] {
+                    Some((body, _)) => run_clip(p, opts, clip, body, &format!("{}-{}", p.name, p.users[ui].name)),
+                    None => Err(PipelineError(format!("user {} was not calibrated", p.users[ui].name))),
+                }
+            })
         },
         |done| progress(done, total),
     )
@@ -645,8 +635,13 @@ pub fn run(
     })
 }
 
-/// `r`, with `failed` set when it is an error.
-fn guard<T>(failed: &AtomicBool, r: Result<T, PipelineError>) -> Result<T, PipelineError> {
+/// `f()`, unless an earlier task failed (`failed`); `failed` is set when it
+/// fails, so that the workers take no more tasks after the first error.
+fn attempt<T>(failed: &AtomicBool, f: impl FnOnce() -> Result<T, PipelineError>) -> Result<T, PipelineError> {
+    if failed.load(Ordering::Relaxed) {
+        return Err(PipelineError("stopped after another clip's error".into()));
+    }
+    let r = f();
     if r.is_err() {
         failed.store(true, Ordering::Relaxed);
     }
