@@ -554,7 +554,10 @@ fn in_a_real_browser_the_page_shows_the_decision_and_confirm_sends_it() {
     // A longer slide and T-pose than the other flights: this run's file
     // source is the first live run of the binary, and on a loaded CI machine
     // a 1.5-s slide once left no time to calibrate before the point
-    // (stop 17's CI: no decision in 60 s).
+    // (stop 17's CI: no decision in 60 s). And every frame processed
+    // (`--every-frame`): at stop 24 a CI run processed 62 of 173 frames in
+    // real time and decided no window from the few pointing frames left.
+    // The page is what this test is about, not the pace.
     let (flight, _) = render(dir.path(), Some("slide:2.5,t-pose:3,stand:1,point:3,stand:2"));
     let (_autopilot, ap_port, rec) = autopilot(dir.path(), false);
     let http_addr = format!("127.0.0.1:{}", free_tcp());
@@ -567,6 +570,7 @@ fn in_a_real_browser_the_page_shows_the_decision_and_confirm_sends_it() {
             .arg(flight.join("camera.yaml"))
             .args(["--tpose-distance-m", "3", "--height-m", "1.75", "--http", &http_addr])
             .args(["--mavlink", &format!("udpout:127.0.0.1:{ap_port}"), "--linger-s", "40"])
+            .arg("--every-frame")
             .arg("--events")
             .arg(&events)
             .stderr(Stdio::null())
@@ -611,6 +615,10 @@ fn in_a_real_browser_the_page_shows_the_decision_and_confirm_sends_it() {
             .any(|e| e["event"] == "state" && e["why"] == "confirmed by the live view"),
         "{ev:?}"
     );
+    // Every frame of the file went through the pipeline.
+    let summary = ev.iter().find(|e| e["event"] == "summary").expect("a summary");
+    assert_eq!(summary["frames_dropped"], 0, "{summary}");
+    assert_eq!(summary["frames_processed"], summary["frames_captured"], "{summary}");
     wait_for("the command at the autopilot", Duration::from_secs(10), || {
         commands(&lines(&rec)) == 2
     });

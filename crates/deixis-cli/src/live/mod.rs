@@ -51,7 +51,8 @@ Sources: udp://:5600 (RTP/H.264, the usual drone video link), rtsp://HOST/PATH
 (RTP over the RTSP connection), an MP4/MOV H.264 file (paced at its own frame
 rate), a folder of images (paced at --fps). A stream that is cut is opened
 again each second (--stream-timeout-s). Frames that arrive while the pipeline is busy are
-dropped and counted; the newest frame is always the one processed.
+dropped and counted; the newest frame is always the one processed. With
+--every-frame a file or folder waits for the pipeline instead (none dropped).
 
 Examples:
   deixis render --person --out flight/
@@ -73,6 +74,11 @@ pub struct Args {
     /// Frame rate of a folder of images; videos carry their own.
     #[arg(long)]
     fps: Option<f64>,
+    /// A file or folder: process every frame, none dropped (at most at the
+    /// frames' own rate, slower when the pipeline is), to replay a recorded
+    /// flight as it was. A live stream is always taken as it comes.
+    #[arg(long)]
+    every_frame: bool,
     /// Folder with the BlazePose models [default: $DEIXIS_MODELS, else models/].
     #[arg(long, value_name = "DIR")]
     models: Option<PathBuf>,
@@ -277,7 +283,9 @@ impl Capture {
     /// Reads `spec` in a thread: a file or folder paced at the frames' own
     /// times; a live stream as it comes, opened again each second after it
     /// fails until `--stream-timeout-s` passes without video.
-    fn start(spec: String, fps: Option<f64>, events: Events, give_up: Duration) -> Capture {
+    /// With `every_frame`, a file or folder waits for the pipeline to take
+    /// each frame before it puts the next: none is dropped.
+    fn start(spec: String, fps: Option<f64>, every_frame: bool, events: Events, give_up: Duration) -> Capture {
         let slot: Arc<(Mutex<Slot>, Condvar)> = Arc::default();
         let stop = Arc::new(std::sync::atomic::AtomicBool::new(false));
         let (s, st) = (slot.clone(), stop.clone());
@@ -354,6 +362,15 @@ impl Capture {
                         }
                     }
                     if let Ok(mut g) = s.0.lock() {
+                        if every_frame && !live {
+                            // Until the pipeline has taken the last one.
+                            while g.frame.is_some() && !stopped() && !st.load(std::sync::atomic::Ordering::SeqCst) {
+                                g = match s.1.wait_timeout(g, Duration::from_millis(100)) {
+                                    Ok((g, _)) => g,
+                                    Err(_) => return,
+                                };
+                            }
+                        }
                         g.captured += 1;
                         if g.frame.is_some() {
                             g.dropped += 1;
@@ -384,6 +401,8 @@ impl Capture {
         };
         loop {
             if let Some(f) = g.frame.take() {
+                // A capture waiting to put the next frame (--every-frame).
+                cv.notify_all();
                 return Ok(f);
             }
             if let Some(e) = &g.ended {
@@ -574,6 +593,7 @@ pub fn run(a: Args) -> Result<()> {
     let capture = Capture::start(
         a.source.clone(),
         a.fps,
+        a.every_frame,
         events.clone(),
         Duration::from_secs_f64(a.stream_timeout_s),
     );
