@@ -133,21 +133,33 @@ class Net(nn.Module):
 
 
 class Export(nn.Module):
-    """The trained net with decoding to the YOLOv8 layout [1, 5, N]."""
+    """The trained net with decoding to the YOLOv8 layout [1, 5, N]. The
+    input's height and width are free (multiples of 32): the cells' centres
+    come from the head's own shape, so one file serves every input shape."""
 
-    def __init__(self, net, size):
+    def __init__(self, net):
         super().__init__()
         self.net = net
-        g = size // Net.STRIDE
-        ys, xs = torch.meshgrid(torch.arange(g), torch.arange(g), indexing="ij")
-        self.register_buffer("cx", ((xs.flatten() + 0.5) * Net.STRIDE).float())
-        self.register_buffer("cy", ((ys.flatten() + 0.5) * Net.STRIDE).float())
 
     def forward(self, x):
-        o = self.net.raw(x).flatten(2)  # [1, 5, N]
+        raw = self.net.raw(x)  # [1, 5, h, w]
+        h, w = raw.shape[2], raw.shape[3]
+        ys = (torch.arange(h, dtype=torch.float32) + 0.5) * Net.STRIDE
+        xs = (torch.arange(w, dtype=torch.float32) + 0.5) * Net.STRIDE
+        cy = (ys[:, None] + 0.0 * xs[None, :]).reshape(-1)
+        cx = (xs[None, :] + 0.0 * ys[:, None]).reshape(-1)
+        o = raw.flatten(2)  # [1, 5, N]
         d = torch.exp(o[:, 1:5].clamp(max=6.0)) * Net.STRIDE
-        x1, y1, x2, y2 = self.cx - d[:, 0], self.cy - d[:, 1], self.cx + d[:, 2], self.cy + d[:, 3]
+        x1, y1, x2, y2 = cx - d[:, 0], cy - d[:, 1], cx + d[:, 2], cy + d[:, 3]
         return torch.stack([(x1 + x2) / 2, (y1 + y2) / 2, x2 - x1, y2 - y1, torch.sigmoid(o[:, 0])], 1)
+
+
+def export_onnx(net, size, path):
+    """Writes the net (eval mode) as ONNX with a free input height and width;
+    `size` is only the example input the graph is traced with."""
+    torch.onnx.export(Export(net), torch.zeros(1, 3, size, size), path, input_names=["images"],
+                      output_names=["output0"], opset_version=13, dynamo=False,
+                      dynamic_axes={"images": {2: "height", 3: "width"}, "output0": {2: "cells"}})
 
 
 def random_warp(rng, size):
@@ -378,8 +390,7 @@ def main():
     # Each file is written beside its name and renamed into place, so that an
     # interrupted run leaves the previous files whole.
     torch.save(net.state_dict(), stem + ".pt.part")
-    torch.onnx.export(Export(net, a.size), torch.zeros(1, 3, a.size, a.size), a.out + ".part", input_names=["images"],
-                      output_names=["output0"], opset_version=13, dynamo=False)
+    export_onnx(net, a.size, a.out + ".part")
     cfg = dict(vars(a), model=f"fcos-lite stride 8, light FPN ({a.arch})", parameters=sum(p.numel() for p in net.parameters()),
                classes="window (labels 0 and 4 of --data, 0 of the others)", sources=sources,
                train_seconds=round(time.time() - t0), torch=torch.__version__, epoch_losses=losses)

@@ -170,7 +170,8 @@ fn eval(
         let s = score_folder(det, dir, truth_classes, held_out).map_err(|e| anyhow::anyhow!("{}", e.0))?;
         rows.push((dir.display().to_string(), s));
     }
-    let r3 = |v: f64| (v * 1000.0).round() / 1000.0;
+    // Four decimals: a bar such as AP50 ≥ 0.80 is read from these.
+    let r4 = |v: f64| (v * 1e4).round() / 1e4;
     let at = |s: &FolderScore, t: f64| s.pr_iou50.iter().find(|x| (x.0 - t).abs() < 1e-9).map(|x| (x.1, x.2));
     if json_out {
         let mut text = String::new();
@@ -178,7 +179,7 @@ fn eval(
             let pr: Vec<_> = s
                 .pr_iou50
                 .iter()
-                .map(|&(t, p, r)| json!({"min_score": t, "precision": r3(p), "recall": r3(r)}))
+                .map(|&(t, p, r)| json!({"min_score": t, "precision": r4(p), "recall": r4(r)}))
                 .collect();
             let sizes: serde_json::Map<String, serde_json::Value> = Size::ALL
                 .iter()
@@ -186,13 +187,13 @@ fn eval(
                 .map(|(k, z)| {
                     (
                         z.name().to_string(),
-                        json!({"windows": s.windows_by_size[k], "ap50": s.ap50_by_size[k].map(r3)}),
+                        json!({"windows": s.windows_by_size[k], "ap50": s.ap50_by_size[k].map(r4)}),
                     )
                 })
                 .collect();
             let line = json!({
                 "folder": name, "held_out": held_out, "images": s.photos, "windows": s.windows,
-                "ap50": r3(s.ap50), "ap50_95": r3(s.ap50_95), "by_size": sizes, "pr_iou50": pr,
+                "ap50": r4(s.ap50), "ap50_95": r4(s.ap50_95), "by_size": sizes, "pr_iou50": pr,
             });
             text += &format!("{line}\n");
         }

@@ -94,46 +94,51 @@ fn the_detector_on_every_source_held_out() {
     check(&rows[0], &CMP_HELD_OUT_TILES2);
 }
 
-/// Measured with the shipped weights (sha256 1ea358f0…; the previous model,
-/// trained on St Petersburg alone: 0.868 / 0.483 / 0.234).
+/// Measured with the shipped weights (sha256 5e642511…, the stop-15 weights
+/// re-exported with a free input size by tools/reexport_windows.py), each
+/// photo in the input of 288² pixels that shows it largest. In a 288
+/// square, as before (sha256 1ea358f0…): 0.879 / 0.498 / 0.693, 0.718 /
+/// 0.370 / 0.632, 0.872 / 0.477 / 0.816; the previous model, trained on St
+/// Petersburg alone: 0.868 / 0.483 / 0.234.
 const SPB_VAL: Want = Want {
     photos: 57,
     windows: 507,
-    ap50: 0.879,
-    ap50_95: 0.498,
-    ap50_small: 0.693,
+    ap50: 0.876,
+    ap50_95: 0.515,
+    ap50_small: 0.707,
 };
 const CMP_HELD_OUT: Want = Want {
     photos: 75,
     windows: 2709,
-    ap50: 0.718,
-    ap50_95: 0.370,
-    ap50_small: 0.632,
+    ap50: 0.746,
+    ap50_95: 0.400,
+    ap50_small: 0.670,
 };
 const RENDERED: Want = Want {
     photos: 150,
     windows: 4267,
-    ap50: 0.872,
-    ap50_95: 0.477,
-    ap50_small: 0.816,
+    ap50: 0.917,
+    ap50_95: 0.522,
+    ap50_small: 0.885,
 };
 
-/// `--tiles 2`, measured with the same weights.
+/// `--tiles 2`, measured with the same weights (in a 288 square: 0.874 /
+/// 0.502 / 0.700, 0.789 / 0.424 / 0.727, 0.950 / 0.570 / 0.939).
 const SPB_VAL_TILES2: Want = Want {
-    ap50: 0.874,
-    ap50_95: 0.502,
-    ap50_small: 0.700,
+    ap50: 0.867,
+    ap50_95: 0.508,
+    ap50_small: 0.694,
     ..SPB_VAL
 };
 const CMP_HELD_OUT_TILES2: Want = Want {
-    ap50: 0.789,
-    ap50_95: 0.424,
-    ap50_small: 0.727,
+    ap50: 0.800,
+    ap50_95: 0.437,
+    ap50_small: 0.739,
     ..CMP_HELD_OUT
 };
 const RENDERED_TILES2: Want = Want {
-    ap50: 0.950,
-    ap50_95: 0.570,
-    ap50_small: 0.939,
+    ap50: 0.967,
+    ap50_95: 0.585,
+    ap50_small: 0.961,
     ..RENDERED
 };

@@ -193,9 +193,10 @@ fn reduced_pixel_level_table2() {
     // Measured (seed 1, 208 gesture frames, BlazePose heavy, the built-in
     // detector at its 0.5 threshold): the user found in every frame,
     // joints 2-7 4.9 px from the rig (median; 6.8 with the full model), box
-    // recall 1.00 and precision 0.95 (1664 matched, 96 false; the detector
-    // trained on St Petersburg alone gave 0.91 and 1.00), every gesture
-    // frame posed by the SLAM. The real
+    // recall 1.00 and precision 0.90 (1664 matched, 191 false; in a 288
+    // square rather than the fitted 352 × 224, 96 false and 0.95; the
+    // detector trained on St Petersburg alone gave 0.91 and 1.00), every
+    // gesture frame posed by the SLAM. The real
     // chain's decisions here: fused-ray 3 TP, 9 TN, 0 FP, 1 FN with the ray
     // from the arm's pivot (the log's keypoints.shoulder_drop); 3/7/2/1
     // from the shoulder keypoint, 2/9/0/2 with the full model and the 0.25
@@ -207,7 +208,10 @@ fn reduced_pixel_level_table2() {
     assert!((med - 4.9).abs() < 0.5, "joint error median {med}");
     let recall = a.boxes_tp as f64 / (a.boxes_tp + a.boxes_fn) as f64;
     let precision = a.boxes_tp as f64 / (a.boxes_tp + a.boxes_fp) as f64;
-    assert!(recall > 0.99 && (precision - 0.95).abs() < 0.02, "{recall} {precision}");
+    assert!(
+        recall > 0.99 && (precision - 0.897).abs() < 0.02,
+        "{recall} {precision}"
+    );
     assert_eq!(a.slam_posed, a.frames);
     assert_eq!(
         (c.tp, c.tn, c.fp, c.fn_),

@@ -1,5 +1,5 @@
 //! The built-in window detector on one 856 × 480 frame end to end
-//! (letterbox to 288, network, decoding, NMS): a validation facade photo
+//! (letterbox into 352 × 224, the built-in model's 288² pixels, network, decoding, NMS): a validation facade photo
 //! resized to the Bebop 2's frame size; on tract, and with the `ort`
 //! feature on ONNX Runtime too.
 #![allow(clippy::unwrap_used, clippy::expect_used)]

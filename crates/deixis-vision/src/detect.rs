@@ -1,7 +1,8 @@
 //! Letterbox, YOLO output decoding and non-maximum suppression.
 
-/// How a `width` × `height` image is fitted into a `size` × `size` network
-/// input: scaled by `scale` to keep its aspect, centred, padded.
+/// How a `width` × `height` image is fitted into a network input (a square
+/// or, for a free-size network, [`Letterbox::fit`]'s rectangle): scaled by
+/// `scale` to keep its aspect, centred, padded.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Letterbox {
     /// Image → input scale.
@@ -10,25 +11,61 @@ pub struct Letterbox {
     pub pad_x: f64,
     /// Top padding, input px.
     pub pad_y: f64,
-    /// Input side, px.
-    pub size: u32,
+    /// Input width, px.
+    pub width: u32,
+    /// Input height, px.
+    pub height: u32,
 }
 
 impl Letterbox {
     /// The letterbox of a `width` × `height` image into a `size` square.
     pub fn new(width: u32, height: u32, size: u32) -> Letterbox {
-        let (w, h, s) = (
+        Self::rect(width, height, size, size)
+    }
+
+    /// The letterbox of a `width` × `height` image into an `in_w` × `in_h`
+    /// input: scaled to fit, centred, padded.
+    pub fn rect(width: u32, height: u32, in_w: u32, in_h: u32) -> Letterbox {
+        let (w, h, sw, sh) = (
             f64::from(width.max(1)),
             f64::from(height.max(1)),
-            f64::from(size.max(1)),
+            f64::from(in_w.max(1)),
+            f64::from(in_h.max(1)),
         );
-        let scale = (s / w).min(s / h);
+        let scale = (sw / w).min(sh / h);
         Letterbox {
             scale,
-            pad_x: (s - w * scale) / 2.0,
-            pad_y: (s - h * scale) / 2.0,
-            size,
+            pad_x: (sw - w * scale) / 2.0,
+            pad_y: (sh - h * scale) / 2.0,
+            width: in_w.max(1),
+            height: in_h.max(1),
         }
+    }
+
+    /// The input of a free-size network (sides multiples of `stride`, at
+    /// most `area` pixels) that shows a `width` × `height` image largest:
+    /// (input width, input height). A 16:9 frame gets a wide input rather
+    /// than a square one half padding.
+    pub fn fit(width: u32, height: u32, area: u64, stride: u32) -> (u32, u32) {
+        let st = u64::from(stride.max(1));
+        let (w, h) = (f64::from(width.max(1)), f64::from(height.max(1)));
+        let mut best = (st, st);
+        let mut best_scale = 0.0;
+        let mut iw = st;
+        while iw * st <= area.max(st * st) {
+            let ih = ((area / iw) / st * st).max(st);
+            let s = (iw as f64 / w).min(ih as f64 / h);
+            // A larger scale wins; at the same scale, the smaller input.
+            if s > best_scale + 1e-12 || ((s - best_scale).abs() <= 1e-12 && iw * ih < best.0 * best.1) {
+                best = (iw, ih);
+                best_scale = s;
+            }
+            iw += st;
+        }
+        (
+            u32::try_from(best.0).unwrap_or(u32::MAX),
+            u32::try_from(best.1).unwrap_or(u32::MAX),
+        )
     }
     /// Image pixel → input pixel.
     pub fn to_input(&self, x: f64, y: f64) -> (f64, f64) {

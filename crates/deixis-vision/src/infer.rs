@@ -24,7 +24,37 @@ pub trait Backend: Send {
     /// writes every output, flattened, into `outputs` (resized to the
     /// model's output count; the vectors are reused between calls).
     fn run(&mut self, input: &[f32], outputs: &mut Vec<Vec<f32>>) -> Result<(), InferError>;
+    /// The shape of output `i` for the current input shape, when the runtime
+    /// knows it (ONNX Runtime knows a free one only after a run).
+    fn output_shape(&self, i: usize) -> Option<Vec<usize>>;
+    /// Whether the input's height and width (NCHW) may be set per run: a
+    /// fully convolutional model exported with free spatial dimensions.
+    fn free_size(&self) -> bool {
+        false
+    }
+    /// Sets the input shape of the next runs; a model of fixed size takes
+    /// only its own.
+    fn set_input_shape(&mut self, shape: &[usize]) -> Result<(), InferError> {
+        if shape == self.input_shape() {
+            Ok(())
+        } else {
+            Err(InferError(format!(
+                "the model takes {:?}, not {shape:?}",
+                self.input_shape()
+            )))
+        }
+    }
 }
+
+/// Whether an NCHW input shape leaves its height and width free (`None` or
+/// unknown there) and fixes the rest.
+fn spatially_free<T>(dims: &[Option<T>]) -> bool {
+    matches!(dims, [Some(_), Some(_), None, None])
+}
+
+/// The most input shapes a free-size [`Tract`] model keeps a plan for (a
+/// video needs one; a folder of photos of a few aspects a few).
+const PLANS_KEPT: usize = 16;
 
 /// Which runtime to use.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -52,6 +82,34 @@ pub struct Tract {
     plan: Arc<TypedRunnableModel>,
     shape: Vec<usize>,
     out_shapes: Vec<Option<Vec<usize>>>,
+    /// An ONNX model with a free input height and width: its bytes, and a
+    /// plan for each shape run so far (oldest first).
+    free: Option<FreeSize>,
+}
+
+/// A plan with its input shape and its outputs' shapes.
+type Plan = (Vec<usize>, Arc<TypedRunnableModel>, Vec<Option<Vec<usize>>>);
+
+struct FreeSize {
+    bytes: Arc<[u8]>,
+    plans: Vec<Plan>,
+}
+
+/// tract's plan for an ONNX model at input shape `shape` (`None`: as the
+/// file says), with its input and output shapes.
+fn onnx_plan(bytes: &[u8], shape: Option<&[usize]>) -> Result<Plan, InferError> {
+    let mut model = tract_onnx::onnx()
+        .model_for_read(&mut &bytes[..])
+        .map_err(|e| InferError(format!("tract cannot read the ONNX model: {e:#}")))?;
+    if let Some(s) = shape {
+        model = model
+            .with_input_fact(0, f32::fact(s).into())
+            .map_err(|e| InferError(format!("the ONNX model does not take {s:?}: {e:#}")))?;
+    }
+    let typed = model
+        .into_typed()
+        .map_err(|e| InferError(format!("tract cannot read the ONNX model: {e:#}")))?;
+    Tract::plan(typed)
 }
 
 impl Tract {
@@ -65,16 +123,65 @@ impl Tract {
         Self::from_typed(model)
     }
 
-    /// Loads an ONNX model.
-    pub fn from_onnx_bytes(bytes: &[u8]) -> Result<Self, InferError> {
+    /// Loads an ONNX model. One whose input is `[N, C, height, width]` with
+    /// the height and width free (a fully convolutional detector exported
+    /// so) starts at `nominal` (`[N, C, H, W]`; the model's N and C are
+    /// kept) and takes any other through [`Backend::set_input_shape`].
+    pub fn from_onnx_bytes_sized(bytes: &[u8], nominal: [usize; 4]) -> Result<Self, InferError> {
         let model = tract_onnx::onnx()
             .model_for_read(&mut &bytes[..])
-            .and_then(|m| m.into_typed())
             .map_err(|e| InferError(format!("tract cannot read the ONNX model: {e:#}")))?;
-        Self::from_typed(model)
+        let dims: Vec<Option<usize>> = model
+            .input_fact(0)
+            .ok()
+            .map(|f| {
+                f.shape
+                    .dims()
+                    .map(|d| {
+                        tract_onnx::tract_hir::infer::Factoid::concretize(d)
+                            .and_then(|t| t.to_i64().ok().and_then(|v| usize::try_from(v).ok()))
+                    })
+                    .collect()
+            })
+            .unwrap_or_default();
+        if spatially_free(&dims) {
+            let (n, c) = (dims[0].unwrap_or(1), dims[1].unwrap_or(3));
+            let bytes: Arc<[u8]> = Arc::from(bytes);
+            let (shape, plan, out_shapes) = onnx_plan(&bytes, Some(&[n, c, nominal[2], nominal[3]]))?;
+            return Ok(Tract {
+                plan: plan.clone(),
+                shape: shape.clone(),
+                out_shapes: out_shapes.clone(),
+                free: Some(FreeSize {
+                    bytes,
+                    plans: vec![(shape, plan, out_shapes)],
+                }),
+            });
+        }
+        let typed = model
+            .into_typed()
+            .map_err(|e| InferError(format!("tract cannot read the ONNX model: {e:#}")))?;
+        Self::from_typed(typed)
+    }
+
+    /// Loads an ONNX model (one of free size at 640 × 640 to begin with).
+    pub fn from_onnx_bytes(bytes: &[u8]) -> Result<Self, InferError> {
+        Self::from_onnx_bytes_sized(bytes, [1, 3, 640, 640])
     }
 
     fn from_typed(model: TypedModel) -> Result<Self, InferError> {
+        let (shape, plan, out_shapes) = Self::plan(model)?;
+        Ok(Tract {
+            plan,
+            shape,
+            out_shapes,
+            free: None,
+        })
+    }
+
+    /// The optimised plan of a typed model of fixed shapes, with its input
+    /// shape and its outputs' shapes.
+    fn plan(model: TypedModel) -> Result<Plan, InferError> {
         let fact = model
             .input_fact(0)
             .map_err(|e| InferError(format!("model has no input: {e}")))?;
@@ -95,16 +202,7 @@ impl Tract {
             .into_optimized()
             .and_then(|m| m.into_runnable())
             .map_err(|e| InferError(format!("tract cannot optimise the model: {e:#}")))?;
-        Ok(Tract {
-            plan,
-            shape,
-            out_shapes,
-        })
-    }
-
-    /// The shape of output `i`, when fixed.
-    pub fn output_shape(&self, i: usize) -> Option<Vec<usize>> {
-        self.out_shapes.get(i).cloned().flatten()
+        Ok((shape, plan, out_shapes))
     }
 
     /// Loads a model file (`.tflite` or `.onnx`, by extension).
@@ -135,6 +233,42 @@ impl Backend for Tract {
     }
     fn input_shape(&self) -> &[usize] {
         &self.shape
+    }
+    fn output_shape(&self, i: usize) -> Option<Vec<usize>> {
+        self.out_shapes.get(i).cloned().flatten()
+    }
+    fn free_size(&self) -> bool {
+        self.free.is_some()
+    }
+    fn set_input_shape(&mut self, shape: &[usize]) -> Result<(), InferError> {
+        if shape == self.shape.as_slice() {
+            return Ok(());
+        }
+        let Some(free) = self.free.as_mut() else {
+            return Err(InferError(format!("the model takes {:?}, not {shape:?}", self.shape)));
+        };
+        if shape.len() != 4 || shape[..2] != self.shape[..2] || shape[2] == 0 || shape[3] == 0 {
+            return Err(InferError(format!(
+                "the model takes [{}, {}, height, width], not {shape:?}",
+                self.shape[0], self.shape[1]
+            )));
+        }
+        let k = match free.plans.iter().position(|p| p.0 == shape) {
+            Some(k) => k,
+            None => {
+                let p = onnx_plan(&free.bytes, Some(shape))?;
+                if free.plans.len() >= PLANS_KEPT {
+                    free.plans.remove(0);
+                }
+                free.plans.push(p);
+                free.plans.len() - 1
+            }
+        };
+        let (s, plan, outs) = &free.plans[k];
+        self.shape.clone_from(s);
+        self.plan = plan.clone();
+        self.out_shapes.clone_from(outs);
+        Ok(())
     }
     fn run(&mut self, input: &[f32], outputs: &mut Vec<Vec<f32>>) -> Result<(), InferError> {
         let n: usize = self.shape.iter().product();
@@ -176,6 +310,11 @@ pub fn ort_library(model_dir: &Path) -> std::path::PathBuf {
 pub struct Ort {
     session: ort::session::Session,
     shape: Vec<usize>,
+    /// The input's height and width are free (set per run).
+    free: bool,
+    /// The outputs' shapes: fixed ones from the model, the others from the
+    /// last run.
+    out_shapes: Vec<Option<Vec<usize>>>,
 }
 
 /// A tensor's shape when every dimension is fixed.
@@ -193,6 +332,17 @@ static ORT_ENV: std::sync::OnceLock<Result<ort::environment::Environment, String
 impl Ort {
     /// Loads an ONNX model from memory; `threads` intra-op threads.
     pub fn from_onnx_bytes(library: &Path, bytes: &[u8], threads: usize) -> Result<Self, InferError> {
+        Self::from_onnx_bytes_sized(library, bytes, threads, [1, 3, 640, 640])
+    }
+
+    /// As [`Ort::from_onnx_bytes`]; a model whose input height and width
+    /// are free starts at `nominal` (as [`Tract::from_onnx_bytes_sized`]).
+    pub fn from_onnx_bytes_sized(
+        library: &Path,
+        bytes: &[u8],
+        threads: usize,
+        nominal: [usize; 4],
+    ) -> Result<Self, InferError> {
         use ort::session::builder::GraphOptimizationLevel;
         let env = ORT_ENV.get_or_init(|| {
             if !library.exists() {
@@ -222,17 +372,29 @@ impl Ort {
             .map_err(|x| InferError(format!("ONNX Runtime: {x}")))?
             .commit_from_memory(bytes)
             .map_err(e)?;
-        let shape = session
+        let dims: Vec<Option<usize>> = session
             .inputs()
             .first()
-            .and_then(|i| fixed_shape(i.dtype()))
-            .ok_or_else(|| InferError("the ONNX model's input shape is not fixed".into()))?;
-        Ok(Ort { session, shape })
-    }
-
-    /// The shape of output `i`, when fixed.
-    pub fn output_shape(&self, i: usize) -> Option<Vec<usize>> {
-        self.session.outputs().get(i).and_then(|o| fixed_shape(o.dtype()))
+            .and_then(|i| i.dtype().tensor_shape())
+            .map(|s| s.iter().map(|&d| usize::try_from(d).ok().filter(|&d| d > 0)).collect())
+            .unwrap_or_default();
+        let free = spatially_free(&dims);
+        let shape = if free {
+            vec![dims[0].unwrap_or(1), dims[1].unwrap_or(3), nominal[2], nominal[3]]
+        } else {
+            session
+                .inputs()
+                .first()
+                .and_then(|i| fixed_shape(i.dtype()))
+                .ok_or_else(|| InferError("the ONNX model's input shape is not fixed".into()))?
+        };
+        let out_shapes = session.outputs().iter().map(|o| fixed_shape(o.dtype())).collect();
+        Ok(Ort {
+            session,
+            shape,
+            free,
+            out_shapes,
+        })
     }
 
     /// Loads a MediaPipe TFLite model, converted to ONNX in memory (keeping
@@ -256,14 +418,36 @@ impl Backend for Ort {
     fn input_shape(&self) -> &[usize] {
         &self.shape
     }
+    fn output_shape(&self, i: usize) -> Option<Vec<usize>> {
+        self.out_shapes.get(i).cloned().flatten()
+    }
+    fn free_size(&self) -> bool {
+        self.free
+    }
+    fn set_input_shape(&mut self, shape: &[usize]) -> Result<(), InferError> {
+        if shape == self.shape.as_slice() {
+            return Ok(());
+        }
+        if !self.free || shape.len() != 4 || shape[..2] != self.shape[..2] || shape[2] == 0 || shape[3] == 0 {
+            return Err(InferError(format!("the model takes {:?}, not {shape:?}", self.shape)));
+        }
+        self.shape = shape.to_vec();
+        // Free outputs are known again after the next run.
+        for (o, m) in self.out_shapes.iter_mut().zip(self.session.outputs()) {
+            *o = fixed_shape(m.dtype());
+        }
+        Ok(())
+    }
     fn run(&mut self, input: &[f32], outputs: &mut Vec<Vec<f32>>) -> Result<(), InferError> {
         let e = |e: ort::Error| InferError(format!("ONNX Runtime: {e}"));
         let shape: Vec<i64> = self.shape.iter().map(|&d| d as i64).collect();
         let t = ort::value::TensorRef::from_array_view((shape, input)).map_err(e)?;
         let res = self.session.run(ort::inputs![t]).map_err(e)?;
         outputs.resize_with(res.len(), Vec::new);
+        self.out_shapes.resize(res.len(), None);
         for (k, o) in outputs.iter_mut().enumerate() {
-            let (_, v) = res[k].try_extract_tensor::<f32>().map_err(e)?;
+            let (s, v) = res[k].try_extract_tensor::<f32>().map_err(e)?;
+            self.out_shapes[k] = Some(s.iter().map(|&d| usize::try_from(d).unwrap_or(0)).collect());
             o.clear();
             o.extend_from_slice(v);
         }

@@ -4,6 +4,10 @@
 //! output's shape), per-class NMS, and boxes in the original image's pixels.
 //! Any ONNX export with one `[1, 3, S, S]` input and one `[1, A, B]` output
 //! works: YOLOv5/v7, YOLOv8/v11, and YOLOv3-tiny exported by ultralytics.
+//! A model exported with a free input height and width (the built-in one;
+//! ultralytics' `dynamic=True`) is run at the input of its pixel budget that
+//! shows each image largest ([`Letterbox::fit`]): a 16:9 frame fills a wide
+//! input instead of a square one half padding.
 
 use image::RgbImage;
 
@@ -38,9 +42,18 @@ pub struct Window {
     pub class: usize,
 }
 
-/// The built-in model: ONNX, input 1×3×288×288, output 1×5×1296 (YOLOv8
-/// layout, one class).
+/// The built-in model: ONNX, input 1×3×H×W with H and W free (multiples of
+/// 32), output 1×5×(H/8·W/8) (YOLOv8 layout, one class). Run within the
+/// pixels of a [`BUILTIN_SIDE`]² input.
 pub const BUILTIN_MODEL: &[u8] = include_bytes!("../weights/windows.onnx");
+
+/// The built-in model's pixel budget is this side squared (its training
+/// size): 352 × 224 for an 856 × 480 frame.
+pub const BUILTIN_SIDE: usize = 288;
+
+/// The stride the sides of a free-size input are multiples of (the
+/// network's coarsest).
+const FREE_STRIDE: u32 = 32;
 
 /// The smallest score kept from the built-in model unless told otherwise
 /// (`detect`, `perceive`, the pipeline and `simulate --pixels` alike): its
@@ -111,7 +124,9 @@ pub fn guess_layout(shape: &[usize]) -> Option<Layout> {
 /// A YOLO window detector over a loaded model.
 pub struct WindowDetector {
     model: Box<dyn Backend>,
+    /// The input's side; for a free-size model, the side of its budget.
     size: u32,
+    free: bool,
     /// Settings.
     pub options: DetectOptions,
     input: Vec<f32>,
@@ -120,16 +135,29 @@ pub struct WindowDetector {
 }
 
 impl WindowDetector {
-    /// A detector over a model taking `[1, 3, S, S]`; `out_shape` is its
-    /// output's shape (from [`crate::infer::Tract::output_shape`]).
-    pub fn new(model: Box<dyn Backend>, out_shape: Vec<usize>, options: DetectOptions) -> Result<Self, DetectError> {
+    /// A detector over a model taking `[1, 3, S, S]`, or `[1, 3, H, W]`
+    /// with H and W free (then run within the pixels of its current
+    /// square input, [`Backend::free_size`]).
+    pub fn new(mut model: Box<dyn Backend>, options: DetectOptions) -> Result<Self, DetectError> {
         let s = model.input_shape().to_vec();
+        let free = model.free_size();
         let size = match s[..] {
-            [1, 3, h, w] if h == w && h > 0 => h as u32,
+            [1, 3, h, w] if h == w && h > 0 => u32::try_from(h).map_err(|_| DetectError(format!("input {s:?}")))?,
             _ => {
                 return Err(DetectError(format!(
                     "the model takes {s:?}; a YOLO detector takes one [1, 3, S, S] image"
                 )))
+            }
+        };
+        let out_shape = match model.output_shape(0) {
+            Some(o) => o,
+            None => {
+                // A runtime that learns a free output's shape by running.
+                let mut outputs = Vec::new();
+                model.run(&vec![0.0; s.iter().product()], &mut outputs)?;
+                model
+                    .output_shape(0)
+                    .ok_or_else(|| DetectError("the model's output shape is unknown".into()))?
             }
         };
         let layout = options.layout.or_else(|| guess_layout(&out_shape)).ok_or_else(|| {
@@ -158,6 +186,7 @@ impl WindowDetector {
         Ok(WindowDetector {
             model,
             size,
+            free,
             options: DetectOptions {
                 layout: Some(layout),
                 ..options
@@ -172,11 +201,8 @@ impl WindowDetector {
     /// weights in `crates/deixis-vision/weights/`, built into the binary):
     /// one class, window.
     pub fn builtin(options: DetectOptions) -> Result<Self, DetectError> {
-        let m = crate::infer::Tract::from_onnx_bytes(BUILTIN_MODEL)?;
-        let shape = m
-            .output_shape(0)
-            .ok_or_else(|| DetectError("the built-in model's output is not fixed".into()))?;
-        Self::new(Box::new(m), shape, options)
+        let m = crate::infer::Tract::from_onnx_bytes_sized(BUILTIN_MODEL, [1, 3, BUILTIN_SIDE, BUILTIN_SIDE])?;
+        Self::new(Box::new(m), options)
     }
 
     /// The built-in detector on the given runtime: tract, or ONNX Runtime
@@ -192,11 +218,13 @@ impl WindowDetector {
             crate::infer::Runtime::Tract => Self::builtin(options),
             #[cfg(feature = "ort")]
             crate::infer::Runtime::Ort => {
-                let m = crate::infer::Ort::from_onnx_bytes(&crate::infer::ort_library(model_dir), BUILTIN_MODEL, 1)?;
-                let shape = m
-                    .output_shape(0)
-                    .ok_or_else(|| DetectError("the built-in model's output is not fixed".into()))?;
-                Self::new(Box::new(m), shape, options)
+                let m = crate::infer::Ort::from_onnx_bytes_sized(
+                    &crate::infer::ort_library(model_dir),
+                    BUILTIN_MODEL,
+                    1,
+                    [1, 3, BUILTIN_SIDE, BUILTIN_SIDE],
+                )?;
+                Self::new(Box::new(m), options)
             }
             #[cfg(not(feature = "ort"))]
             crate::infer::Runtime::Ort => {
@@ -211,15 +239,23 @@ impl WindowDetector {
     /// Loads an ONNX model file with tract.
     pub fn load_onnx(path: &std::path::Path, options: DetectOptions) -> Result<Self, DetectError> {
         let m = crate::infer::Tract::load_onnx(path)?;
-        let shape = m
-            .output_shape(0)
-            .ok_or_else(|| DetectError(format!("{}: the output shape is not fixed", path.display())))?;
-        Self::new(Box::new(m), shape, options).map_err(|e| DetectError(format!("{}: {}", path.display(), e.0)))
+        Self::new(Box::new(m), options).map_err(|e| DetectError(format!("{}: {}", path.display(), e.0)))
     }
 
-    /// The network's input side.
+    /// The network's input side; for a free-size model, the side of the
+    /// square whose pixels each input keeps within.
     pub fn input_size(&self) -> u32 {
         self.size
+    }
+
+    /// The network's input (width, height) for a `width` × `height` image
+    /// or region: the square, or for a free-size model [`Letterbox::fit`].
+    pub fn input_for(&self, width: u32, height: u32) -> (u32, u32) {
+        if self.free {
+            Letterbox::fit(width, height, u64::from(self.size) * u64::from(self.size), FREE_STRIDE)
+        } else {
+            (self.size, self.size)
+        }
     }
 
     /// The windows of one image, best first.
@@ -259,9 +295,18 @@ impl WindowDetector {
     /// The network's candidates on region `r` of `img`, in image pixels,
     /// before suppression.
     fn candidates(&mut self, img: &RgbImage, r: Region) -> Result<Vec<Candidate>, DetectError> {
-        let lb = Letterbox::new(r.w, r.h, self.size);
+        let (iw, ih) = self.input_for(r.w, r.h);
+        if self.free {
+            self.model.set_input_shape(&[1, 3, ih as usize, iw as usize])?;
+        }
+        let lb = Letterbox::rect(r.w, r.h, iw, ih);
         letterbox_region_nchw(img, r, &lb, &mut self.input);
         self.model.run(&self.input, &mut self.outputs)?;
+        if self.free {
+            if let Some(o) = self.model.output_shape(0) {
+                self.out_shape = o;
+            }
+        }
         let out = self
             .outputs
             .first()
@@ -366,9 +411,9 @@ pub fn letterbox_nchw(img: &RgbImage, lb: &Letterbox, out: &mut Vec<f32>) {
 
 /// As [`letterbox_nchw`], of region `r` of `img` (`lb` made for its size).
 pub fn letterbox_region_nchw(img: &RgbImage, r: Region, lb: &Letterbox, out: &mut Vec<f32>) {
-    let s = lb.size as usize;
+    let (sw, sh) = (lb.width as usize, lb.height as usize);
     out.clear();
-    out.resize(3 * s * s, 114.0 / 255.0);
+    out.resize(3 * sw * sh, 114.0 / 255.0);
     let iw = img.width() as usize;
     let (rx, ry) = (r.x as usize, r.y as usize);
     // The region, clipped to the image.
@@ -378,11 +423,11 @@ pub fn letterbox_region_nchw(img: &RgbImage, r: Region, lb: &Letterbox, out: &mu
         return;
     }
     let raw = img.as_raw();
-    for y in 0..s {
+    for y in 0..sh {
         let Some((y0, y1, fy)) = taps(y, lb.pad_y, lb.scale, rh) else {
             continue;
         };
-        for x in 0..s {
+        for x in 0..sw {
             let Some((x0, x1, fx)) = taps(x, lb.pad_x, lb.scale, rw) else {
                 continue;
             };
@@ -390,7 +435,7 @@ pub fn letterbox_region_nchw(img: &RgbImage, r: Region, lb: &Letterbox, out: &mu
                 let p = |xx: usize, yy: usize| f32::from(raw[((yy + ry) * iw + xx + rx) * 3 + c]);
                 let top = p(x0, y0) * (1.0 - fx) + p(x1, y0) * fx;
                 let bottom = p(x0, y1) * (1.0 - fx) + p(x1, y1) * fx;
-                out[(c * s + y) * s + x] = (top * (1.0 - fy) + bottom * fy) / 255.0;
+                out[(c * sh + y) * sw + x] = (top * (1.0 - fy) + bottom * fy) / 255.0;
             }
         }
     }

@@ -90,6 +90,20 @@ proptest! {
     }
 
     #[test]
+    fn fitted_input_keeps_its_budget_and_beats_the_square(w in 1u32..5000, h in 1u32..5000, side in 1u32..41) {
+        // A free-size network's input for a w × h image within side² cells
+        // of 32 px: sides multiples of 32, the area kept, and the image
+        // never shown smaller than in the square of the same budget.
+        let area = u64::from(side * 32).pow(2);
+        let (iw, ih) = Letterbox::fit(w, h, area, 32);
+        prop_assert!(iw % 32 == 0 && ih % 32 == 0 && iw >= 32 && ih >= 32);
+        prop_assert!(u64::from(iw) * u64::from(ih) <= area, "{iw}x{ih} over {area}");
+        let fitted = Letterbox::rect(w, h, iw, ih).scale;
+        let square = Letterbox::new(w, h, side * 32).scale;
+        prop_assert!(fitted >= square - 1e-12, "{fitted} < {square} for {w}x{h} in {iw}x{ih}");
+    }
+
+    #[test]
     fn decode_never_panics(data in proptest::collection::vec(-1e6f32..1e6, 0..60), a in 0usize..8, b in 0usize..8) {
         let _ = decode(&data, &[1, a, b], Layout::V8, &[0], 0.1);
         let _ = decode(&data, &[1, a, b], Layout::V5, &[0], 0.1);

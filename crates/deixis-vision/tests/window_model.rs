@@ -15,6 +15,10 @@ fn builtin_detector_on_the_validation_photos() {
     })
     .unwrap();
     assert_eq!(det.input_size(), 288);
+    // Free height and width: a Bebop 2 frame fills a wide input of at most
+    // 288² pixels, a square photo the square.
+    assert_eq!(det.input_for(856, 480), (352, 224));
+    assert_eq!(det.input_for(1000, 1000), (288, 288));
     let dir = testdata::path("facades/val");
     let Frames::Images { files, .. } = Frames::open(&dir.join("images"), None).unwrap() else {
         panic!("a folder")
@@ -45,15 +49,16 @@ fn builtin_detector_on_the_validation_photos() {
         files.len()
     );
     assert_eq!(files.len(), 57);
-    // Measured with the shipped weights (README, "Windows from images"):
-    // AP50 0.879, AP50:95 0.498, precision 0.738 and recall 0.911 at 0.5.
-    // The network is deterministic; the tolerance is for another CPU's
-    // float rounding.
+    // Measured with the shipped weights run at the input that fits each
+    // photo (README, "Windows from images"): AP50 0.876, AP50:95 0.515,
+    // precision 0.712 and recall 0.923 at 0.5 (in a 288 square: 0.879,
+    // 0.498, 0.738, 0.911). The network is deterministic; the tolerance is
+    // for another CPU's float rounding.
     const TOL: f64 = 0.01;
-    assert!((ap50 - 0.879).abs() < TOL, "AP50 {ap50:.3}");
-    assert!((ap - 0.498).abs() < TOL, "AP50:95 {ap:.3}");
+    assert!((ap50 - 0.876).abs() < TOL, "AP50 {ap50:.3}");
+    assert!((ap - 0.515).abs() < TOL, "AP50:95 {ap:.3}");
     assert!(
-        (p - 0.738).abs() < TOL && (r - 0.911).abs() < TOL,
+        (p - 0.712).abs() < TOL && (r - 0.923).abs() < TOL,
         "precision {p:.3}, recall {r:.3} at score 0.5"
     );
 }
