@@ -130,6 +130,7 @@ pub struct WindowDetector {
     /// Settings.
     pub options: DetectOptions,
     input: Vec<f32>,
+    columns: Vec<ColumnTaps>,
     outputs: Vec<Vec<f32>>,
     out_shape: Vec<usize>,
 }
@@ -192,6 +193,7 @@ impl WindowDetector {
                 ..options
             },
             input: Vec::new(),
+            columns: Vec::new(),
             outputs: Vec::new(),
             out_shape,
         })
@@ -300,7 +302,7 @@ impl WindowDetector {
             self.model.set_input_shape(&[1, 3, ih as usize, iw as usize])?;
         }
         let lb = Letterbox::rect(r.w, r.h, iw, ih);
-        letterbox_region_nchw(img, r, &lb, &mut self.input);
+        letterbox_region_with(img, r, &lb, &mut self.input, &mut self.columns);
         self.model.run(&self.input, &mut self.outputs)?;
         if self.free {
             if let Some(o) = self.model.output_shape(0) {
@@ -411,6 +413,16 @@ pub fn letterbox_nchw(img: &RgbImage, lb: &Letterbox, out: &mut Vec<f32>) {
 
 /// As [`letterbox_nchw`], of region `r` of `img` (`lb` made for its size).
 pub fn letterbox_region_nchw(img: &RgbImage, r: Region, lb: &Letterbox, out: &mut Vec<f32>) {
+    letterbox_region_with(img, r, lb, out, &mut Vec::new());
+}
+
+/// A column's two source pixels (byte offsets in a row) and the weight of
+/// the second; `None` in the padding.
+type ColumnTaps = Option<(usize, usize, f32)>;
+
+/// [`letterbox_region_nchw`] with the columns' taps in `cols`, a buffer kept
+/// between frames (computed once a call, not once a row).
+fn letterbox_region_with(img: &RgbImage, r: Region, lb: &Letterbox, out: &mut Vec<f32>, cols: &mut Vec<ColumnTaps>) {
     let (sw, sh) = (lb.width as usize, lb.height as usize);
     out.clear();
     out.resize(3 * sw * sh, 114.0 / 255.0);
@@ -422,20 +434,26 @@ pub fn letterbox_region_nchw(img: &RgbImage, r: Region, lb: &Letterbox, out: &mu
     if rw == 0 || rh == 0 {
         return;
     }
+    cols.clear();
+    cols.extend(
+        (0..sw).map(|x| taps(x, lb.pad_x, lb.scale, rw).map(|(x0, x1, fx)| ((x0 + rx) * 3, (x1 + rx) * 3, fx))),
+    );
     let raw = img.as_raw();
+    let plane = sw * sh;
     for y in 0..sh {
         let Some((y0, y1, fy)) = taps(y, lb.pad_y, lb.scale, rh) else {
             continue;
         };
-        for x in 0..sw {
-            let Some((x0, x1, fx)) = taps(x, lb.pad_x, lb.scale, rw) else {
+        let row0 = &raw[(y0 + ry) * iw * 3..(y0 + ry + 1) * iw * 3];
+        let row1 = &raw[(y1 + ry) * iw * 3..(y1 + ry + 1) * iw * 3];
+        for (x, t) in cols.iter().enumerate() {
+            let Some((a, b, fx)) = *t else {
                 continue;
             };
             for c in 0..3 {
-                let p = |xx: usize, yy: usize| f32::from(raw[((yy + ry) * iw + xx + rx) * 3 + c]);
-                let top = p(x0, y0) * (1.0 - fx) + p(x1, y0) * fx;
-                let bottom = p(x0, y1) * (1.0 - fx) + p(x1, y1) * fx;
-                out[(c * sh + y) * sw + x] = (top * (1.0 - fy) + bottom * fy) / 255.0;
+                let top = f32::from(row0[a + c]) * (1.0 - fx) + f32::from(row0[b + c]) * fx;
+                let bottom = f32::from(row1[a + c]) * (1.0 - fx) + f32::from(row1[b + c]) * fx;
+                out[c * plane + y * sw + x] = (top * (1.0 - fy) + bottom * fy) / 255.0;
             }
         }
     }
