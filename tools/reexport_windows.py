@@ -78,6 +78,10 @@ def main():
     print(f"largest difference from {a.onnx} at {size}x{size}: {diff:.2e}")
     if not diff < 1e-3:  # box corners are in input pixels (up to hundreds)
         raise SystemExit("the rebuilt net does not match its source")
+    if os.path.exists(a.out) and not os.path.isfile(a.out):
+        raise SystemExit(f"{a.out} exists and is not a regular file: not replaced")
+    # Written beside its name and renamed into place: an interrupted run
+    # leaves the previous file whole.
     tw.export_onnx(net, size, a.out + ".part")
     os.replace(a.out + ".part", a.out)
     print(f"wrote {a.out} (input [1, 3, height, width], multiples of 32)")

@@ -52,6 +52,12 @@ fn spatially_free<T>(dims: &[Option<T>]) -> bool {
     matches!(dims, [Some(_), Some(_), None, None])
 }
 
+/// Whether a free-size model now at input `current` may take `shape`: the
+/// same batch and channels, a height and a width.
+fn takes_free_shape(current: &[usize], shape: &[usize]) -> bool {
+    shape.len() == 4 && current.len() == 4 && shape[..2] == current[..2] && shape[2] > 0 && shape[3] > 0
+}
+
 /// The most input shapes a free-size [`Tract`] model keeps a plan for (a
 /// video needs one; a folder of photos of a few aspects a few).
 const PLANS_KEPT: usize = 16;
@@ -95,18 +101,19 @@ struct FreeSize {
     plans: Vec<Plan>,
 }
 
-/// tract's plan for an ONNX model at input shape `shape` (`None`: as the
-/// file says), with its input and output shapes.
-fn onnx_plan(bytes: &[u8], shape: Option<&[usize]>) -> Result<Plan, InferError> {
-    let mut model = tract_onnx::onnx()
+/// An ONNX model as tract reads it.
+fn read_onnx(bytes: &[u8]) -> Result<tract_onnx::prelude::InferenceModel, InferError> {
+    tract_onnx::onnx()
         .model_for_read(&mut &bytes[..])
-        .map_err(|e| InferError(format!("tract cannot read the ONNX model: {e:#}")))?;
-    if let Some(s) = shape {
-        model = model
-            .with_input_fact(0, f32::fact(s).into())
-            .map_err(|e| InferError(format!("the ONNX model does not take {s:?}: {e:#}")))?;
-    }
+        .map_err(|e| InferError(format!("tract cannot read the ONNX model: {e:#}")))
+}
+
+/// tract's plan for a read ONNX model at input shape `s`, with its input
+/// and output shapes.
+fn onnx_plan(model: tract_onnx::prelude::InferenceModel, s: &[usize]) -> Result<Plan, InferError> {
     let typed = model
+        .with_input_fact(0, f32::fact(s).into())
+        .map_err(|e| InferError(format!("the ONNX model does not take {s:?}: {e:#}")))?
         .into_typed()
         .map_err(|e| InferError(format!("tract cannot read the ONNX model: {e:#}")))?;
     Tract::plan(typed)
@@ -128,9 +135,7 @@ impl Tract {
     /// so) starts at `nominal` (`[N, C, H, W]`; the model's N and C are
     /// kept) and takes any other through [`Backend::set_input_shape`].
     pub fn from_onnx_bytes_sized(bytes: &[u8], nominal: [usize; 4]) -> Result<Self, InferError> {
-        let model = tract_onnx::onnx()
-            .model_for_read(&mut &bytes[..])
-            .map_err(|e| InferError(format!("tract cannot read the ONNX model: {e:#}")))?;
+        let model = read_onnx(bytes)?;
         let dims: Vec<Option<usize>> = model
             .input_fact(0)
             .ok()
@@ -147,7 +152,7 @@ impl Tract {
         if spatially_free(&dims) {
             let (n, c) = (dims[0].unwrap_or(1), dims[1].unwrap_or(3));
             let bytes: Arc<[u8]> = Arc::from(bytes);
-            let (shape, plan, out_shapes) = onnx_plan(&bytes, Some(&[n, c, nominal[2], nominal[3]]))?;
+            let (shape, plan, out_shapes) = onnx_plan(model, &[n, c, nominal[2], nominal[3]])?;
             return Ok(Tract {
                 plan: plan.clone(),
                 shape: shape.clone(),
@@ -247,7 +252,7 @@ impl Backend for Tract {
         let Some(free) = self.free.as_mut() else {
             return Err(InferError(format!("the model takes {:?}, not {shape:?}", self.shape)));
         };
-        if shape.len() != 4 || shape[..2] != self.shape[..2] || shape[2] == 0 || shape[3] == 0 {
+        if !takes_free_shape(&self.shape, shape) {
             return Err(InferError(format!(
                 "the model takes [{}, {}, height, width], not {shape:?}",
                 self.shape[0], self.shape[1]
@@ -256,7 +261,7 @@ impl Backend for Tract {
         let k = match free.plans.iter().position(|p| p.0 == shape) {
             Some(k) => k,
             None => {
-                let p = onnx_plan(&free.bytes, Some(shape))?;
+                let p = onnx_plan(read_onnx(&free.bytes)?, shape)?;
                 if free.plans.len() >= PLANS_KEPT {
                     free.plans.remove(0);
                 }
@@ -428,7 +433,7 @@ impl Backend for Ort {
         if shape == self.shape.as_slice() {
             return Ok(());
         }
-        if !self.free || shape.len() != 4 || shape[..2] != self.shape[..2] || shape[2] == 0 || shape[3] == 0 {
+        if !self.free || !takes_free_shape(&self.shape, shape) {
             return Err(InferError(format!("the model takes {:?}, not {shape:?}", self.shape)));
         }
         self.shape = shape.to_vec();
@@ -447,7 +452,10 @@ impl Backend for Ort {
         self.out_shapes.resize(res.len(), None);
         for (k, o) in outputs.iter_mut().enumerate() {
             let (s, v) = res[k].try_extract_tensor::<f32>().map_err(e)?;
-            self.out_shapes[k] = Some(s.iter().map(|&d| usize::try_from(d).unwrap_or(0)).collect());
+            // The shape this run gave, in the buffer of the last one.
+            let known = self.out_shapes[k].get_or_insert_with(Vec::new);
+            known.clear();
+            known.extend(s.iter().map(|&d| usize::try_from(d).unwrap_or(0)));
             o.clear();
             o.extend_from_slice(v);
         }

@@ -298,16 +298,20 @@ impl WindowDetector {
     /// before suppression.
     fn candidates(&mut self, img: &RgbImage, r: Region) -> Result<Vec<Candidate>, DetectError> {
         let (iw, ih) = self.input_for(r.w, r.h);
-        if self.free {
-            self.model.set_input_shape(&[1, 3, ih as usize, iw as usize])?;
+        let shape = [1, 3, ih as usize, iw as usize];
+        // A free-size model's output changes with its input (a video keeps one).
+        let reshaped = self.free && self.model.input_shape() != shape;
+        if reshaped {
+            self.model.set_input_shape(&shape)?;
         }
         let lb = Letterbox::rect(r.w, r.h, iw, ih);
         letterbox_region_with(img, r, &lb, &mut self.input, &mut self.columns);
         self.model.run(&self.input, &mut self.outputs)?;
-        if self.free {
-            if let Some(o) = self.model.output_shape(0) {
-                self.out_shape = o;
-            }
+        if reshaped {
+            self.out_shape = self
+                .model
+                .output_shape(0)
+                .ok_or_else(|| DetectError("the model's output shape is unknown".into()))?;
         }
         let out = self
             .outputs
