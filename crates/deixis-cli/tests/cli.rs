@@ -594,6 +594,7 @@ fn pose_on_the_real_video() {
     let k = parsed.header.keypoints.unwrap();
     assert_eq!(k.estimator.as_deref(), Some("blazepose-heavy"));
     assert_eq!(k.shoulder_drop, deixis_vision::blazepose::SHOULDER_DROP_HEAVY);
+    assert_eq!(k.wrist_reach, Some(deixis_vision::blazepose::WRIST_REACH_HEAVY));
     assert_eq!(parsed.header.meta.unwrap()["model"], "blazepose-heavy");
     // The log replays.
     let o = deixis(&["select", "--log", log.to_str().unwrap(), "--method", "paper-2d"]);

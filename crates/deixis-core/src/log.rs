@@ -58,9 +58,38 @@ pub struct Keypoints {
     /// where a log names one, `fused-ray` casts its ray from the fitted
     /// joints in place of the shoulder drop.
     pub arm_fit: Option<String>,
+    /// How far short of the wrist joint, along the arm in the image, this
+    /// estimator puts the wrist keypoint of a foreshortened arm
+    /// ([`WristReach`]); `None` when not said.
+    pub wrist_reach: Option<WristReach>,
+}
+
+/// A pose estimator's wrist on a foreshortened arm, short of the joint along
+/// the arm by `base − slope · f` torso lengths (never less than 0, at most
+/// [`MAX_SHOULDER_DROP`]), where `f` is the arm's image length over the
+/// torso's, divided by the calibration's (the T-pose's) same ratio.
+/// `fused-ray` moves the wrists out by it before the shoulder drop.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WristReach {
+    /// Torso lengths at f = 0.
+    pub base: f64,
+    /// Torso lengths less per unit of f.
+    pub slope: f64,
+}
+
+impl WristReach {
+    /// Torso lengths the wrist is short by at foreshortening `f`.
+    pub fn at(&self, f: f64) -> f64 {
+        (self.base - self.slope * f).clamp(0.0, MAX_SHOULDER_DROP)
+    }
 }
 
 impl Header {
+    /// The estimator's wrist on a foreshortened arm, if the log says.
+    pub fn wrist_reach(&self) -> Option<WristReach> {
+        self.keypoints.as_ref().and_then(|k| k.wrist_reach)
+    }
+
     /// The shoulder keypoint's drop to the arm's pivot (0 when not said).
     pub fn shoulder_drop(&self) -> f64 {
         self.keypoints.as_ref().map_or(0.0, |k| k.shoulder_drop)
@@ -70,10 +99,25 @@ impl Header {
     /// keypoint definition: the shipped arm fit the log names applied, or
     /// else the shoulders moved down by the drop it gives (unchanged when
     /// it says neither).
-    pub fn arm_pivots(&self, user: &crate::skeleton::Skeleton) -> crate::skeleton::Skeleton {
+    pub fn arm_pivots(&self, user: &crate::skeleton::Skeleton, cal: Option<&Calibration>) -> crate::skeleton::Skeleton {
+        use crate::skeleton::joint;
         match self.arm_fit() {
             Some(fit) => fit.apply(user),
-            None => user.shoulders_lowered(self.shoulder_drop()),
+            None => match (self.wrist_reach(), cal) {
+                (Some(r), Some(cal)) => {
+                    let full = |s, e, w| {
+                        let t = cal.d18_px();
+                        (t > 1e-9).then(|| (cal.d_px(s, e) + cal.d_px(e, w)) / t)
+                    };
+                    let sides = [
+                        full(joint::R_SHOULDER, joint::R_ELBOW, joint::R_WRIST),
+                        full(joint::L_SHOULDER, joint::L_ELBOW, joint::L_WRIST),
+                    ];
+                    user.wrists_reached(sides, |f| r.at(f))
+                        .shoulders_lowered(self.shoulder_drop())
+                }
+                _ => user.shoulders_lowered(self.shoulder_drop()),
+            },
         }
     }
 
@@ -261,6 +305,33 @@ pub fn parse_header(line: &str, lineno: usize) -> Result<Header, FormatError> {
                     format!("expected 0 to {MAX_SHOULDER_DROP} torso lengths, found {drop}"),
                 ));
             }
+            let wrist_reach = match k.get("wrist_reach") {
+                None | Some(Value::Null) => None,
+                Some(r) => {
+                    let r = as_object(
+                        r,
+                        At {
+                            line: lineno,
+                            field: "keypoints.wrist_reach",
+                        },
+                    )?;
+                    let mut v = [0.0; 2];
+                    for (slot, name) in v.iter_mut().zip(["base", "slope"]) {
+                        *slot = req_f64(r, name, lineno, "keypoints.wrist_reach")?;
+                        if !(0.0..=MAX_SHOULDER_DROP).contains(slot) {
+                            return Err(FormatError::line(
+                                lineno,
+                                format!("keypoints.wrist_reach.{name}"),
+                                format!("expected 0 to {MAX_SHOULDER_DROP} torso lengths, found {slot}"),
+                            ));
+                        }
+                    }
+                    Some(WristReach {
+                        base: v[0],
+                        slope: v[1],
+                    })
+                }
+            };
             let arm_fit = opt_str(k, "arm_fit", lineno, "keypoints")?;
             if let Some(name) = &arm_fit {
                 if crate::arm_fit::ArmFit::builtin(name).is_none() {
@@ -279,6 +350,7 @@ pub fn parse_header(line: &str, lineno: usize) -> Result<Header, FormatError> {
                 estimator: opt_str(k, "estimator", lineno, "keypoints")?,
                 shoulder_drop: drop,
                 arm_fit,
+                wrist_reach,
             })
         }
     };
@@ -653,6 +725,12 @@ pub fn header_to_json(h: &Header) -> String {
         ko.insert("shoulder_drop".into(), finite(k.shoulder_drop));
         if let Some(a) = &k.arm_fit {
             ko.insert("arm_fit".into(), json!(a));
+        }
+        if let Some(r) = k.wrist_reach {
+            ko.insert(
+                "wrist_reach".into(),
+                json!({"base": finite(r.base), "slope": finite(r.slope)}),
+            );
         }
         o.insert("keypoints".into(), Value::Object(ko));
     }

@@ -141,6 +141,38 @@ impl Skeleton {
         s
     }
 
+    /// The wrists moved out along the arm (the shoulder → wrist line in the
+    /// image) by `reach(f)` torso lengths (neck → mid-hip in the image),
+    /// where `f` is the arm's foreshortening as the image shows it: its
+    /// length over the torso's, divided by the same ratio for the full arm
+    /// (`arm_over_torso`, by side: right, left). A pose estimator that pulls
+    /// a foreshortened arm's wrist towards its shoulder is put back. Nothing
+    /// moves without a torso or for an arm of no length.
+    pub fn wrists_reached(&self, arm_over_torso: [Option<f64>; 2], reach: impl Fn(f64) -> f64) -> Skeleton {
+        let mut s = *self;
+        let (Some(n), Some(h)) = (self.get(joint::NECK), self.get(joint::MID_HIP)) else {
+            return s;
+        };
+        let torso = (h.x - n.x).hypot(h.y - n.y);
+        if torso <= 1e-9 {
+            return s;
+        }
+        let arms = [(joint::R_SHOULDER, joint::R_WRIST), (joint::L_SHOULDER, joint::L_WRIST)];
+        for ((sj, wj), full) in arms.into_iter().zip(arm_over_torso) {
+            let (Some(sh), Some(w), Some(full)) = (self.get(sj), s.joints[wj].as_mut(), full) else {
+                continue;
+            };
+            let len = (w.x - sh.x).hypot(w.y - sh.y);
+            if len <= 1e-9 || full <= 1e-9 {
+                continue;
+            }
+            let k = reach(len / torso / full) * torso / len;
+            w.x += k * (w.x - sh.x);
+            w.y += k * (w.y - sh.y);
+        }
+        s
+    }
+
     /// Joint j, if present.
     #[inline]
     pub fn get(&self, j: usize) -> Option<Keypoint> {

@@ -473,15 +473,75 @@ fn keypoint_definition_in_the_header() {
         user.joints[j] = Some(Keypoint { x, y, c: 0.9 });
     }
     let fit = deixis_core::arm_fit::ArmFit::builtin("blazepose-heavy").unwrap();
-    assert_eq!(l.header.arm_pivots(&user), fit.apply(&user));
-    assert_ne!(l.header.arm_pivots(&user), user.shoulders_lowered(0.064));
+    assert_eq!(l.header.arm_pivots(&user, None), fit.apply(&user));
+    assert_ne!(l.header.arm_pivots(&user, None), user.shoulders_lowered(0.064));
     let plain = read_log(&format!("{h}\n")).unwrap();
-    assert_eq!(plain.header.arm_pivots(&user), user.shoulders_lowered(0.064));
+    assert_eq!(plain.header.arm_pivots(&user, None), user.shoulders_lowered(0.064));
     for bad in [r#""arm_fit":"openpose""#, r#""arm_fit":3"#] {
         let text = h.replace(r#""shoulder_drop":0.064"#, &format!(r#""shoulder_drop":0.064,{bad}"#));
         let (line, f, message) = err_of(&format!("{text}\n"));
         assert_eq!((line, f.as_str()), (1, "keypoints.arm_fit"), "{message}");
     }
+    // The wrist on a foreshortened arm: absent is None, read and written
+    // back, bounded by field; applied with a calibration only.
+    assert_eq!(plain.header.wrist_reach(), None);
+    let reach = h.replace(
+        r#""shoulder_drop":0.064"#,
+        r#""shoulder_drop":0.064,"wrist_reach":{"base":0.104,"slope":0.134}"#,
+    );
+    let l = read_log(&format!("{reach}\n")).unwrap();
+    let r = l.header.wrist_reach().unwrap();
+    assert_eq!((r.base, r.slope), (0.104, 0.134));
+    let back = read_log(&(log::header_to_json(&l.header) + "\n")).unwrap();
+    assert_eq!(back.header, l.header);
+    assert_eq!(l.header.arm_pivots(&user, None), user.shoulders_lowered(0.064));
+    for (bad, field) in [
+        (r#"{"base":-0.1,"slope":0.1}"#, "keypoints.wrist_reach.base"),
+        (r#"{"base":0.1,"slope":0.9}"#, "keypoints.wrist_reach.slope"),
+        (r#"{"base":0.1}"#, "keypoints.wrist_reach.slope"),
+        (r#"0.1"#, "keypoints.wrist_reach"),
+    ] {
+        let text = h.replace(
+            r#""shoulder_drop":0.064"#,
+            &format!(r#""shoulder_drop":0.064,"wrist_reach":{bad}"#),
+        );
+        let (line, f, message) = err_of(&format!("{text}\n"));
+        assert_eq!((line, f.as_str()), (1, field), "{message}");
+    }
+}
+
+/// The wrist moves out along the image's shoulder → wrist line by
+/// `base − slope · f` torso lengths, f the arm's image length over the
+/// torso's against the same ratio in the T-pose; an arm as long as the
+/// T-pose's (f ≥ base / slope) stays.
+#[test]
+fn wrists_reached_on_a_foreshortened_arm() {
+    let mut s = Skeleton::default();
+    // Torso 100 px; right arm 30 px up and out; left arm 150 px across.
+    for (j, x, y) in [
+        (1, 100.0, 100.0),
+        (8, 100.0, 200.0),
+        (2, 80.0, 100.0),
+        (4, 80.0 - 18.0, 100.0 - 24.0),
+        (5, 120.0, 100.0),
+        (7, 270.0, 100.0),
+    ] {
+        s.joints[j] = Some(Keypoint { x, y, c: 0.9 });
+    }
+    // Full arms 1.5 torsos on both sides: f = 0.2 (right) and 1.0 (left).
+    let moved = s.wrists_reached([Some(1.5), Some(1.5)], |f| (0.104 - 0.134 * f).max(0.0));
+    let w = moved.joints[4].unwrap();
+    let k = (0.104 - 0.134 * 0.2) * 100.0 / 30.0;
+    assert!(
+        (w.x - (62.0 - 18.0 * k)).abs() < 1e-9 && (w.y - (76.0 - 24.0 * k)).abs() < 1e-9,
+        "{w:?}"
+    );
+    assert_eq!(moved.joints[7], s.joints[7]);
+    // No torso, or no full length: nothing moves.
+    let mut no_hip = s;
+    no_hip.joints[8] = None;
+    assert_eq!(no_hip.wrists_reached([Some(1.5); 2], |_| 0.1), no_hip);
+    assert_eq!(s.wrists_reached([None; 2], |_| 0.1), s);
 }
 
 /// The shoulders move down the torso by the drop; the neck stays; without a

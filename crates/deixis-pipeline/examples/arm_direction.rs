@@ -90,6 +90,10 @@ fn main() {
     let (mut eel, mut emix) = (vec![], vec![]);
     let (mut esh, mut emir, mut epair, mut ejit, mut ejit1) = (vec![], vec![], vec![], vec![], vec![]);
     let mut drop_s = vec![];
+    // The wrist on a foreshortened arm: (foreshortening as the image shows
+    // it, how far BlazePose's wrist falls short of the rig's along its own
+    // shoulder → wrist line, torso lengths), for `keypoints.wrist_reach`.
+    let mut reach_pts: Vec<(f64, f64)> = vec![];
     let fit_out = std::env::var_os("ARM_FIT");
     let wide = std::env::var_os("ARM_WIDE").is_some();
     let varied =
@@ -236,6 +240,28 @@ fn main() {
                 "bias el {:5.1} torso {tor:5.1} px  shoulder {:5.1} {:5.1}  elbow {:5.1} {:5.1}  wrist {:5.1} {:5.1}  lshoulder {:5.1} {:5.1}",
                 el.to_degrees(), os[0], os[1], oe[0], oe[1], ow[0], ow[1], off(5)[0], off(5)[1]
             );
+        }
+        {
+            // The foreshortening f as the selector sees it: the arm's image
+            // length over the torso's, over the full arm's metric ratio to
+            // the torso (the torso taken at the shoulder's depth).
+            let px = |i: usize| cam.project(j[i]).unwrap().0;
+            let (n, h) = (px(1), px(8));
+            let tor = (n[0] - h[0]).hypot(n[1] - h[1]);
+            let drop = LandmarkModel::Heavy.keypoints().shoulder_drop;
+            let low = bp.shoulders_lowered(drop);
+            if let (Some(bs), Some(bw), Some(bn), Some(bh)) =
+                (low.joints[js], bp.joints[jw], bp.joints[1], bp.joints[8])
+            {
+                let (lb, tb) = ((bw.x - bs.x).hypot(bw.y - bs.y), (bn.x - bh.x).hypot(bn.y - bh.y));
+                if bw.c >= 0.5 && lb > 1e-9 && tb > 1e-9 && tor > 1e-9 {
+                    let torso_m = tor * s3[2] / k.fx;
+                    let f = (lb / tb) / (norm(d_true) / torso_m);
+                    let rw = px(jw);
+                    let short = -((bw.x - rw[0]) * (bw.x - bs.x) + (bw.y - rw[1]) * (bw.y - bs.y)) / lb / tor;
+                    reach_pts.push((f, short));
+                }
+            }
         }
         // (2D) the image direction of shoulder→wrist.
         let (ps, pw) = (cam.project(j[js]).unwrap().0, cam.project(j[jw]).unwrap().0);
@@ -436,6 +462,39 @@ fn main() {
         )
         .unwrap();
         println!("arm fit on {} arms written to {}", fit_x.len(), out.to_string_lossy());
+    }
+    if !reach_pts.is_empty() {
+        reach_pts.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let q = reach_pts.len() / 4;
+        for i in 0..4 {
+            let part = &reach_pts[i * q..if i == 3 { reach_pts.len() } else { (i + 1) * q }];
+            let mut v: Vec<f64> = part.iter().map(|p| p.1).collect();
+            println!(
+                "wrist short of the rig's along the arm, foreshortening {:.2}-{:.2}: median {:.3} torso lengths, {} arms",
+                part[0].0,
+                part[part.len() - 1].0,
+                pct(&mut v, 0.5),
+                v.len()
+            );
+        }
+        // Theil-Sen line short = base - slope * f over the arms below 0.9.
+        let fit: Vec<(f64, f64)> = reach_pts.iter().copied().filter(|p| p.0 < 0.9).collect();
+        let mut slopes = vec![];
+        for (i, a) in fit.iter().enumerate() {
+            for b in &fit[i + 1..] {
+                if (b.0 - a.0).abs() > 0.05 {
+                    slopes.push((b.1 - a.1) / (b.0 - a.0));
+                }
+            }
+        }
+        let slope = -pct(&mut slopes, 0.5);
+        let mut bases: Vec<f64> = fit.iter().map(|p| p.1 + slope * p.0).collect();
+        println!(
+            "wrist_reach (Theil-Sen, {} arms under f 0.9): base {:.3}, slope {:.3}",
+            fit.len(),
+            pct(&mut bases, 0.5),
+            slope
+        );
     }
     if !drop_s.is_empty() {
         let n = drop_s.len();

@@ -535,6 +535,7 @@ fn a_log_that_gives_its_shoulder_drop_decides_as_the_joints_do() {
             arm_fit: None,
             estimator: Some("test".into()),
             shoulder_drop: drop,
+            wrist_reach: None,
         });
     }
     let (f_said, said) = f1(&raised);

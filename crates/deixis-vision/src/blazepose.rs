@@ -26,7 +26,7 @@ use crate::pose::{
     body25_from_blazepose, decode_detections, detector_anchors, roi_from_detection, weighted_nms, Anchor, Landmark,
     PersonDetection, Roi,
 };
-use deixis_core::log::Keypoints;
+use deixis_core::log::{Keypoints, WristReach};
 use deixis_core::skeleton::Skeleton;
 
 /// The detector's input side.
@@ -92,9 +92,9 @@ impl LandmarkModel {
     /// ([`SHOULDER_DROP_HEAVY`], [`SHOULDER_DROP_FULL`]). No arm fit
     /// ([`deixis_core::arm_fit`]) is named.
     pub fn keypoints(self) -> Keypoints {
-        let (estimator, shoulder_drop) = match self {
-            LandmarkModel::Full => ("blazepose-full", SHOULDER_DROP_FULL),
-            LandmarkModel::Heavy => ("blazepose-heavy", SHOULDER_DROP_HEAVY),
+        let (estimator, shoulder_drop, wrist_reach) = match self {
+            LandmarkModel::Full => ("blazepose-full", SHOULDER_DROP_FULL, None),
+            LandmarkModel::Heavy => ("blazepose-heavy", SHOULDER_DROP_HEAVY, Some(WRIST_REACH_HEAVY)),
         };
         Keypoints {
             estimator: Some(estimator.into()),
@@ -103,6 +103,7 @@ impl LandmarkModel {
             // tables it gains Table 3 and loses more of Table 2 (README,
             // "The arm fit"). A log opts in by naming it.
             arm_fit: None,
+            wrist_reach,
         }
     }
 }
@@ -116,6 +117,19 @@ pub const SHOULDER_DROP_HEAVY: f64 = 0.064;
 /// The same for the full model (58 people found of 60; quartiles
 /// 0.060-0.109).
 pub const SHOULDER_DROP_FULL: f64 = 0.071;
+
+/// How far short of the rig's wrist, along its own shoulder → wrist line,
+/// the heavy model puts the wrist of a foreshortened arm, as a line in the
+/// arm's foreshortening f (its image length over the torso's, against the
+/// T-pose's ratio): Theil-Sen over the 196 arms with the wrist in sight and
+/// f under 0.9 of 374 rendered people found of 400 (`ARM_WIDE=1 cargo run
+/// --release -p deixis-pipeline --example arm_direction -- 400 8`; medians
+/// by quarter of f: 0.047, 0.021, -0.026, -0.028 torso lengths). 0 from
+/// f = 0.68 on. Not measured for the full model, whose logs say none.
+pub const WRIST_REACH_HEAVY: WristReach = WristReach {
+    base: 0.115,
+    slope: 0.168,
+};
 
 impl std::str::FromStr for LandmarkModel {
     type Err = String;

@@ -149,7 +149,7 @@ impl TrialState for FusedTrial {
         let input = FrameInput {
             camera: &f.header.camera,
             calibration: &cal,
-            user: &f.header.arm_pivots(user),
+            user: &f.header.arm_pivots(user, Some(f.calibration)),
             windows: &frame.windows,
             map_points: &frame.map_points,
         };
@@ -359,7 +359,7 @@ impl FusedTrial {
         memo: &mut MapMemo,
     ) -> Option<([f64; 2], Plane)> {
         // The ray from the arm's pivot (the log's keypoint definition).
-        let user = end.header.arm_pivots(user);
+        let user = end.header.arm_pivots(user, Some(end.calibration));
         let cal = end.header.arm_calibration(end.calibration);
         let input = FrameInput {
             camera: &end.header.camera,
