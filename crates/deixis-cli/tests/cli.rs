@@ -595,6 +595,7 @@ fn pose_on_the_real_video() {
     assert_eq!(k.estimator.as_deref(), Some("blazepose-heavy"));
     assert_eq!(k.shoulder_drop, deixis_vision::blazepose::SHOULDER_DROP_HEAVY);
     assert_eq!(k.wrist_reach, Some(deixis_vision::blazepose::WRIST_REACH_HEAVY));
+    assert_eq!(k.shoulder_out, deixis_vision::blazepose::SHOULDER_OUT_HEAVY);
     assert_eq!(parsed.header.meta.unwrap()["model"], "blazepose-heavy");
     // The log replays.
     let o = deixis(&["select", "--log", log.to_str().unwrap(), "--method", "paper-2d"]);

@@ -62,6 +62,11 @@ pub struct Keypoints {
     /// estimator puts the wrist keypoint of a foreshortened arm
     /// ([`WristReach`]); `None` when not said.
     pub wrist_reach: Option<WristReach>,
+    /// How far beyond this estimator's shoulder keypoints the arm's pivots
+    /// lie along the shoulder line (away from the shoulders' midpoint), as a
+    /// share of half the line (0 to [`MAX_SHOULDER_DROP`]; 0 when not said):
+    /// `fused-ray` widens the shoulders by it first.
+    pub shoulder_out: f64,
 }
 
 /// A pose estimator's wrist on a foreshortened arm, short of the joint along
@@ -85,6 +90,12 @@ impl WristReach {
 }
 
 impl Header {
+    /// How far the arm's pivots lie beyond the shoulder keypoints along the
+    /// shoulder line, as a share of half of it (0 when not said).
+    pub fn shoulder_out(&self) -> f64 {
+        self.keypoints.as_ref().map_or(0.0, |k| k.shoulder_out)
+    }
+
     /// The estimator's wrist on a foreshortened arm, if the log says.
     pub fn wrist_reach(&self) -> Option<WristReach> {
         self.keypoints.as_ref().and_then(|k| k.wrist_reach)
@@ -101,6 +112,8 @@ impl Header {
     /// it says neither).
     pub fn arm_pivots(&self, user: &crate::skeleton::Skeleton, cal: Option<&Calibration>) -> crate::skeleton::Skeleton {
         use crate::skeleton::joint;
+        let widened = user.shoulders_widened(self.shoulder_out());
+        let user = &widened;
         match self.arm_fit() {
             Some(fit) => fit.apply(user),
             None => match (self.wrist_reach(), cal) {
@@ -332,6 +345,17 @@ pub fn parse_header(line: &str, lineno: usize) -> Result<Header, FormatError> {
                     })
                 }
             };
+            let shoulder_out = match k.get("shoulder_out") {
+                None | Some(Value::Null) => 0.0,
+                Some(_) => req_f64(k, "shoulder_out", lineno, "keypoints")?,
+            };
+            if !(0.0..=MAX_SHOULDER_DROP).contains(&shoulder_out) {
+                return Err(FormatError::line(
+                    lineno,
+                    "keypoints.shoulder_out",
+                    format!("expected 0 to {MAX_SHOULDER_DROP} of the half shoulder line, found {shoulder_out}"),
+                ));
+            }
             let arm_fit = opt_str(k, "arm_fit", lineno, "keypoints")?;
             if let Some(name) = &arm_fit {
                 if crate::arm_fit::ArmFit::builtin(name).is_none() {
@@ -351,6 +375,7 @@ pub fn parse_header(line: &str, lineno: usize) -> Result<Header, FormatError> {
                 shoulder_drop: drop,
                 arm_fit,
                 wrist_reach,
+                shoulder_out,
             })
         }
     };
@@ -725,6 +750,9 @@ pub fn header_to_json(h: &Header) -> String {
         ko.insert("shoulder_drop".into(), finite(k.shoulder_drop));
         if let Some(a) = &k.arm_fit {
             ko.insert("arm_fit".into(), json!(a));
+        }
+        if k.shoulder_out != 0.0 {
+            ko.insert("shoulder_out".into(), finite(k.shoulder_out));
         }
         if let Some(r) = k.wrist_reach {
             ko.insert(

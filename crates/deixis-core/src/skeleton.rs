@@ -141,6 +141,27 @@ impl Skeleton {
         s
     }
 
+    /// The shoulders moved apart along their line, each by `share` of its
+    /// distance from their midpoint (which stays, and so does the neck).
+    /// Nothing moves unless both shoulders are present.
+    pub fn shoulders_widened(&self, share: f64) -> Skeleton {
+        let mut s = *self;
+        if share == 0.0 {
+            return s;
+        }
+        let (Some(a), Some(b)) = (self.get(joint::R_SHOULDER), self.get(joint::L_SHOULDER)) else {
+            return s;
+        };
+        let (mx, my) = (0.5 * (a.x + b.x), 0.5 * (a.y + b.y));
+        for j in [joint::R_SHOULDER, joint::L_SHOULDER] {
+            if let Some(q) = s.joints[j].as_mut() {
+                q.x = mx + (1.0 + share) * (q.x - mx);
+                q.y = my + (1.0 + share) * (q.y - my);
+            }
+        }
+        s
+    }
+
     /// The wrists moved out along the arm (the shoulder → wrist line in the
     /// image) by `reach(f)` torso lengths (neck → mid-hip in the image),
     /// where `f` is the arm's foreshortening as the image shows it: its

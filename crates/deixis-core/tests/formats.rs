@@ -510,6 +510,44 @@ fn keypoint_definition_in_the_header() {
     }
 }
 
+/// The shoulders move apart along their line by a share of their distance
+/// from the midpoint, which stays; with one shoulder, nothing moves. A log's
+/// `keypoints.shoulder_out` is read, written back and bounded.
+#[test]
+fn shoulders_widened_to_the_pivots() {
+    let mut s = Skeleton::default();
+    for (j, x, y) in [(1, 100.0, 100.0), (2, 80.0, 104.0), (5, 120.0, 96.0), (8, 100.0, 200.0)] {
+        s.joints[j] = Some(Keypoint { x, y, c: 0.9 });
+    }
+    let w = s.shoulders_widened(0.1);
+    let (r, l) = (w.joints[2].unwrap(), w.joints[5].unwrap());
+    assert!((r.x - 78.0).abs() < 1e-9 && (r.y - 104.4).abs() < 1e-9, "{r:?}");
+    assert!((l.x - 122.0).abs() < 1e-9 && (l.y - 95.6).abs() < 1e-9, "{l:?}");
+    assert_eq!((w.joints[1], w.joints[8]), (s.joints[1], s.joints[8]));
+    let mut one = s;
+    one.joints[5] = None;
+    assert_eq!(one.shoulders_widened(0.1), one);
+    let h = r#"{"format":"deixis-observations","version":1,"camera":{"width":856,"height":480,"fx":537.29,"fy":527.0,"cx":427.33,"cy":240.23},"keypoints":{"estimator":"blazepose-heavy","shoulder_drop":0.064,"shoulder_out":0.112}}"#;
+    let l = read_log(&format!("{h}\n")).unwrap();
+    assert_eq!(l.header.shoulder_out(), 0.112);
+    let back = read_log(&(log::header_to_json(&l.header) + "\n")).unwrap();
+    assert_eq!(back.header, l.header);
+    assert_eq!(
+        l.header.arm_pivots(&s, None),
+        s.shoulders_widened(0.112).shoulders_lowered(0.064)
+    );
+    assert_eq!(read_log(&format!("{HEADER}\n")).unwrap().header.shoulder_out(), 0.0);
+    for bad in [
+        r#""shoulder_out":-0.1"#,
+        r#""shoulder_out":0.7"#,
+        r#""shoulder_out":[1]"#,
+    ] {
+        let text = h.replace(r#""shoulder_out":0.112"#, bad);
+        let (line, f, message) = err_of(&format!("{text}\n"));
+        assert_eq!((line, f.as_str()), (1, "keypoints.shoulder_out"), "{message}");
+    }
+}
+
 /// The wrist moves out along the image's shoulder → wrist line by
 /// `base − slope · f` torso lengths, f the arm's image length over the
 /// torso's against the same ratio in the T-pose; an arm as long as the

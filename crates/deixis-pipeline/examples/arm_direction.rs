@@ -94,6 +94,10 @@ fn main() {
     // it, how far BlazePose's wrist falls short of the rig's along its own
     // shoulder → wrist line, torso lengths), for `keypoints.wrist_reach`.
     let mut reach_pts: Vec<(f64, f64)> = vec![];
+    // The shoulders' width: how far beyond BlazePose's pointing shoulder the
+    // rig's lies along BlazePose's shoulder line (from the shoulders'
+    // midpoint), as a share of the half-line, for `keypoints.shoulder_out`.
+    let mut out_share: Vec<f64> = vec![];
     let fit_out = std::env::var_os("ARM_FIT");
     let wide = std::env::var_os("ARM_WIDE").is_some();
     let varied =
@@ -261,6 +265,16 @@ fn main() {
                     let short = -((bw.x - rw[0]) * (bw.x - bs.x) + (bw.y - rw[1]) * (bw.y - bs.y)) / lb / tor;
                     reach_pts.push((f, short));
                 }
+            }
+        }
+        if let (Some(a), Some(b)) = (bp.joints[2], bp.joints[5]) {
+            let (mx, my) = (0.5 * (a.x + b.x), 0.5 * (a.y + b.y));
+            let q = if right { a } else { b };
+            let (ux, uy) = (q.x - mx, q.y - my);
+            let l2 = ux * ux + uy * uy;
+            if l2 > 1e-12 {
+                let r = cam.project(j[js]).unwrap().0;
+                out_share.push(((r[0] - q.x) * ux + (r[1] - q.y) * uy) / l2);
             }
         }
         // (2D) the image direction of shoulder→wrist.
@@ -462,6 +476,15 @@ fn main() {
         )
         .unwrap();
         println!("arm fit on {} arms written to {}", fit_x.len(), out.to_string_lossy());
+    }
+    if !out_share.is_empty() {
+        let n = out_share.len();
+        println!(
+            "shoulder_out: the rig's pointing shoulder beyond BlazePose's along its shoulder line, share of the half-line: median {:.3}, quartiles {:.3} {:.3}, {n} people",
+            pct(&mut out_share, 0.5),
+            pct(&mut out_share, 0.25),
+            pct(&mut out_share, 0.75)
+        );
     }
     if !reach_pts.is_empty() {
         reach_pts.sort_by(|a, b| a.0.total_cmp(&b.0));

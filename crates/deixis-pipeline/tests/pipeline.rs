@@ -197,10 +197,11 @@ fn reduced_pixel_level_table2() {
     // square rather than the fitted 352 × 224, 96 false and 0.95; the
     // detector trained on St Petersburg alone gave 0.91 and 1.00), every
     // gesture frame posed by the SLAM. The real
-    // chain's decisions here: fused-ray 4 TP, 7 TN, 2 FP, 0 FN with the
-    // wrist of a foreshortened arm moved out (the log's
-    // keypoints.wrist_reach; on the whole of Table 2 Exp1-3 F1 0.714 ->
-    // 0.732, README); 3/9/0/1 without it, from the arm's pivot (the log's
+    // chain's decisions here: fused-ray 4 TP, 8 TN, 1 FP, 0 FN with the
+    // wrist of a foreshortened arm moved out and the shoulders widened (the
+    // log's keypoints.wrist_reach and shoulder_out; on the whole of Table 2
+    // Exp1-3 F1 0.714 -> 0.776, README); 4/7/2/0 with the reach alone;
+    // 3/9/0/1 with neither, from the arm's pivot (the log's
     // keypoints.shoulder_drop); 3/7/2/1 from the shoulder keypoint, 2/9/0/2
     // with the full model and the 0.25 threshold (README).
     assert_eq!(a.user_found, a.frames);
@@ -217,7 +218,7 @@ fn reduced_pixel_level_table2() {
     assert_eq!(a.slam_posed, a.frames);
     assert_eq!(
         (c.tp, c.tn, c.fp, c.fn_),
-        (4, 7, 2, 0),
+        (4, 8, 1, 0),
         "the real chain changed: {c:?}; update the README and this"
     );
 }

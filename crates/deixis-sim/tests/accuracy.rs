@@ -536,6 +536,7 @@ fn a_log_that_gives_its_shoulder_drop_decides_as_the_joints_do() {
             estimator: Some("test".into()),
             shoulder_drop: drop,
             wrist_reach: None,
+            shoulder_out: 0.0,
         });
     }
     let (f_said, said) = f1(&raised);

@@ -92,9 +92,14 @@ impl LandmarkModel {
     /// ([`SHOULDER_DROP_HEAVY`], [`SHOULDER_DROP_FULL`]). No arm fit
     /// ([`deixis_core::arm_fit`]) is named.
     pub fn keypoints(self) -> Keypoints {
-        let (estimator, shoulder_drop, wrist_reach) = match self {
-            LandmarkModel::Full => ("blazepose-full", SHOULDER_DROP_FULL, None),
-            LandmarkModel::Heavy => ("blazepose-heavy", SHOULDER_DROP_HEAVY, Some(WRIST_REACH_HEAVY)),
+        let (estimator, shoulder_drop, wrist_reach, shoulder_out) = match self {
+            LandmarkModel::Full => ("blazepose-full", SHOULDER_DROP_FULL, None, 0.0),
+            LandmarkModel::Heavy => (
+                "blazepose-heavy",
+                SHOULDER_DROP_HEAVY,
+                Some(WRIST_REACH_HEAVY),
+                SHOULDER_OUT_HEAVY,
+            ),
         };
         Keypoints {
             estimator: Some(estimator.into()),
@@ -104,6 +109,7 @@ impl LandmarkModel {
             // "The arm fit"). A log opts in by naming it.
             arm_fit: None,
             wrist_reach,
+            shoulder_out,
         }
     }
 }
@@ -130,6 +136,12 @@ pub const WRIST_REACH_HEAVY: WristReach = WristReach {
     base: 0.115,
     slope: 0.168,
 };
+
+/// How far beyond the heavy model's shoulder keypoints the rig's shoulder
+/// joints lie along the shoulder line, as a share of half the line: the
+/// median over the same 400 people (`ARM_WIDE=1 ... arm_direction -- 400
+/// 8`, the pointing shoulder). Not measured for the full model.
+pub const SHOULDER_OUT_HEAVY: f64 = 0.112;
 
 impl std::str::FromStr for LandmarkModel {
     type Err = String;
