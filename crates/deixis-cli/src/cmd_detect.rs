@@ -63,6 +63,13 @@ pub struct Args {
     /// windows (far facades); 1 + N² passes of the network, N at most 4.
     #[arg(long, default_value_t = 1, value_name = "N")]
     tiles: u32,
+    /// Run the window detector within the pixels of an N × N input (a
+    /// multiple of 32) instead of the model's own budget [default: 288 for
+    /// the built-in model; a model of yours, its own]: larger sees small
+    /// windows larger, at a cost that grows with N². Only for a model
+    /// exported with a free input size (the built-in one is).
+    #[arg(long, value_name = "N")]
+    input_side: Option<u32>,
     /// Frame rate of a folder of images (timestamps).
     #[arg(long)]
     fps: Option<f64>,
@@ -90,6 +97,7 @@ pub fn run(a: Args) -> Result<()> {
             .min_score
             .unwrap_or(if a.eval.is_empty() { defaults.min_score } else { 0.001 }),
         tiles: a.tiles,
+        input_side: a.input_side,
         ..defaults
     };
     let mut det = match &a.detector_model {

@@ -68,6 +68,13 @@ pub struct Args {
     /// for far facades; 1 + N² passes of the detector, N at most 4.
     #[arg(long, default_value_t = 1, value_name = "N")]
     tiles: u32,
+    /// Run the window detector within the pixels of an N × N input (a
+    /// multiple of 32) instead of the model's own budget [default: 288 for
+    /// the built-in model; a model of yours, its own]: larger sees small
+    /// windows larger, at a cost that grows with N². Only for a model
+    /// exported with a free input size (the built-in one is).
+    #[arg(long, value_name = "N")]
+    input_side: Option<u32>,
     /// Also write each frame with what was seen drawn on it, as PNG.
     #[arg(long, value_name = "DIR")]
     draw: Option<PathBuf>,
@@ -93,6 +100,7 @@ pub fn run(a: Args) -> Result<()> {
         classes: crate::io::classes(&a.window_class, "--window-class")?,
         min_score: a.min_score.unwrap_or(defaults.min_score),
         tiles: a.tiles,
+        input_side: a.input_side,
         ..defaults
     };
     cfg.detector_model = a.detector_model.clone();

@@ -138,6 +138,12 @@ fn sizes_from_flags_are_bounded_before_allocating() {
             &format!("--tiles {n}: from 1 (the whole image only) to 4"),
         );
     }
+    for n in ["0", "100", "4096"] {
+        fails(
+            &["detect", "--input", s(d.path()), "--input-side", n],
+            &format!("input side {n}: expected a multiple of 32 from 32 to 2048"),
+        );
+    }
     fails(
         &["slam", "--input", s(d.path()), "--camera", s(&cam), "--fps", "1e-320"],
         "--fps 0.00000",

@@ -36,6 +36,18 @@ struct Want {
 /// model (that changes the figures, and then this table and the README's).
 const AP_TOL: f64 = 0.01;
 
+/// The same photos and windows as `base`, with other scores (AP50,
+/// AP50:95, small windows' AP50).
+const fn scores(base: &Want, ap50: f64, ap50_95: f64, ap50_small: f64) -> Want {
+    Want {
+        photos: base.photos,
+        windows: base.windows,
+        ap50,
+        ap50_95,
+        ap50_small,
+    }
+}
+
 fn check(row: &Value, want: &Want) {
     let f = |k: &str| row[k].as_f64().unwrap();
     eprintln!("{row}");
@@ -71,27 +83,35 @@ fn the_detector_on_every_source_held_out() {
     check(&rows[0], &CMP_HELD_OUT);
     let rows = eval(&[rendered.to_str().unwrap(), "--truth-class", "0"]);
     check(&rows[0], &RENDERED);
-    // The same with a 2 × 2 grid of tiles besides the whole photo: small
-    // windows seen 1.5× larger. Two folders in one run, a row each.
-    let rows = eval(&[
-        spb.to_str().unwrap(),
-        rendered.to_str().unwrap(),
-        "--truth-class",
-        "0,4",
-        "--tiles",
-        "2",
-    ]);
-    check(&rows[0], &SPB_VAL_TILES2);
-    check(&rows[1], &RENDERED_TILES2);
-    let rows = eval(&[
-        cmp.to_str().unwrap(),
-        "--held-out",
-        "--truth-class",
-        "0",
-        "--tiles",
-        "2",
-    ]);
-    check(&rows[0], &CMP_HELD_OUT_TILES2);
+    // The same with a 2 × 2 grid of tiles besides the whole photo (small
+    // windows seen 1.5× larger), and with the whole photo within a 384²
+    // input (`--input-side 384`: one pass, 1.33× larger than at the
+    // built-in 288).
+    for (option, [spb_want, rendered_want, cmp_want]) in [
+        (
+            ["--tiles", "2"],
+            [&SPB_VAL_TILES2, &RENDERED_TILES2, &CMP_HELD_OUT_TILES2],
+        ),
+        (
+            ["--input-side", "384"],
+            [&SPB_VAL_SIDE384, &RENDERED_SIDE384, &CMP_HELD_OUT_SIDE384],
+        ),
+    ] {
+        // Two folders in one run, a row each.
+        let mut args = vec![
+            spb.to_str().unwrap(),
+            rendered.to_str().unwrap(),
+            "--truth-class",
+            "0,4",
+        ];
+        args.extend(option);
+        let rows = eval(&args);
+        check(&rows[0], spb_want);
+        check(&rows[1], rendered_want);
+        let mut args = vec![cmp.to_str().unwrap(), "--held-out", "--truth-class", "0"];
+        args.extend(option);
+        check(&eval(&args)[0], cmp_want);
+    }
 }
 
 /// Measured with the shipped weights (sha256 5e642511…, the stop-15 weights
@@ -124,21 +144,14 @@ const RENDERED: Want = Want {
 
 /// `--tiles 2`, measured with the same weights (in a 288 square: 0.874 /
 /// 0.502 / 0.700, 0.789 / 0.424 / 0.727, 0.950 / 0.570 / 0.939).
-const SPB_VAL_TILES2: Want = Want {
-    ap50: 0.867,
-    ap50_95: 0.508,
-    ap50_small: 0.694,
-    ..SPB_VAL
-};
-const CMP_HELD_OUT_TILES2: Want = Want {
-    ap50: 0.800,
-    ap50_95: 0.437,
-    ap50_small: 0.739,
-    ..CMP_HELD_OUT
-};
-const RENDERED_TILES2: Want = Want {
-    ap50: 0.967,
-    ap50_95: 0.585,
-    ap50_small: 0.961,
-    ..RENDERED
-};
+const SPB_VAL_TILES2: Want = scores(&SPB_VAL, 0.867, 0.508, 0.694);
+const CMP_HELD_OUT_TILES2: Want = scores(&CMP_HELD_OUT, 0.800, 0.437, 0.739);
+const RENDERED_TILES2: Want = scores(&RENDERED, 0.967, 0.585, 0.961);
+
+/// `--input-side 384`, measured with the same weights (a sweep of the side,
+/// README "Windows from images": 320 gives 0.884 / 0.776 / 0.935, 352 0.874
+/// / 0.797 / 0.950, 416 0.854 / 0.805 / 0.968 on St Petersburg / CMP /
+/// rendered).
+const SPB_VAL_SIDE384: Want = scores(&SPB_VAL, 0.864, 0.502, 0.699);
+const CMP_HELD_OUT_SIDE384: Want = scores(&CMP_HELD_OUT, 0.814, 0.439, 0.761);
+const RENDERED_SIDE384: Want = scores(&RENDERED, 0.959, 0.580, 0.954);

@@ -1,5 +1,5 @@
 //! The built-in window detector on one 856 × 480 frame end to end
-//! (letterbox into 352 × 224, the built-in model's 288² pixels, network, decoding, NMS): a validation facade photo
+//! (letterbox into 352 × 224, the built-in model's 288² pixels, network, decoding, NMS; and within 384², 512 × 288): a validation facade photo
 //! resized to the Bebop 2's frame size; on tract, and with the `ort`
 //! feature on ONNX Runtime too.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
@@ -24,6 +24,17 @@ fn bench(c: &mut Criterion) {
     .unwrap();
     c.bench_function("windows/builtin-856x480-tiles2", |b| {
         b.iter(|| tiled.detect(black_box(&img)).unwrap())
+    });
+    // Within a 384² input's pixels (`--input-side 384`, 512 × 288 for this
+    // frame): the side at which the held-out photos pass their bars.
+    let mut wide = WindowDetector::builtin(DetectOptions {
+        input_side: Some(384),
+        ..DetectOptions::default()
+    })
+    .unwrap();
+    assert_eq!(wide.input_for(856, 480), (512, 288));
+    c.bench_function("windows/builtin-856x480-side384", |b| {
+        b.iter(|| wide.detect(black_box(&img)).unwrap())
     });
     // Models to set beside it (`DEIXIS_BENCH_DETECTORS=a.onnx,b.onnx`), on
     // tract, in the same run: a candidate's cost as a ratio, not a guess.

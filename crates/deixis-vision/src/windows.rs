@@ -53,7 +53,10 @@ pub const BUILTIN_SIDE: usize = 288;
 
 /// The stride the sides of a free-size input are multiples of (the
 /// network's coarsest).
-const FREE_STRIDE: u32 = 32;
+pub const FREE_STRIDE: u32 = 32;
+
+/// The largest [`DetectOptions::input_side`] taken.
+pub const MAX_INPUT_SIDE: u32 = 2048;
 
 /// The smallest score kept from the built-in model unless told otherwise
 /// (`detect`, `perceive`, the pipeline and `simulate --pixels` alike): its
@@ -77,6 +80,12 @@ pub struct DetectOptions {
     /// seen larger; 1 looks at the whole image only. Costs 1 + N² passes;
     /// taken as at most [`MAX_TILES`].
     pub tiles: u32,
+    /// Run a free-size model within the pixels of a side × side input
+    /// instead of its own budget (the built-in model's [`BUILTIN_SIDE`]):
+    /// larger sees small windows larger, at a cost that grows with the
+    /// area. A positive multiple of [`FREE_STRIDE`] up to
+    /// [`MAX_INPUT_SIDE`]; a model of one fixed input size refuses it.
+    pub input_side: Option<u32>,
 }
 
 impl Default for DetectOptions {
@@ -87,6 +96,7 @@ impl Default for DetectOptions {
             nms_iou: 0.45,
             layout: None,
             tiles: 1,
+            input_side: None,
         }
     }
 }
@@ -142,7 +152,7 @@ impl WindowDetector {
     pub fn new(mut model: Box<dyn Backend>, options: DetectOptions) -> Result<Self, DetectError> {
         let s = model.input_shape().to_vec();
         let free = model.free_size();
-        let size = match s[..] {
+        let mut size = match s[..] {
             [1, 3, h, w] if h == w && h > 0 => u32::try_from(h).map_err(|_| DetectError(format!("input {s:?}")))?,
             _ => {
                 return Err(DetectError(format!(
@@ -150,6 +160,19 @@ impl WindowDetector {
                 )))
             }
         };
+        if let Some(side) = options.input_side {
+            if !free {
+                return Err(DetectError(format!(
+                    "input side {side} asked for, but the model's input is fixed at {size} × {size} (an input side needs a model exported with a free height and width)"
+                )));
+            }
+            if side == 0 || side % FREE_STRIDE != 0 || side > MAX_INPUT_SIDE {
+                return Err(DetectError(format!(
+                    "input side {side}: expected a multiple of {FREE_STRIDE} from {FREE_STRIDE} to {MAX_INPUT_SIDE}"
+                )));
+            }
+            size = side;
+        }
         let out_shape = match model.output_shape(0) {
             Some(o) => o,
             None => {

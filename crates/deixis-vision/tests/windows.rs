@@ -101,3 +101,43 @@ fn odd_images_and_models_are_errors_not_panics() {
     let e = detector(&tiny_model(64, &[6 * N as i64], &t), vec![0]).err().unwrap();
     assert!(e.contains("YOLO"), "{e}");
 }
+
+#[test]
+fn an_input_side_needs_a_free_size_model_and_a_multiple_of_32() {
+    // A model of one fixed 64 × 64 input refuses another side (its output
+    // does not matter here).
+    let t = vec![0f32; 6 * N];
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("tiny.onnx");
+    std::fs::write(&p, tiny_model(64, &[1, 6, N as i64], &t)).unwrap();
+    let with_side = |side| {
+        WindowDetector::load_onnx(
+            &p,
+            DetectOptions {
+                input_side: Some(side),
+                ..DetectOptions::default()
+            },
+        )
+        .err()
+        .map(|e| e.0)
+    };
+    let e = with_side(128).unwrap();
+    assert!(e.contains("fixed at 64 × 64"), "{e}");
+    // The built-in model's input is free: it takes a side, and the frame's
+    // input grows with it.
+    let builtin = |side| {
+        WindowDetector::builtin(DetectOptions {
+            input_side: side,
+            ..DetectOptions::default()
+        })
+    };
+    assert_eq!(builtin(None).unwrap().input_for(856, 480), (352, 224));
+    let d = builtin(Some(384)).unwrap();
+    assert_eq!((d.input_size(), d.input_for(856, 480)), (384, (512, 288)));
+    assert_eq!(builtin(Some(384)).unwrap().input_for(1000, 1000), (384, 384));
+    for bad in [0, 100, 383, 2080] {
+        let e = builtin(Some(bad)).err().unwrap().0;
+        assert!(e.contains("multiple of 32"), "{bad}: {e}");
+    }
+    assert!(builtin(Some(2048)).is_ok());
+}

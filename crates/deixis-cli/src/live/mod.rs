@@ -102,6 +102,13 @@ pub struct Args {
     /// frame. N at most 4.
     #[arg(long, default_value_t = 1, value_name = "N")]
     tiles: u32,
+    /// Run the window detector within the pixels of an N × N input (a
+    /// multiple of 32) instead of the model's own budget [default: 288 for
+    /// the built-in model; a model of yours, its own]: larger sees small
+    /// windows larger, at a cost that grows with N². Only for a model
+    /// exported with a free input size (the built-in one is).
+    #[arg(long, value_name = "N")]
+    input_side: Option<u32>,
     /// A calibration file (JSON) from `deixis calibrate`.
     #[arg(long, value_name = "FILE", conflicts_with = "tpose_distance_m")]
     calibration: Option<PathBuf>,
@@ -554,6 +561,7 @@ pub fn run(a: Args) -> Result<()> {
     cfg.pose.model = a.pose_model;
     cfg.windows_every = a.windows_every;
     cfg.detect.tiles = a.tiles;
+    cfg.detect.input_side = a.input_side;
     let mut perception = Perception::new(cfg)?;
     let header = perception.header(Some(&a.source));
     let mut opts = LiveOptions::new(
