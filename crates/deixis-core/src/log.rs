@@ -258,6 +258,30 @@ fn line_object(v: &Value, lineno: usize) -> Result<&Map<String, Value>, FormatEr
     )
 }
 
+/// An optional share of the keypoints' header (`shoulder_drop`,
+/// `shoulder_out`, `wrist_reach`'s terms): `None` when absent or null, else
+/// a number from 0 to [`MAX_SHOULDER_DROP`] (`unit` names it in the error).
+fn share(
+    obj: &serde_json::Map<String, Value>,
+    key: &str,
+    lineno: usize,
+    prefix: &str,
+    unit: &str,
+) -> Result<Option<f64>, FormatError> {
+    if matches!(obj.get(key), None | Some(Value::Null)) {
+        return Ok(None);
+    }
+    let v = req_f64(obj, key, lineno, prefix)?;
+    if !(0.0..=MAX_SHOULDER_DROP).contains(&v) {
+        return Err(FormatError::line(
+            lineno,
+            format!("{prefix}.{key}"),
+            format!("expected 0 to {MAX_SHOULDER_DROP} {unit}, found {v}"),
+        ));
+    }
+    Ok(Some(v))
+}
+
 /// Parses the header line.
 pub fn parse_header(line: &str, lineno: usize) -> Result<Header, FormatError> {
     let v = parse_line(line, lineno)?;
@@ -307,17 +331,7 @@ pub fn parse_header(line: &str, lineno: usize) -> Result<Header, FormatError> {
                     field: "keypoints",
                 },
             )?;
-            let drop = match k.get("shoulder_drop") {
-                None | Some(Value::Null) => 0.0,
-                Some(_) => req_f64(k, "shoulder_drop", lineno, "keypoints")?,
-            };
-            if !(0.0..=MAX_SHOULDER_DROP).contains(&drop) {
-                return Err(FormatError::line(
-                    lineno,
-                    "keypoints.shoulder_drop",
-                    format!("expected 0 to {MAX_SHOULDER_DROP} torso lengths, found {drop}"),
-                ));
-            }
+            let drop = share(k, "shoulder_drop", lineno, "keypoints", "torso lengths")?.unwrap_or(0.0);
             let wrist_reach = match k.get("wrist_reach") {
                 None | Some(Value::Null) => None,
                 Some(r) => {
@@ -330,14 +344,11 @@ pub fn parse_header(line: &str, lineno: usize) -> Result<Header, FormatError> {
                     )?;
                     let mut v = [0.0; 2];
                     for (slot, name) in v.iter_mut().zip(["base", "slope"]) {
-                        *slot = req_f64(r, name, lineno, "keypoints.wrist_reach")?;
-                        if !(0.0..=MAX_SHOULDER_DROP).contains(slot) {
-                            return Err(FormatError::line(
-                                lineno,
-                                format!("keypoints.wrist_reach.{name}"),
-                                format!("expected 0 to {MAX_SHOULDER_DROP} torso lengths, found {slot}"),
-                            ));
-                        }
+                        // Both are required: absent, `req_f64` names it.
+                        *slot = match share(r, name, lineno, "keypoints.wrist_reach", "torso lengths")? {
+                            Some(x) => x,
+                            None => req_f64(r, name, lineno, "keypoints.wrist_reach")?,
+                        };
                     }
                     Some(WristReach {
                         base: v[0],
@@ -345,17 +356,8 @@ pub fn parse_header(line: &str, lineno: usize) -> Result<Header, FormatError> {
                     })
                 }
             };
-            let shoulder_out = match k.get("shoulder_out") {
-                None | Some(Value::Null) => 0.0,
-                Some(_) => req_f64(k, "shoulder_out", lineno, "keypoints")?,
-            };
-            if !(0.0..=MAX_SHOULDER_DROP).contains(&shoulder_out) {
-                return Err(FormatError::line(
-                    lineno,
-                    "keypoints.shoulder_out",
-                    format!("expected 0 to {MAX_SHOULDER_DROP} of the half shoulder line, found {shoulder_out}"),
-                ));
-            }
+            let shoulder_out =
+                share(k, "shoulder_out", lineno, "keypoints", "of the half shoulder line")?.unwrap_or(0.0);
             let arm_fit = opt_str(k, "arm_fit", lineno, "keypoints")?;
             if let Some(name) = &arm_fit {
                 if crate::arm_fit::ArmFit::builtin(name).is_none() {
