@@ -5,12 +5,17 @@
 //! detector takes when the whole frame shows nobody.
 //!
 //! Per distance: the person's height in the image, the frames in which the
-//! user was found (the whole frame alone, then with the tiles), and the
+//! user was found (the whole frame alone, with the tiles down to the quarter
+//! squares, and down to the eighth squares), the frames in which somebody
+//! else was found (a false person), and the
 //! error of joints 2-7 against the rig, in pixels and in torso lengths (the
-//! rig's neck → mid-hip in the image).
+//! rig's neck → mid-hip in the image). Last, the same drone before the
+//! building with nobody in view: frames in which anybody was found.
 //!
 //! `cargo run --release -p deixis-pipeline --example far_users -- [PEOPLE] [SEED] [FRAMES]`
 //! (10 people a distance, seed 1, 8 frames each by default).
+//! `FAR_NOBODY_ONLY=1` runs only the empty scenes; `FAR_DEBUG=1` prints
+//! each false person found there (pose flag, region, mean visibility).
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use deixis_core::camera::Camera;
@@ -40,26 +45,31 @@ fn main() {
     let seed: u64 = a.get(2).map_or(1, |s| s.parse().unwrap());
     let frames: u64 = a.get(3).map_or(8, |s| s.parse().unwrap());
     let assets = BodyAssets::load(&default_dir()).unwrap();
-    let load = |tiles: bool| {
+    let load = |levels: usize| {
         PoseEstimator::load_tract(
             &default_model_dir(),
             PoseOptions {
                 tracking: true,
-                tiles,
+                tiles: levels > 0,
+                tile_levels: levels,
                 model: LandmarkModel::Heavy,
                 ..PoseOptions::default()
             },
         )
         .unwrap()
     };
-    let mut est = [load(false), load(true)];
+    // The whole frame alone; down to the quarter squares (before stop 28);
+    // down to the eighth squares (now).
+    let mut est = [load(0), load(2), load(3)];
+    const NOW: usize = 2;
     println!("{people} people a distance, seed {seed}, {frames} frames each, BlazePose heavy, tracking");
     println!(
-        "distance  height px  found: whole frame  with tiles  joints 2-7 median px / torso lengths  detector runs a person"
+        "distance  height px  found: whole frame  to quarter squares  to eighth squares  joints 2-7 median px / torso lengths (eighths)  detector runs a person  frames with somebody else found"
     );
-    for d in DISTANCES {
-        let (mut height, mut found, mut err_px, mut err_t) = (vec![], [0u64; 2], vec![], vec![]);
-        let mut runs = [0u64; 2];
+    let skip = std::env::var_os("FAR_NOBODY_ONLY").is_some();
+    for d in DISTANCES.into_iter().filter(|_| !skip) {
+        let (mut height, mut found, mut err_px, mut err_t) = (vec![], [0u64; 3], vec![], vec![]);
+        let (mut runs, mut others) = ([0u64; 3], [0u64; 3]);
         for p in 0..people {
             let r = |i: i64| value_hash(seed, (p + 1000 * d as u64) as i64, i);
             let look = Look::seeded(&assets, seed ^ (p << 8) ^ d as u64);
@@ -111,6 +121,20 @@ fn main() {
                     let img = render(&facade, &cam, &[(&body, &posed)], 2.0, seed ^ (p << 16) ^ f);
                     let img = image::RgbImage::from_raw(img.width as u32, img.height as u32, img.rgb).unwrap();
                     let got = e.process(&img).unwrap();
+                    let torso = match (rig.get(joint::NECK), rig.get(joint::MID_HIP)) {
+                        (Some(a), Some(b)) => a.dist(&b),
+                        _ => continue,
+                    };
+                    // Somebody found whose neck is not within a torso of the
+                    // rig's: a false person.
+                    if got.iter().any(|q| {
+                        q.body25()
+                            .get(joint::NECK)
+                            .zip(rig.get(joint::NECK))
+                            .is_none_or(|(a, b)| a.dist(&b) > torso)
+                    }) {
+                        others[k] += 1;
+                    }
                     let Some(s) = got.iter().map(|q| q.body25()).min_by(|x, y| {
                         let dn = |s: &deixis_core::skeleton::Skeleton| match (s.get(joint::NECK), rig.get(joint::NECK))
                         {
@@ -121,10 +145,6 @@ fn main() {
                     }) else {
                         continue;
                     };
-                    let torso = match (rig.get(joint::NECK), rig.get(joint::MID_HIP)) {
-                        (Some(a), Some(b)) => a.dist(&b),
-                        _ => continue,
-                    };
                     // Found: its neck within a torso of the rig's.
                     if s.get(joint::NECK)
                         .zip(rig.get(joint::NECK))
@@ -133,7 +153,7 @@ fn main() {
                         continue;
                     }
                     found[k] += 1;
-                    if k == 1 {
+                    if k == NOW {
                         for j in 2..=7 {
                             if let (Some(a), Some(b)) = (s.get(j), rig.get(j)) {
                                 err_px.push(a.dist(&b));
@@ -147,15 +167,71 @@ fn main() {
         }
         let n = people * frames;
         println!(
-            "{:>5.0} m  {:>9.0}  {:>12}/{n}  {:>7}/{n}  {:>10.1} / {:.2}  {:.1} / {:.1}",
+            "{:>5.0} m  {:>9.0}  {:>12}/{n}  {:>9}/{n}  {:>9}/{n}  {:>10.1} / {:.2}  {:.1} / {:.1} / {:.1}  {} / {} / {}",
             d,
             median(height),
             found[0],
             found[1],
+            found[2],
             median(err_px),
             median(err_t),
             runs[0] as f64 / people as f64,
             runs[1] as f64 / people as f64,
+            runs[2] as f64 / people as f64,
+            others[0],
+            others[1],
+            others[2],
         );
     }
+    // Nobody in view: the same drone and building, no person. Any person
+    // found is a false one, and every frame is an empty look.
+    let (mut false_frames, mut runs) = ([0u64; 3], [0u64; 3]);
+    for p in 0..people {
+        let b = Building {
+            distance_m: 12.0 + 13.0 * value_hash(seed, p as i64, 99),
+            floors: 3,
+            columns: 6,
+            ..Building::default()
+        };
+        let facade = Facade::new(&b, seed ^ p);
+        for (k, e) in est.iter_mut().enumerate() {
+            e.reset();
+            let before = e.detector_runs;
+            for f in 0..frames {
+                let t = f as f64 / 16.0;
+                let cam = UavCamera {
+                    intrinsics: Camera::BEBOP2,
+                    position_m: [0.03 * (0.9 * t).sin(), 0.03 * (0.6 * t).sin(), 2.0],
+                    yaw_rad: 0.0,
+                    pitch_rad: 4f64.to_radians(),
+                };
+                let img = render(&facade, &cam, &[], 2.0, seed ^ (p << 16) ^ f);
+                let img = image::RgbImage::from_raw(img.width as u32, img.height as u32, img.rgb).unwrap();
+                let got = e.process(&img).unwrap();
+                if !got.is_empty() {
+                    false_frames[k] += 1;
+                }
+                if std::env::var_os("FAR_DEBUG").is_some() {
+                    for q in &got {
+                        let vis: f64 = q.landmarks.iter().map(|l| l.visibility).sum::<f64>() / 33.0;
+                        eprintln!(
+                            "k {k} p {p} f {f} flag {:.3} roi {:.1} at ({:.0},{:.0}) mean visibility {vis:.2}",
+                            q.flag, q.roi.size, q.roi.cx, q.roi.cy
+                        );
+                    }
+                }
+            }
+            runs[k] += e.detector_runs - before;
+        }
+    }
+    let n = people * frames;
+    println!(
+        "nobody: frames with somebody found {} / {} / {} of {n}; detector runs a clip {:.1} / {:.1} / {:.1}",
+        false_frames[0],
+        false_frames[1],
+        false_frames[2],
+        runs[0] as f64 / people as f64,
+        runs[1] as f64 / people as f64,
+        runs[2] as f64 / people as f64,
+    );
 }

@@ -317,20 +317,22 @@ fn reduced_pixel_level_gestures_decide_none() {
     assert!(wave > 25.0 && out < 6.0, "wave {wave}, arms out {out}");
 }
 
-/// Far users (issue 12): one person 12 m and 16 m ahead of a hovering drone
-/// (75 and 52 px tall), seen from behind over 8 frames, BlazePose heavy in
-/// tracking mode as the pipeline runs it. The whole frame finds them in no
-/// frame; the tiled looks find them (within the frames the fine squares
-/// are spread over) and the crop around the last pose keeps them, near the
-/// rig's joints. (`examples/far_users.rs` measures 10 people
+/// Far users (issue 12): one person 12, 16 and 25 m ahead of a hovering
+/// drone (75, 52 and 34 px tall), seen from behind over 12 frames,
+/// BlazePose heavy in tracking mode as the pipeline runs it. The whole frame
+/// finds them in no frame; the tiled looks find them (within the frames a
+/// level's squares are spread over), the eighth squares also at 25 m, and
+/// the crop around the last pose keeps them, near the rig's joints; nobody
+/// else is found. (`examples/far_users.rs` measures 10 people
 /// a distance from 4 to 25 m.)
 #[test]
 fn far_users_are_found_in_tiles_and_kept() {
     use deixis_vision::blazepose::{LandmarkModel, PoseEstimator, PoseOptions};
     let a = BodyAssets::load(&default_dir()).unwrap();
     let body = Body::new(&a, &Look::seeded(&a, 5), 1.75).unwrap();
+    const FRAMES: u64 = 12;
     let mut seen = Vec::new();
-    for d in [12.0, 16.0] {
+    for d in [12.0, 16.0, 25.0] {
         let b = Building {
             distance_m: d + 12.0,
             floors: 3,
@@ -339,19 +341,23 @@ fn far_users_are_found_in_tiles_and_kept() {
         };
         let facade = Facade::new(&b, 3);
         let posed = body.pose(&body.rest_arms(), [0.5, d], 0.0);
-        let mut found = [0; 2];
-        let (mut errs, mut first) = (Vec::new(), None);
-        for (k, tiles) in [false, true].into_iter().enumerate() {
+        // The whole frame alone; the tiles down to the quarter squares; down
+        // to the eighth squares (the default).
+        let mut found = [0; 3];
+        let mut errs = Vec::new();
+        for (k, levels) in [0, 2, 3].into_iter().enumerate() {
             let mut est = PoseEstimator::load_tract(
                 &default_model_dir(),
                 PoseOptions {
-                    tiles,
+                    tiles: levels > 0,
+                    tile_levels: levels,
                     model: LandmarkModel::Heavy,
                     ..PoseOptions::default()
                 },
             )
             .unwrap();
-            for f in 0..8u64 {
+            let mut first = None;
+            for f in 0..FRAMES {
                 let t = f as f64 / 16.0;
                 let cam = UavCamera {
                     intrinsics: Camera::BEBOP2,
@@ -365,24 +371,37 @@ fn far_users_are_found_in_tiles_and_kept() {
                 let torso = rig.get(joint::NECK).unwrap().dist(&rig.get(joint::MID_HIP).unwrap());
                 for p in est.process(&img).unwrap() {
                     let s = p.body25();
-                    if s.get(joint::NECK).unwrap().dist(&rig.get(joint::NECK).unwrap()) < torso {
-                        found[k] += 1;
-                        first = first.or(Some(f));
+                    assert!(
+                        s.get(joint::NECK).unwrap().dist(&rig.get(joint::NECK).unwrap()) < torso,
+                        "{d} m, {levels} levels, frame {f}: somebody found who is not the user"
+                    );
+                    found[k] += 1;
+                    first = first.or(Some(f));
+                    if k == 2 {
                         errs.extend((2..=7).filter_map(|j| Some(s.get(j)?.dist(&rig.get(j)?))));
                     }
                 }
             }
+            // Once found, kept in every later frame.
+            assert_eq!(
+                first.map(|f| FRAMES - f),
+                Some(found[k]).filter(|&n| n > 0),
+                "{d} m, {levels} levels"
+            );
         }
         errs.sort_by(f64::total_cmp);
         let med = errs.get(errs.len() / 2).copied().unwrap_or(f64::NAN);
-        println!("{d} m: found {found:?} of 8 frames, from frame {first:?}, joints 2-7 median {med:.1} px");
-        // Once found, kept in every later frame.
-        assert_eq!(first.map(|f| 8 - f), Some(found[1]), "lost after frame {first:?}");
+        println!("{d} m: found {found:?} of {FRAMES} frames, joints 2-7 median {med:.1} px (eighths)");
         seen.push((found, med));
     }
-    // Measured: found from the second frame (the first frame's share of the
-    // fine squares missed them), then kept; 1.0 and 0.8 px from the rig.
-    assert_eq!(seen.iter().map(|s| s.0).collect::<Vec<_>>(), vec![[0, 7], [0, 7]]);
+    // Measured: 12 and 16 m found from the second frame by the quarter
+    // squares (the first frame's share missed them), then kept; 25 m found
+    // only by the eighth squares, from the fifth frame; 1.0, 0.8 and 0.6 px
+    // from the rig.
+    assert_eq!(
+        seen.iter().map(|s| s.0).collect::<Vec<_>>(),
+        vec![[0, 11, 11], [0, 11, 11], [0, 0, 8]]
+    );
     for (_, med) in seen {
         assert!(med < 1.5, "joint error {med}");
     }

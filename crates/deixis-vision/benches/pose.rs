@@ -10,7 +10,7 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
-use deixis_vision::blazepose::{default_model_dir, LandmarkModel, PoseEstimator, PoseOptions};
+use deixis_vision::blazepose::{default_model_dir, LandmarkModel, PoseEstimator, PoseOptions, TILE_SIDES};
 use deixis_vision::media::Frames;
 
 fn frame() -> image::RgbImage {
@@ -38,8 +38,8 @@ fn bench_backend(c: &mut Criterion, name: &str, load: fn(PoseOptions) -> PoseEst
     });
     // A frame with nobody in it (a facade photo of the St Petersburg
     // validation set, resized), in tracking mode: the whole frame, the
-    // coarse tiles and a share of the fine ones, against the whole frame
-    // alone. (Not a flat grey frame: near-zero inputs make denormal
+    // half squares and a share of the quarter and eighth ones, against the
+    // same down to the quarter squares and the whole frame alone. (Not a flat grey frame: near-zero inputs make denormal
     // activations, which are slow on this CPU and not what a camera sees.)
     let empty = image::imageops::resize(
         &image::open(deixis_core::testdata::path("facades/val/images/img_1.jpg"))
@@ -50,9 +50,14 @@ fn bench_backend(c: &mut Criterion, name: &str, load: fn(PoseOptions) -> PoseEst
         image::imageops::FilterType::Triangle,
     );
     assert!(est.detect(&empty).unwrap().is_empty(), "nobody in the facade photo");
-    for (label, tiles) in [("stage-empty-856x480", true), ("stage-empty-no-tiles-856x480", false)] {
+    for (label, levels) in [
+        ("stage-empty-856x480", TILE_SIDES.len()),
+        ("stage-empty-to-quarters-856x480", 2),
+        ("stage-empty-no-tiles-856x480", 0),
+    ] {
         let mut e = load(PoseOptions {
-            tiles,
+            tiles: levels > 0,
+            tile_levels: levels,
             ..PoseOptions::default()
         });
         c.bench_function(&format!("pose/{name}/{label}"), |b| {

@@ -173,6 +173,9 @@ pub struct PoseOptions {
     /// When the whole frame shows nobody, look again in tiles (people far
     /// away); MediaPipe has no such pass.
     pub tiles: bool,
+    /// How many levels of [`TILE_SIDES`] the tiled look goes down to (all
+    /// three by default; 2 stops at the quarter squares, as before stop 28).
+    pub tile_levels: usize,
     /// The landmark model.
     pub model: LandmarkModel,
 }
@@ -187,6 +190,7 @@ impl Default for PoseOptions {
             redetect_every: 30,
             max_people: 4,
             tiles: true,
+            tile_levels: TILE_SIDES.len(),
             model: LandmarkModel::Full,
         }
     }
@@ -388,11 +392,24 @@ impl From<InferError> for PoseError {
 /// Sides of the detector's tiled looks, as fractions of the frame's long
 /// side, coarse to fine. A square of half the side sees a person down to
 /// about 110 px tall in an 856-px frame (8 m from the Bebop 2); a quarter
-/// sees them at half that (`examples/far_users.rs` in `deixis-pipeline`).
-pub const TILE_SIDES: [f64; 2] = [0.5, 0.25];
+/// sees them at half that, an eighth (107 px, seen 2.1× larger by the
+/// detector) down to about 35 px, 20–25 m away (`examples/far_users.rs` in
+/// `deixis-pipeline`).
+pub const TILE_SIDES: [f64; 3] = [0.5, 0.25, 0.125];
 
-/// On a video, the finest tiles are spread over this many frames.
-pub const FINE_TILES_EVERY: usize = 4;
+/// On a video, each level's squares are spread over this many frames (a
+/// look takes the next share of them, in turn): the half squares all at
+/// once, the 18 quarter squares of an 856 × 480 frame over 4 frames, its 84
+/// eighth squares over 16 (6 a look, every square within a second at 16
+/// fps). A still image gets every square of every level it reaches.
+pub const TILE_LOOKS: [usize; 3] = [1, 4, 16];
+
+/// The largest region, as a multiple of its square's side, that a tiled
+/// look keeps: in empty rendered scenes (`examples/far_users.rs`, the
+/// "nobody" row) the false people found in quarter and eighth squares had
+/// regions of 300–2000 px, 3–19 times their square, while the people it
+/// finds have regions under half their square (55–150 px).
+pub const MAX_TILE_REGION: f64 = 1.5;
 
 /// Centres of squares of side `s` covering a `w` × `h` image, neighbours
 /// overlapping by a third of `s` at least (one centred square along a side
@@ -428,9 +445,9 @@ pub struct PoseEstimator {
     outputs: Vec<Vec<f32>>,
     /// Detector runs so far (for reports and tests).
     pub detector_runs: u64,
-    /// Looks that reached the finest tiles on a video (see
+    /// Looks that reached each tile level on a video (see
     /// [`PoseEstimator::detect`]).
-    empty_looks: u64,
+    empty_looks: [u64; TILE_SIDES.len()],
 }
 
 impl PoseEstimator {
@@ -462,7 +479,7 @@ impl PoseEstimator {
             input: Vec::new(),
             outputs: Vec::new(),
             detector_runs: 0,
-            empty_looks: 0,
+            empty_looks: [0; TILE_SIDES.len()],
         })
     }
 
@@ -514,7 +531,7 @@ impl PoseEstimator {
     pub fn reset(&mut self) {
         self.tracks.clear();
         self.frame = 0;
-        self.empty_looks = 0;
+        self.empty_looks = [0; TILE_SIDES.len()];
     }
 
     /// Runs the detector on the square of side `side` centred at `c` (px):
@@ -561,33 +578,39 @@ impl PoseEstimator {
     /// side of [`TILE_SIDES`] in turn (coarse to fine, until one finds
     /// somebody), so that a person far from the drone (too small for the
     /// 224-pixel view of the whole frame) is still found. On a video
-    /// (tracking on) each look that reaches the finest level takes the next
-    /// 1/[`FINE_TILES_EVERY`] of its squares, in turn, so that a frame with
-    /// nobody in it costs a little more than the coarse level, and every
-    /// square is looked at within [`FINE_TILES_EVERY`] frames; a still
-    /// image gets them all.
+    /// (tracking on) each look that reaches a level takes the next
+    /// 1/[`TILE_LOOKS`] of its squares, in turn, so that a frame with nobody
+    /// in it costs a few detector runs a level, and every square of a level
+    /// is looked at within its [`TILE_LOOKS`] frames; a still image gets
+    /// them all.
     pub fn detect(&mut self, img: &RgbImage) -> Result<Vec<(PersonDetection, Roi)>, PoseError> {
         let (w, h) = (f64::from(img.width()), f64::from(img.height()));
         let side = w.max(h);
         let mut dets = self.detect_square(img, (w / 2.0, h / 2.0), side)?;
         if self.options.tiles {
-            for (level, frac) in TILE_SIDES.into_iter().enumerate() {
+            for (level, frac) in TILE_SIDES.into_iter().enumerate().take(self.options.tile_levels) {
                 if !dets.is_empty() {
                     break;
                 }
                 let centres = tile_centres(w, h, side * frac);
-                let (start, take) = if level + 1 == TILE_SIDES.len() && self.options.tracking {
-                    // A share of the finest squares a look, in turn.
-                    let take = centres.len().div_ceil(FINE_TILES_EVERY);
-                    let start = (self.empty_looks as usize).wrapping_mul(take) % centres.len().max(1);
-                    self.empty_looks += 1;
+                let (start, take) = if self.options.tracking {
+                    // A share of the level's squares a look, in turn.
+                    let take = centres.len().div_ceil(TILE_LOOKS[level]);
+                    let start = (self.empty_looks[level] as usize).wrapping_mul(take) % centres.len().max(1);
+                    self.empty_looks[level] += 1;
                     (start, take)
                 } else {
                     (0, centres.len())
                 };
                 for i in 0..take {
                     let (cx, cy) = centres[(start + i) % centres.len()];
-                    dets.extend(self.detect_square(img, (cx, cy), side * frac)?);
+                    let found = self.detect_square(img, (cx, cy), side * frac)?;
+                    // A person much larger than the square would have been
+                    // seen in a coarser look: such a region is a texture
+                    // the detector took for a body, not a far person.
+                    dets.extend(found.into_iter().filter(|d| {
+                        roi_from_detection(d, img.width(), img.height()).size <= MAX_TILE_REGION * side * frac
+                    }));
                 }
             }
         }
