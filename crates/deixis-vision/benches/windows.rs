@@ -65,6 +65,20 @@ fn bench(c: &mut Criterion) {
         c.bench_function("windows/builtin-856x480-ort", |b| {
             b.iter(|| det.detect(black_box(&img)).unwrap())
         });
+        // Within 384² on ONNX Runtime: the setting of the held-out bars.
+        let mut wide = WindowDetector::builtin_on(
+            deixis_vision::infer::Runtime::Ort,
+            &dir,
+            DetectOptions {
+                input_side: Some(384),
+                ..DetectOptions::default()
+            },
+        )
+        .unwrap();
+        assert_eq!(wide.input_for(856, 480), (512, 288));
+        c.bench_function("windows/builtin-856x480-side384-ort", |b| {
+            b.iter(|| wide.detect(black_box(&img)).unwrap())
+        });
     }
 }
 
