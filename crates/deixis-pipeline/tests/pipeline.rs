@@ -317,6 +317,57 @@ fn reduced_pixel_level_gestures_decide_none() {
     assert!(wave > 25.0 && out < 6.0, "wave {wave}, arms out {out}");
 }
 
+/// Nobody in view, nobody found: two of the empty scenes of
+/// `examples/far_users.rs` (seed 1, its scenes 5 and 7), 16 frames each from
+/// a hovering drone, with the tiled looks down to the quarter and to the
+/// eighth squares. Before the tiled looks' region bound
+/// (`MAX_TILE_REGION`), the example found a false person in 11 frames of
+/// scene 7 down to the quarter squares, and in 7 frames of scene 5 and 11
+/// of scene 7 down to the eighth squares (regions of 425–2060 px).
+#[test]
+fn empty_scenes_show_nobody_in_the_tiles() {
+    use deixis_sim::render::value_hash;
+    use deixis_vision::blazepose::{LandmarkModel, PoseEstimator, PoseOptions};
+    let seed = 1u64;
+    for p in [5u64, 7] {
+        let b = Building {
+            distance_m: 12.0 + 13.0 * value_hash(seed, p as i64, 99),
+            floors: 3,
+            columns: 6,
+            ..Building::default()
+        };
+        let facade = Facade::new(&b, seed ^ p);
+        for levels in [2, 3] {
+            let mut est = PoseEstimator::load_tract(
+                &default_model_dir(),
+                PoseOptions {
+                    tile_levels: levels,
+                    model: LandmarkModel::Heavy,
+                    ..PoseOptions::default()
+                },
+            )
+            .unwrap();
+            for f in 0..16u64 {
+                let t = f as f64 / 16.0;
+                let cam = UavCamera {
+                    intrinsics: Camera::BEBOP2,
+                    position_m: [0.03 * (0.9 * t).sin(), 0.03 * (0.6 * t).sin(), 2.0],
+                    yaw_rad: 0.0,
+                    pitch_rad: 4f64.to_radians(),
+                };
+                let img = render(&facade, &cam, &[], 2.0, seed ^ (p << 16) ^ f);
+                let img = image::RgbImage::from_raw(img.width as u32, img.height as u32, img.rgb).unwrap();
+                let got = est.process(&img).unwrap();
+                assert!(
+                    got.is_empty(),
+                    "scene {p}, {levels} levels, frame {f}: a false person, region {:?}",
+                    got.iter().map(|q| q.roi.size).collect::<Vec<_>>()
+                );
+            }
+        }
+    }
+}
+
 /// Far users (issue 12): one person 12, 16 and 25 m ahead of a hovering
 /// drone (75, 52 and 34 px tall), seen from behind over 12 frames,
 /// BlazePose heavy in tracking mode as the pipeline runs it. The whole frame
