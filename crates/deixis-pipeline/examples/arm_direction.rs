@@ -200,7 +200,7 @@ fn main() {
         let (js, je, jw) = if right { (2, 3, 4) } else { (5, 6, 7) };
         let (ms, me, mw) = if right { (12, 14, 16) } else { (11, 13, 15) };
         let img = render(&Facade::new(&b, seed ^ t), &cam, &[(&body, &posed)], 2.0, t);
-        let img = image::RgbImage::from_raw(img.width as u32, img.height as u32, img.rgb).unwrap();
+        let img = deixis_pipeline::pixels::rendered_image(img).unwrap();
         pose.reset();
         let people = pose.process(&img).unwrap();
         let j = &posed.joints;

@@ -31,6 +31,22 @@ use deixis_vision::blazepose::{default_model_dir, LandmarkModel, PoseEstimator, 
 /// Distances from the drone to the user, m.
 const DISTANCES: [f64; 6] = [4.0, 8.0, 12.0, 16.0, 20.0, 25.0];
 
+/// The drone hovering 2 m up at frame `f` (16 fps): a few centimetres of
+/// drift, and `bob_m` of it up and down.
+fn hovering(f: u64, bob_m: f64) -> UavCamera {
+    let t = f as f64 / 16.0;
+    UavCamera {
+        intrinsics: Camera::BEBOP2,
+        position_m: [
+            0.03 * (0.9 * t).sin(),
+            0.03 * (0.6 * t).sin(),
+            2.0 + bob_m * (1.3 * t).sin(),
+        ],
+        yaw_rad: 0.0,
+        pitch_rad: 4f64.to_radians(),
+    }
+}
+
 fn median(mut v: Vec<f64>) -> f64 {
     if v.is_empty() {
         return f64::NAN;
@@ -100,18 +116,7 @@ fn main() {
                 e.reset();
                 let before = e.detector_runs;
                 for f in 0..frames {
-                    // A hovering drone: a few centimetres of drift.
-                    let t = f as f64 / 16.0;
-                    let cam = UavCamera {
-                        intrinsics: Camera::BEBOP2,
-                        position_m: [
-                            0.03 * (0.9 * t).sin(),
-                            0.03 * (0.6 * t).sin(),
-                            2.0 + 0.015 * (1.3 * t).sin(),
-                        ],
-                        yaw_rad: 0.0,
-                        pitch_rad: 4f64.to_radians(),
-                    };
+                    let cam = hovering(f, 0.015);
                     let rig = rig_skeleton(&cam, &posed.joints);
                     if k == 0 && f == 0 {
                         if let Some(bx) = rig.bbox() {
@@ -119,7 +124,7 @@ fn main() {
                         }
                     }
                     let img = render(&facade, &cam, &[(&body, &posed)], 2.0, seed ^ (p << 16) ^ f);
-                    let img = image::RgbImage::from_raw(img.width as u32, img.height as u32, img.rgb).unwrap();
+                    let img = deixis_pipeline::pixels::rendered_image(img).unwrap();
                     let got = e.process(&img).unwrap();
                     let torso = match (rig.get(joint::NECK), rig.get(joint::MID_HIP)) {
                         (Some(a), Some(b)) => a.dist(&b),
@@ -198,15 +203,9 @@ fn main() {
             e.reset();
             let before = e.detector_runs;
             for f in 0..frames {
-                let t = f as f64 / 16.0;
-                let cam = UavCamera {
-                    intrinsics: Camera::BEBOP2,
-                    position_m: [0.03 * (0.9 * t).sin(), 0.03 * (0.6 * t).sin(), 2.0],
-                    yaw_rad: 0.0,
-                    pitch_rad: 4f64.to_radians(),
-                };
+                let cam = hovering(f, 0.0);
                 let img = render(&facade, &cam, &[], 2.0, seed ^ (p << 16) ^ f);
-                let img = image::RgbImage::from_raw(img.width as u32, img.height as u32, img.rgb).unwrap();
+                let img = deixis_pipeline::pixels::rendered_image(img).unwrap();
                 let got = e.process(&img).unwrap();
                 if !got.is_empty() {
                     false_frames[k] += 1;

@@ -319,8 +319,7 @@ impl Flight {
             2.0,
             self.script.seed ^ k as u64,
         );
-        let image = image::RgbImage::from_raw(f.width as u32, f.height as u32, f.rgb)
-            .ok_or_else(|| PipelineError("a rendered frame of the wrong size".into()))?;
+        let image = crate::pixels::rendered_image(f)?;
         Ok(SourceFrame {
             source: "flight".into(),
             index: k as u64,

@@ -250,9 +250,18 @@ fn arms_for(body: &Body, h: &Human, facade_y: f64, t: f64) -> (ArmsPose, Option<
     }
 }
 
+/// A rendered frame as an image; an error when its pixels do not fill its
+/// size.
+pub fn rendered_image(f: deixis_sim::pixels::Frame) -> Result<image::RgbImage, PipelineError> {
+    let size = |n: usize| u32::try_from(n).ok();
+    size(f.width)
+        .zip(size(f.height))
+        .and_then(|(w, h)| image::RgbImage::from_raw(w, h, f.rgb))
+        .ok_or_else(|| PipelineError("a rendered frame of the wrong size".into()))
+}
+
 fn to_image(f: deixis_sim::pixels::Frame, index: u64, t: f64, source: &str) -> Result<SourceFrame, PipelineError> {
-    let image = image::RgbImage::from_raw(f.width as u32, f.height as u32, f.rgb)
-        .ok_or_else(|| PipelineError("a rendered frame of the wrong size".into()))?;
+    let image = rendered_image(f)?;
     Ok(SourceFrame {
         source: source.to_string(),
         index,

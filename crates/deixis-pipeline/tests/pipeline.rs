@@ -26,7 +26,7 @@ fn frame(img: deixis_sim::pixels::Frame, index: u64) -> SourceFrame {
         source: "rendered".into(),
         index,
         t: index as f64 / 16.0,
-        image: image::RgbImage::from_raw(img.width as u32, img.height as u32, img.rgb).unwrap(),
+        image: deixis_pipeline::pixels::rendered_image(img).unwrap(),
     }
 }
 
@@ -317,6 +317,18 @@ fn reduced_pixel_level_gestures_decide_none() {
     assert!(wave > 25.0 && out < 6.0, "wave {wave}, arms out {out}");
 }
 
+/// The drone hovering 2 m up at frame `f` (16 fps), a few centimetres of
+/// drift, as `examples/far_users.rs` flies it.
+fn hovering(f: u64) -> UavCamera {
+    let t = f as f64 / 16.0;
+    UavCamera {
+        intrinsics: Camera::BEBOP2,
+        position_m: [0.03 * (0.9 * t).sin(), 0.03 * (0.6 * t).sin(), 2.0],
+        yaw_rad: 0.0,
+        pitch_rad: 4f64.to_radians(),
+    }
+}
+
 /// Nobody in view, nobody found: two of the empty scenes of
 /// `examples/far_users.rs` (seed 1, its scenes 5 and 7), 16 frames each from
 /// a hovering drone, with the tiled looks down to the quarter and to the
@@ -348,15 +360,9 @@ fn empty_scenes_show_nobody_in_the_tiles() {
             )
             .unwrap();
             for f in 0..16u64 {
-                let t = f as f64 / 16.0;
-                let cam = UavCamera {
-                    intrinsics: Camera::BEBOP2,
-                    position_m: [0.03 * (0.9 * t).sin(), 0.03 * (0.6 * t).sin(), 2.0],
-                    yaw_rad: 0.0,
-                    pitch_rad: 4f64.to_radians(),
-                };
+                let cam = hovering(f);
                 let img = render(&facade, &cam, &[], 2.0, seed ^ (p << 16) ^ f);
-                let img = image::RgbImage::from_raw(img.width as u32, img.height as u32, img.rgb).unwrap();
+                let img = deixis_pipeline::pixels::rendered_image(img).unwrap();
                 let got = est.process(&img).unwrap();
                 assert!(
                     got.is_empty(),
@@ -409,15 +415,9 @@ fn far_users_are_found_in_tiles_and_kept() {
             .unwrap();
             let mut first = None;
             for f in 0..FRAMES {
-                let t = f as f64 / 16.0;
-                let cam = UavCamera {
-                    intrinsics: Camera::BEBOP2,
-                    position_m: [0.03 * (0.9 * t).sin(), 0.03 * (0.6 * t).sin(), 2.0],
-                    yaw_rad: 0.0,
-                    pitch_rad: 4f64.to_radians(),
-                };
+                let cam = hovering(f);
                 let img = render(&facade, &cam, &[(&body, &posed)], 2.0, f);
-                let img = image::RgbImage::from_raw(img.width as u32, img.height as u32, img.rgb).unwrap();
+                let img = deixis_pipeline::pixels::rendered_image(img).unwrap();
                 let rig = rig_skeleton(&cam, &posed.joints);
                 let torso = rig.get(joint::NECK).unwrap().dist(&rig.get(joint::MID_HIP).unwrap());
                 for p in est.process(&img).unwrap() {
