@@ -407,8 +407,8 @@ pub const TILE_LOOKS: [usize; 3] = [1, 4, 16];
 /// The largest region, as a multiple of its square's side, that a tiled
 /// look keeps: in empty rendered scenes (`examples/far_users.rs`, the
 /// "nobody" row) the false people found in quarter and eighth squares had
-/// regions of 300–2000 px, 3–19 times their square, while the people it
-/// finds have regions under half their square (55–150 px).
+/// regions of 300–2000 px, about 3–10 times their square, while a person
+/// found 20 m away has a region of 55–60 px, about half an eighth square.
 pub const MAX_TILE_REGION: f64 = 1.5;
 
 /// Centres of squares of side `s` covering a `w` × `h` image, neighbours
