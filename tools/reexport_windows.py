@@ -44,19 +44,15 @@ def folded(net):
     return net
 
 
-def main():
-    ap = argparse.ArgumentParser()
-    ap.add_argument("onnx", help="an ONNX file written by train_windows.py")
-    ap.add_argument("--arch", choices=["fpn3x3", "fpnsep"], default="fpn3x3")
-    ap.add_argument("--out", required=True)
-    a = ap.parse_args()
-    src = onnx.load(a.onnx)
+def rebuilt(src, arch):
+    """The folded net of `arch` (eval mode) with the weights of the ONNX
+    model `src` (an onnx.ModelProto written by train_windows.py)."""
     init = {t.name: numpy_helper.to_array(t) for t in src.graph.initializer}
     convs = [n for n in src.graph.node if n.op_type == "Conv"]
-    net = folded(tw.Net(arch=a.arch)).eval()
+    net = folded(tw.Net(arch=arch)).eval()
     mods = [m for m in net.modules() if isinstance(m, nn.Conv2d)]
     if len(mods) != len(convs):
-        raise SystemExit(f"{a.onnx} has {len(convs)} convolutions, arch {a.arch} has {len(mods)}")
+        raise SystemExit(f"the model has {len(convs)} convolutions, arch {arch} has {len(mods)}")
     with torch.no_grad():
         for m, n in zip(mods, convs):
             w, b = init[n.input[1]], init[n.input[2]]
@@ -64,6 +60,17 @@ def main():
                 raise SystemExit(f"{n.name}: weight {w.shape} against {tuple(m.weight.shape)}")
             m.weight.copy_(torch.from_numpy(w))
             m.bias.copy_(torch.from_numpy(b))
+    return net
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("onnx", help="an ONNX file written by train_windows.py")
+    ap.add_argument("--arch", choices=["fpn3x3", "fpnsep", "stemsep", "allsep"], default="fpn3x3")
+    ap.add_argument("--out", required=True)
+    a = ap.parse_args()
+    src = onnx.load(a.onnx)
+    net = rebuilt(src, a.arch)
     dims = [d.dim_value for d in src.graph.input[0].type.tensor_type.shape.dim]
     size = dims[2] if len(dims) == 4 and dims[2] > 0 else 288
     # The same numbers as the source graph at its own size (ONNX Runtime

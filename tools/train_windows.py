@@ -102,22 +102,35 @@ def sep(ci, co):
                          nn.Conv2d(co, co, 3, 1, 1, groups=co, bias=False), nn.BatchNorm2d(co), nn.SiLU())
 
 
+def down(ci, co):
+    """A cheap stride-2 3x3: depthwise 3x3 at stride 2, then 1x1 to co channels."""
+    return nn.Sequential(nn.Conv2d(ci, ci, 3, 2, 1, groups=ci, bias=False), nn.BatchNorm2d(ci), nn.SiLU(),
+                         nn.Conv2d(ci, co, 1, bias=False), nn.BatchNorm2d(co), nn.SiLU())
+
+
 class Net(nn.Module):
     """arch "fpn3x3" (the stop-15 weights): full 3x3 convolutions in the FPN
     and the head, which at stride 8 are two thirds of the compute;
     "fpnsep": the same backbone with the FPN's and the head's 3x3s made
     separable (1x1 then depthwise), about half the compute, so that a larger
-    input fits the same time."""
+    input fits the same time; "stemsep": "fpnsep" with the backbone's
+    second stride-2 3x3 (s4, which tract runs as a slow direct convolution)
+    made separable too (depthwise at stride 2, then 1x1); "allsep": every
+    stride-2 3x3 after the first so. The last two fit 15 ms at 512 x 288 on
+    tract and lose 0.06-0.08 AP50 on CMP (README, "The input side")."""
     STRIDE = 8
 
     def __init__(self, w=(16, 32, 64, 96, 128), arch="fpn3x3"):
         super().__init__()
         self.s2 = conv(3, w[0], 2)
-        self.s4 = nn.Sequential(conv(w[0], w[1], 2), Block(w[1]))
-        self.s8 = nn.Sequential(conv(w[1], w[2], 2), Block(w[2]), Block(w[2]))
-        self.s16 = nn.Sequential(conv(w[2], w[3], 2), Block(w[3]), Block(w[3]))
-        self.s32 = nn.Sequential(conv(w[3], w[4], 2), Block(w[4]), Block(w[4]))
-        c3 = {"fpn3x3": conv, "fpnsep": sep}[arch]
+        full = lambda ci, co: conv(ci, co, 2)  # noqa: E731
+        d4 = down if arch in ("stemsep", "allsep") else full
+        d2 = down if arch == "allsep" else full
+        self.s4 = nn.Sequential(d4(w[0], w[1]), Block(w[1]))
+        self.s8 = nn.Sequential(d2(w[1], w[2]), Block(w[2]), Block(w[2]))
+        self.s16 = nn.Sequential(d2(w[2], w[3]), Block(w[3]), Block(w[3]))
+        self.s32 = nn.Sequential(d2(w[3], w[4]), Block(w[4]), Block(w[4]))
+        c3 = conv if arch == "fpn3x3" else sep
         self.lat16 = c3(w[4] + w[3], w[3])
         self.lat8 = c3(w[3] + w[2], 64)
         self.head = nn.Sequential(c3(64, 64), Block(64), nn.Conv2d(64, 5, 1))
@@ -292,6 +305,18 @@ def loss_fn(raw, pos, tb):
     return cls_loss + 2.0 * box_loss, cls_loss.item(), box_loss.item()
 
 
+def distill_loss(raw, teacher_raw):
+    """Knowledge distillation from a teacher's raw output on the same batch:
+    BCE of the student's score to the teacher's score on every cell, and
+    the L1 distance of the box's log distances weighted by the teacher's
+    score (normalised by that weight's sum)."""
+    ts = torch.sigmoid(teacher_raw[:, 0])
+    w = ts.sum().clamp(min=1.0)
+    cls = F.binary_cross_entropy_with_logits(raw[:, 0], ts, reduction="sum") / w
+    box = (ts * (raw[:, 1:5] - teacher_raw[:, 1:5]).abs().sum(1)).sum() / w
+    return cls + box
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--data", default="../shared/data/facades")
@@ -309,7 +334,10 @@ def main():
     ap.add_argument("--scale", type=float, nargs=2, default=[0.55, 1.6])
     ap.add_argument("--perspective", type=float, default=4e-4)
     ap.add_argument("--noise", type=float, default=0.0)
-    ap.add_argument("--arch", choices=["fpn3x3", "fpnsep"], default="fpn3x3")
+    ap.add_argument("--arch", choices=["fpn3x3", "fpnsep", "stemsep", "allsep"], default="fpn3x3")
+    ap.add_argument("--teacher", metavar="ONNX",
+                    help="also learn from this trained model's outputs (one of this script's, arch fpn3x3)")
+    ap.add_argument("--teacher-weight", type=float, default=1.0)
     a = ap.parse_args()
     global SCALE, PERSPECTIVE, NOISE
     SCALE, PERSPECTIVE, NOISE = tuple(a.scale), a.perspective, a.noise
@@ -333,6 +361,13 @@ def main():
     imgs = torch.from_numpy(np.concatenate(all_imgs))
     print(f"{len(boxes)} training images, {sum(len(b) for b in boxes)} windows, cached in {time.time() - t0:.1f} s", flush=True)
     net = Net(arch=a.arch)
+    teacher = None
+    if a.teacher:
+        import onnx
+        import reexport_windows
+        teacher = reexport_windows.rebuilt(onnx.load(a.teacher), "fpn3x3")
+        for p in teacher.parameters():
+            p.requires_grad_(False)
     print(f"{sum(p.numel() for p in net.parameters())} parameters", flush=True)
     opt = torch.optim.AdamW(net.parameters(), lr=a.lr, weight_decay=5e-4)
     steps = a.epochs * math.ceil(len(boxes) / a.batch)
@@ -352,7 +387,12 @@ def main():
             # BatchNorm's running statistics move in the forward pass, before
             # the loss is known: kept so that a skipped batch leaves none.
             stats = [b.clone() for b in bn_buffers]
-            loss, lc, lb = loss_fn(net.raw(x), pos, tb)
+            raw = net.raw(x)
+            loss, lc, lb = loss_fn(raw, pos, tb)
+            if teacher is not None:
+                with torch.no_grad():
+                    traw = teacher.raw(x)
+                loss = loss + a.teacher_weight * distill_loss(raw, traw)
             opt.zero_grad()
             loss.backward()
             gn = torch.nn.utils.clip_grad_norm_(net.parameters(), 10.0)

@@ -53,6 +53,19 @@ fn bench(c: &mut Criterion) {
         c.bench_function(&format!("windows/{name}-856x480"), |b| {
             b.iter(|| d.detect(black_box(&img)).unwrap())
         });
+        // And within 384², beside the built-in model's side384 case.
+        let mut d = WindowDetector::load_onnx(
+            std::path::Path::new(path),
+            DetectOptions {
+                input_side: Some(384),
+                ..DetectOptions::default()
+            },
+        )
+        .unwrap();
+        d.detect(&img).unwrap();
+        c.bench_function(&format!("windows/{name}-856x480-side384"), |b| {
+            b.iter(|| d.detect(black_box(&img)).unwrap())
+        });
     }
     // The same model on ONNX Runtime (one intra-op thread), as `deixis live
     // --backend ort` runs it.
