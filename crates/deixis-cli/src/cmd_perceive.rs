@@ -55,6 +55,8 @@ pub struct Args {
     /// arm, about 3× the compute) or full (MediaPipe's default, faster).
     #[arg(long, value_name = "MODEL", default_value = "heavy")]
     pose_model: LandmarkModel,
+    #[arg(long, value_name = "N", default_value_t = deixis_vision::blazepose::TILE_SIDES.len(), help = crate::io::POSE_TILES_HELP)]
+    pose_tiles: usize,
     /// A YOLO window detector (ONNX) instead of the built-in one.
     #[arg(long, value_name = "FILE")]
     detector_model: Option<PathBuf>,
@@ -95,6 +97,7 @@ pub fn run(a: Args) -> Result<()> {
         model: a.pose_model,
         ..PoseOptions::default()
     };
+    crate::io::pose_tiles(a.pose_tiles, &mut cfg.pose)?;
     let defaults = DetectOptions::for_model(a.detector_model.is_none());
     cfg.detect = DetectOptions {
         classes: crate::io::classes(&a.window_class, "--window-class")?,

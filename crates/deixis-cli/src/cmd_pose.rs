@@ -65,6 +65,8 @@ pub struct Args {
     /// arm, about 3× the compute) or full (MediaPipe's default, faster).
     #[arg(long, value_name = "MODEL", default_value = "heavy")]
     pose_model: LandmarkModel,
+    #[arg(long, value_name = "N", default_value_t = deixis_vision::blazepose::TILE_SIDES.len(), help = crate::io::POSE_TILES_HELP)]
+    pose_tiles: usize,
     /// Most people per frame.
     #[arg(long, default_value_t = 4)]
     max_people: usize,
@@ -94,12 +96,13 @@ pub fn run(a: Args) -> Result<()> {
     let video = is_video(&a.input);
     crate::io::in_range("--max-people", a.max_people, 1, MAX_PEOPLE)?;
     crate::io::check_fps(a.fps)?;
-    let options = PoseOptions {
+    let mut options = PoseOptions {
         tracking: video && !a.no_tracking,
         max_people: a.max_people,
         model: a.pose_model,
         ..PoseOptions::default()
     };
+    crate::io::pose_tiles(a.pose_tiles, &mut options)?;
     let dir = a.models.clone().unwrap_or_else(default_model_dir);
     let mut est = match a.backend {
         Runtime::Tract => PoseEstimator::load_tract(&dir, options)?,

@@ -78,6 +78,18 @@ pub fn in_range(flag: &str, v: usize, lo: usize, hi: usize) -> Result<()> {
     Ok(())
 }
 
+/// The help of `--pose-tiles`, as `pose`, `perceive` and `live` take it.
+pub const POSE_TILES_HELP: &str = "How far down BlazePose looks for people far away when the whole frame shows nobody: 0 not at all, 1 in half squares, 2 down to quarter squares, 3 down to eighths (people 20-25 m away, 45-60 px tall; the default). Each level costs more on a frame with nobody in it";
+
+/// `--pose-tiles N` into the pose options: 0 no tiled look, N > 0 down to
+/// the Nth of [`deixis_vision::blazepose::TILE_SIDES`].
+pub fn pose_tiles(n: usize, options: &mut deixis_vision::blazepose::PoseOptions) -> Result<()> {
+    in_range("--pose-tiles", n, 0, deixis_vision::blazepose::TILE_SIDES.len())?;
+    options.tiles = n > 0;
+    options.tile_levels = n;
+    Ok(())
+}
+
 /// Checks a real-valued flag against its bounds (NaN and infinities out).
 pub fn in_range_f64(flag: &str, v: f64, lo: f64, hi: f64) -> Result<()> {
     if !(v.is_finite() && (lo..=hi).contains(&v)) {
@@ -476,6 +488,24 @@ pub fn out(text: &str) -> Result<()> {
 #[allow(clippy::unwrap_used, clippy::expect_used)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn pose_tiles_set_how_deep_the_far_look_goes() {
+        use deixis_vision::blazepose::PoseOptions;
+        let mut o = PoseOptions::default();
+        pose_tiles(0, &mut o).unwrap();
+        assert!(!o.tiles, "0 turns the tiled look off");
+        for n in 1..=3 {
+            pose_tiles(n, &mut o).unwrap();
+            assert!(o.tiles);
+            assert_eq!(o.tile_levels, n);
+        }
+        // The flag's default is the library's.
+        assert_eq!(o, PoseOptions::default());
+        let before = o;
+        assert!(pose_tiles(4, &mut o).is_err());
+        assert_eq!(o, before, "a refused value changes nothing");
+    }
 
     #[test]
     fn a_symlink_is_followed_and_stays_a_link() {

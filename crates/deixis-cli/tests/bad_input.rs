@@ -128,6 +128,18 @@ fn sizes_from_flags_are_bounded_before_allocating() {
         &["pose", "--input", s(d.path()), "--max-people", "0"],
         "--max-people 0: must be 1 to 100",
     );
+    // The tiled look for far people: levels 0 to 3, in each command that
+    // runs the pose stage.
+    for cmd in ["pose", "perceive", "live"] {
+        let src = if cmd == "live" { "--source" } else { "--input" };
+        let out = d.path().join("never.jsonl");
+        let mut args = vec![cmd, src, s(d.path()), "--camera", s(&cam), "--pose-tiles", "4"];
+        if cmd == "perceive" {
+            args.extend(["--log", s(&out)]);
+        }
+        fails(&args, "--pose-tiles 4: must be 0 to 3");
+        assert!(!out.exists());
+    }
     fails(
         &["detect", "--input", s(d.path()), "--min-score", "NaN"],
         "--min-score NaN: must be a number from 0 to 1",

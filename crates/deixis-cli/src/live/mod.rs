@@ -90,6 +90,8 @@ pub struct Args {
     /// BlazePose's landmark model: full (faster, the live default) or heavy.
     #[arg(long, value_name = "MODEL", default_value = "full")]
     pose_model: LandmarkModel,
+    #[arg(long, value_name = "N", default_value_t = deixis_vision::blazepose::TILE_SIDES.len(), help = crate::io::POSE_TILES_HELP)]
+    pose_tiles: usize,
     /// The selector: fused-ray (ours, default), paper-3d or paper-2d.
     #[arg(long, default_value = "fused-ray")]
     method: String,
@@ -559,6 +561,7 @@ pub fn run(a: Args) -> Result<()> {
     let cf = crate::io::camera_file(&a.camera)?;
     let mut cfg = PerceptionConfig::live(cf, a.models.clone().unwrap_or_else(default_model_dir), a.backend);
     cfg.pose.model = a.pose_model;
+    crate::io::pose_tiles(a.pose_tiles, &mut cfg.pose)?;
     cfg.windows_every = a.windows_every;
     cfg.detect.tiles = a.tiles;
     cfg.detect.input_side = a.input_side;
