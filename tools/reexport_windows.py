@@ -44,12 +44,12 @@ def folded(net):
     return net
 
 
-def rebuilt(src, arch):
+def rebuilt(src, arch, head=48):
     """The folded net of `arch` (eval mode) with the weights of the ONNX
     model `src` (an onnx.ModelProto written by train_windows.py)."""
     init = {t.name: numpy_helper.to_array(t) for t in src.graph.initializer}
     convs = [n for n in src.graph.node if n.op_type == "Conv"]
-    net = folded(tw.Net(arch=arch)).eval()
+    net = folded(tw.Net(arch=arch, head=head)).eval()
     mods = [m for m in net.modules() if isinstance(m, nn.Conv2d)]
     if len(mods) != len(convs):
         raise SystemExit(f"the model has {len(convs)} convolutions, arch {arch} has {len(mods)}")
@@ -66,11 +66,12 @@ def rebuilt(src, arch):
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("onnx", help="an ONNX file written by train_windows.py")
-    ap.add_argument("--arch", choices=["fpn3x3", "fpnsep", "stemsep", "allsep"], default="fpn3x3")
+    ap.add_argument("--arch", choices=tw.ARCHS, default="fpn3x3")
+    ap.add_argument("--head", type=int, default=48, help='the stride-8 width of arch "lite"')
     ap.add_argument("--out", required=True)
     a = ap.parse_args()
     src = onnx.load(a.onnx)
-    net = rebuilt(src, a.arch)
+    net = rebuilt(src, a.arch, a.head)
     dims = [d.dim_value for d in src.graph.input[0].type.tensor_type.shape.dim]
     size = dims[2] if len(dims) == 4 and dims[2] > 0 else 288
     # The same numbers as the source graph at its own size (ONNX Runtime

@@ -102,10 +102,18 @@ def sep(ci, co):
                          nn.Conv2d(co, co, 3, 1, 1, groups=co, bias=False), nn.BatchNorm2d(co), nn.SiLU())
 
 
+def reduced(ci, co, mid):
+    """A 3x3 on fewer channels: 1x1 from ci to mid, then a full 3x3 to co."""
+    return nn.Sequential(nn.Conv2d(ci, mid, 1, bias=False), nn.BatchNorm2d(mid), nn.SiLU(), conv(mid, co))
+
+
 def down(ci, co):
     """A cheap stride-2 3x3: depthwise 3x3 at stride 2, then 1x1 to co channels."""
     return nn.Sequential(nn.Conv2d(ci, ci, 3, 2, 1, groups=ci, bias=False), nn.BatchNorm2d(ci), nn.SiLU(),
                          nn.Conv2d(ci, co, 1, bias=False), nn.BatchNorm2d(co), nn.SiLU())
+
+
+ARCHS = ["fpn3x3", "fpnsep", "stemsep", "allsep", "lite"]
 
 
 class Net(nn.Module):
@@ -117,23 +125,35 @@ class Net(nn.Module):
     second stride-2 3x3 (s4, which tract runs as a slow direct convolution)
     made separable too (depthwise at stride 2, then 1x1); "allsep": every
     stride-2 3x3 after the first so. The last two fit 15 ms at 512 x 288 on
-    tract and lose 0.06-0.08 AP50 on CMP (README, "The input side")."""
+    tract and lose 0.06-0.08 AP50 on CMP (README, "The input side").
+    "lite" keeps full 3x3s (which tract runs as matrix products) but on
+    fewer channels: each lateral first reduces its concatenation by a 1x1
+    (to `head` channels at stride 8, 64 at stride 16), the stride-8 path is
+    `head` channels wide (48 by default) and s4 is "stemsep"'s: 323 M
+    multiply-adds at 512 x 288 (289 M at 40, 260 M at 32) against 619 M.
+    Trained at 40 and 32, it loses 0.05-0.06 AP50 on CMP as the other two
+    do (README, "The input side")."""
     STRIDE = 8
 
-    def __init__(self, w=(16, 32, 64, 96, 128), arch="fpn3x3"):
+    def __init__(self, w=(16, 32, 64, 96, 128), arch="fpn3x3", head=48):
         super().__init__()
         self.s2 = conv(3, w[0], 2)
         full = lambda ci, co: conv(ci, co, 2)  # noqa: E731
-        d4 = down if arch in ("stemsep", "allsep") else full
+        d4 = down if arch in ("stemsep", "allsep", "lite") else full
         d2 = down if arch == "allsep" else full
         self.s4 = nn.Sequential(d4(w[0], w[1]), Block(w[1]))
         self.s8 = nn.Sequential(d2(w[1], w[2]), Block(w[2]), Block(w[2]))
         self.s16 = nn.Sequential(d2(w[2], w[3]), Block(w[3]), Block(w[3]))
         self.s32 = nn.Sequential(d2(w[3], w[4]), Block(w[4]), Block(w[4]))
-        c3 = conv if arch == "fpn3x3" else sep
-        self.lat16 = c3(w[4] + w[3], w[3])
-        self.lat8 = c3(w[3] + w[2], 64)
-        self.head = nn.Sequential(c3(64, 64), Block(64), nn.Conv2d(64, 5, 1))
+        if arch == "lite":
+            self.lat16 = reduced(w[4] + w[3], w[3], 64)
+            self.lat8 = reduced(w[3] + w[2], head, head)
+            self.head = nn.Sequential(conv(head, head), Block(head), nn.Conv2d(head, 5, 1))
+        else:
+            c3 = conv if arch == "fpn3x3" else sep
+            self.lat16 = c3(w[4] + w[3], w[3])
+            self.lat8 = c3(w[3] + w[2], 64)
+            self.head = nn.Sequential(c3(64, 64), Block(64), nn.Conv2d(64, 5, 1))
         nn.init.constant_(self.head[-1].bias[:1], -4.0)
 
     def raw(self, x):
@@ -334,7 +354,8 @@ def main():
     ap.add_argument("--scale", type=float, nargs=2, default=[0.55, 1.6])
     ap.add_argument("--perspective", type=float, default=4e-4)
     ap.add_argument("--noise", type=float, default=0.0)
-    ap.add_argument("--arch", choices=["fpn3x3", "fpnsep", "stemsep", "allsep"], default="fpn3x3")
+    ap.add_argument("--arch", choices=ARCHS, default="fpn3x3")
+    ap.add_argument("--head", type=int, default=48, help='the stride-8 width of arch "lite"')
     ap.add_argument("--teacher", metavar="ONNX",
                     help="also learn from this trained model's outputs (one of this script's, arch fpn3x3)")
     ap.add_argument("--teacher-weight", type=float, default=1.0)
@@ -360,7 +381,7 @@ def main():
         boxes += bx
     imgs = torch.from_numpy(np.concatenate(all_imgs))
     print(f"{len(boxes)} training images, {sum(len(b) for b in boxes)} windows, cached in {time.time() - t0:.1f} s", flush=True)
-    net = Net(arch=a.arch)
+    net = Net(arch=a.arch, head=a.head)
     teacher = None
     if a.teacher:
         import onnx
