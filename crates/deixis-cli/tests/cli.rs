@@ -521,6 +521,75 @@ fn draw_a_trial() {
     assert!(stderr(&o).contains("no trial `nope`"));
 }
 
+/// `draw --frames`: the drawing is made over the picture of the frame
+/// nearest the trial's middle frame in time (each frame here is one flat
+/// colour that names its index), and frames of another size than the
+/// log's camera are refused.
+#[test]
+fn draw_over_the_frames() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path().to_str().unwrap();
+    assert!(deixis(&["simulate", "--protocol", "table2", "--write", d])
+        .status
+        .success());
+    let log = format!("{d}/table2-gazebo.jsonl");
+    // The trial's middle frame: its times start at 0, 16 a second.
+    let ts: Vec<f64> = std::fs::read_to_string(&log)
+        .unwrap()
+        .lines()
+        .filter(|l| l.contains("\"exp3-p2-w3\""))
+        .map(|l| {
+            serde_json::from_str::<serde_json::Value>(l).unwrap()["t"]
+                .as_f64()
+                .unwrap()
+        })
+        .collect();
+    let want = (ts[ts.len() / 2] * 16.0).round() as u8;
+    assert_eq!(want, 32);
+    let (frames, small) = (dir.path().join("frames"), dir.path().join("small"));
+    std::fs::create_dir_all(&frames).unwrap();
+    std::fs::create_dir_all(&small).unwrap();
+    for k in 0..48u8 {
+        image::RgbImage::from_pixel(856, 480, image::Rgb([k, 100, 200]))
+            .save(frames.join(format!("{k:06}.png")))
+            .unwrap();
+    }
+    image::RgbImage::from_pixel(64, 64, image::Rgb([0, 0, 0]))
+        .save(small.join("000000.png"))
+        .unwrap();
+    let png = dir.path().join("over.png");
+    let draw = |src: &Path, out: &Path| {
+        deixis(&[
+            "draw",
+            "--log",
+            &log,
+            "--trial",
+            "exp3-p2-w3",
+            "--frames",
+            src.to_str().unwrap(),
+            "--fps",
+            "16",
+            "-o",
+            out.to_str().unwrap(),
+        ])
+    };
+    let o = draw(&frames, &png);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let img = image::open(&png).unwrap().to_rgb8();
+    assert_eq!(img.dimensions(), (856, 480));
+    // A corner nothing is drawn on shows the picture of frame 32.
+    assert_eq!(img.get_pixel(855, 479).0, [want, 100, 200]);
+    let bad = dir.path().join("bad.png");
+    let o = draw(&small, &bad);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        stderr(&o).contains("its frames are 64x64 px, the log's camera 856x480 px"),
+        "{}",
+        stderr(&o)
+    );
+    assert!(!bad.exists());
+}
+
 /// `deixis pose` on the real video: a JSON line per frame with BODY_25
 /// people, OpenPose files that `import openpose` reads back, drawings, an
 /// observation log that `select` replays; and clear errors on bad input.
