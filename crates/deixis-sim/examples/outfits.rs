@@ -1,0 +1,100 @@
+//! The rendered body in each of its outfits: a sheet with one column per
+//! outfit, the user facing the drone in the calibration's T-pose (top) and
+//! seen from behind pointing at the facade (bottom), as the pixel-level
+//! simulator renders them (build, height, hair and colours drawn from the
+//! seed as for a simulated user).
+//!
+//! `cargo run --release -p deixis-sim --example outfits -- [SEED] [OUT.png]`
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+use deixis_sim::body::{ArmsPose, Body, BodyAssets, Look};
+use deixis_sim::geom::{unit, UavCamera};
+use deixis_sim::pixels::{render, Facade};
+use deixis_sim::scene::Building;
+use image::{imageops, RgbImage};
+
+/// One panel of the sheet, px.
+const PANEL: (u32, u32) = (270, 300);
+
+/// The person's region in the frame: the projected joints' box, grown by a
+/// share of its height (more above, for the head), at the panel's aspect.
+fn crop(img: &RgbImage, cam: &UavCamera, joints: &[[f64; 3]]) -> RgbImage {
+    let uv: Vec<[f64; 2]> = joints.iter().filter_map(|j| cam.project(*j)).map(|(p, _)| p).collect();
+    let (mut x0, mut y0, mut x1, mut y1) = (f64::MAX, f64::MAX, f64::MIN, f64::MIN);
+    for p in &uv {
+        (x0, y0, x1, y1) = (x0.min(p[0]), y0.min(p[1]), x1.max(p[0]), y1.max(p[1]));
+    }
+    let h = (y1 - y0) * 1.35;
+    let w = h * f64::from(PANEL.0) / f64::from(PANEL.1);
+    let (cx, top) = ((x0 + x1) / 2.0, y0 - 0.2 * (y1 - y0));
+    let left = (cx - w / 2.0).clamp(0.0, f64::from(img.width()) - w);
+    let top = top.clamp(0.0, f64::from(img.height()) - h);
+    let view = imageops::crop_imm(img, left as u32, top as u32, w as u32, h as u32).to_image();
+    imageops::resize(&view, PANEL.0, PANEL.1, imageops::FilterType::Triangle)
+}
+
+fn main() {
+    let a: Vec<String> = std::env::args().collect();
+    let seed: u64 = a.get(1).map_or(1, |s| s.parse().unwrap());
+    let out = a.get(2).map_or("outfits.png".to_string(), |s| s.clone());
+    let assets = BodyAssets::load(&deixis_sim::body::default_dir()).unwrap();
+    let n = assets.outfits.len();
+    let facade = Facade::new(
+        &Building {
+            distance_m: 14.0,
+            floors: 3,
+            columns: 5,
+            ..Building::default()
+        },
+        5,
+    );
+    let mut sheet = RgbImage::from_pixel(PANEL.0 * n as u32, PANEL.1 * 2, image::Rgb([255, 255, 255]));
+    for k in 0..n {
+        let mut look = Look::seeded(&assets, seed.wrapping_mul(31).wrapping_add(k as u64));
+        look.outfit = k;
+        let body = Body::new(&assets, &look, 1.62 + 0.08 * k as f64).unwrap();
+        // Top: 3 m ahead, facing the drone, arms out (the calibration).
+        let front = UavCamera {
+            intrinsics: deixis_core::camera::Camera::BEBOP2,
+            position_m: [0.0, 0.0, 1.5],
+            yaw_rad: 0.0,
+            pitch_rad: 0.0,
+        };
+        let tpose = ArmsPose {
+            right: ([1.0, 0.0, 0.0], [1.0, 0.0, 0.0]),
+            left: ([-1.0, 0.0, 0.0], [-1.0, 0.0, 0.0]),
+        };
+        let posed = body.pose(&tpose, [0.0, 3.0], std::f64::consts::PI);
+        let f = render(&facade, &front, &[(&body, &posed)], 2.0, seed);
+        let img = RgbImage::from_raw(f.width as u32, f.height as u32, f.rgb).unwrap();
+        imageops::replace(
+            &mut sheet,
+            &crop(&img, &front, &posed.joints),
+            i64::from(PANEL.0) * k as i64,
+            0,
+        );
+        // Bottom: 4 m ahead of the drone, seen from behind and above,
+        // pointing up at the facade with the right arm.
+        let behind = UavCamera {
+            intrinsics: deixis_core::camera::Camera::BEBOP2,
+            position_m: [0.3, 0.0, 2.2],
+            yaw_rad: 0.0,
+            pitch_rad: 6f64.to_radians(),
+        };
+        let dir = unit([0.5, 1.0, 0.35]);
+        let point = ArmsPose {
+            right: (dir, dir),
+            left: body.rest_arms().left,
+        };
+        let posed = body.pose(&point, [0.0, 4.0], 0.0);
+        let f = render(&facade, &behind, &[(&body, &posed)], 2.0, seed);
+        let img = RgbImage::from_raw(f.width as u32, f.height as u32, f.rgb).unwrap();
+        imageops::replace(
+            &mut sheet,
+            &crop(&img, &behind, &posed.joints),
+            i64::from(PANEL.0) * k as i64,
+            i64::from(PANEL.1),
+        );
+    }
+    sheet.save(&out).unwrap();
+    eprintln!("wrote {out}: {n} outfits");
+}
