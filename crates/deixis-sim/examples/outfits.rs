@@ -32,6 +32,32 @@ fn crop(img: &RgbImage, cam: &UavCamera, joints: &[[f64; 3]]) -> RgbImage {
     imageops::resize(&view, PANEL.0, PANEL.1, imageops::FilterType::Triangle)
 }
 
+/// The body posed with `arms`, `ahead_m` in front of a Bebop 2 at
+/// `camera_m` looking along +y (pitched down by `pitch_deg`), rendered and
+/// cropped to one panel.
+#[allow(clippy::too_many_arguments)]
+fn panel(
+    facade: &Facade,
+    body: &Body,
+    camera_m: [f64; 3],
+    pitch_deg: f64,
+    arms: &ArmsPose,
+    ahead_m: f64,
+    heading_rad: f64,
+    seed: u64,
+) -> RgbImage {
+    let cam = UavCamera {
+        intrinsics: deixis_core::camera::Camera::BEBOP2,
+        position_m: camera_m,
+        yaw_rad: 0.0,
+        pitch_rad: pitch_deg.to_radians(),
+    };
+    let posed = body.pose(arms, [0.0, ahead_m], heading_rad);
+    let f = render(facade, &cam, &[(body, &posed)], 2.0, seed);
+    let img = RgbImage::from_raw(f.width as u32, f.height as u32, f.rgb).unwrap();
+    crop(&img, &cam, &posed.joints)
+}
+
 fn main() {
     let a: Vec<String> = std::env::args().collect();
     let seed: u64 = a.get(1).map_or(1, |s| s.parse().unwrap());
@@ -53,47 +79,31 @@ fn main() {
         look.outfit = k;
         let body = Body::new(&assets, &look, 1.62 + 0.08 * k as f64).unwrap();
         // Top: 3 m ahead, facing the drone, arms out (the calibration).
-        let front = UavCamera {
-            intrinsics: deixis_core::camera::Camera::BEBOP2,
-            position_m: [0.0, 0.0, 1.5],
-            yaw_rad: 0.0,
-            pitch_rad: 0.0,
-        };
         let tpose = ArmsPose {
             right: ([1.0, 0.0, 0.0], [1.0, 0.0, 0.0]),
             left: ([-1.0, 0.0, 0.0], [-1.0, 0.0, 0.0]),
         };
-        let posed = body.pose(&tpose, [0.0, 3.0], std::f64::consts::PI);
-        let f = render(&facade, &front, &[(&body, &posed)], 2.0, seed);
-        let img = RgbImage::from_raw(f.width as u32, f.height as u32, f.rgb).unwrap();
-        imageops::replace(
-            &mut sheet,
-            &crop(&img, &front, &posed.joints),
-            i64::from(PANEL.0) * k as i64,
-            0,
+        let front = panel(
+            &facade,
+            &body,
+            [0.0, 0.0, 1.5],
+            0.0,
+            &tpose,
+            3.0,
+            std::f64::consts::PI,
+            seed,
         );
         // Bottom: 4 m ahead of the drone, seen from behind and above,
         // pointing up at the facade with the right arm.
-        let behind = UavCamera {
-            intrinsics: deixis_core::camera::Camera::BEBOP2,
-            position_m: [0.3, 0.0, 2.2],
-            yaw_rad: 0.0,
-            pitch_rad: 6f64.to_radians(),
-        };
         let dir = unit([0.5, 1.0, 0.35]);
         let point = ArmsPose {
             right: (dir, dir),
             left: body.rest_arms().left,
         };
-        let posed = body.pose(&point, [0.0, 4.0], 0.0);
-        let f = render(&facade, &behind, &[(&body, &posed)], 2.0, seed);
-        let img = RgbImage::from_raw(f.width as u32, f.height as u32, f.rgb).unwrap();
-        imageops::replace(
-            &mut sheet,
-            &crop(&img, &behind, &posed.joints),
-            i64::from(PANEL.0) * k as i64,
-            i64::from(PANEL.1),
-        );
+        let behind = panel(&facade, &body, [0.3, 0.0, 2.2], 6.0, &point, 4.0, 0.0, seed);
+        let x = i64::from(PANEL.0) * k as i64;
+        imageops::replace(&mut sheet, &front, x, 0);
+        imageops::replace(&mut sheet, &behind, x, i64::from(PANEL.1));
     }
     sheet.save(&out).unwrap();
     eprintln!("wrote {out}: {n} outfits");
