@@ -17,6 +17,9 @@ so the same decoder reads it as any ultralytics export.
         --scale 0.35 1.6 --perspective 6e-4 --noise 0.04 \
         --out crates/deixis-vision/weights/windows.onnx
 
+--dusk P (off by default) darkens and tints a share P of the training
+photos as at dusk (README, "At dusk").
+
 That command made the shipped weights (2553 s on 2 cores; 1407 photos,
 30 412 windows). Everything is seeded (--seed 7) and deterministic. The
 config is written beside the model (the shipped windows.json adds the
@@ -42,6 +45,8 @@ WINDOW_CLASSES = (0, 4)
 SCALE = (0.55, 1.6)
 PERSPECTIVE = 4e-4
 NOISE = 0.0
+# The share of photos made dusk-dark (0: none).
+DUSK = 0.0
 
 
 def held_out(i):
@@ -247,6 +252,15 @@ def warp_batch(imgs, boxes, rng, size):
     col = torch.from_numpy(rng.uniform(0.85, 1.15, (n, 3, 1, 1))).float()
     m = x.mean((1, 2, 3), keepdim=True)
     x = ((x - m) * g + m + bsh) * col
+    if DUSK > 0:
+        # Dusk and night: darker and bluer, the dark tones more so (a gamma),
+        # on a share DUSK of the photos.
+        dusk = torch.from_numpy(rng.random(n) < DUSK).view(n, 1, 1, 1)
+        gam = torch.from_numpy(rng.uniform(1.2, 2.4, (n, 1, 1, 1))).float()
+        lvl = torch.from_numpy(rng.uniform(0.3, 0.9, (n, 1, 1, 1))).float()
+        tint = torch.from_numpy(np.stack([rng.uniform(0.7, 1.0, n), rng.uniform(0.85, 1.0, n),
+                                          rng.uniform(1.0, 1.2, n)], 1).reshape(n, 3, 1, 1)).float()
+        x = torch.where(dusk, x.clamp(0, 1) ** gam * lvl * tint, x)
     blur = torch.from_numpy(rng.random(n) < 0.3)
     if blur.any():
         k = torch.ones(3, 1, 3, 3) / 9.0
@@ -354,14 +368,16 @@ def main():
     ap.add_argument("--scale", type=float, nargs=2, default=[0.55, 1.6])
     ap.add_argument("--perspective", type=float, default=4e-4)
     ap.add_argument("--noise", type=float, default=0.0)
+    ap.add_argument("--dusk", type=float, default=0.0,
+                    help="share of photos darkened and tinted blue as at dusk (gamma 1.2-2.4, level 0.3-0.9)")
     ap.add_argument("--arch", choices=ARCHS, default="fpn3x3")
     ap.add_argument("--head", type=int, default=48, help='the stride-8 width of arch "lite"')
     ap.add_argument("--teacher", metavar="ONNX",
                     help="also learn from this trained model's outputs (one of this script's, arch fpn3x3)")
     ap.add_argument("--teacher-weight", type=float, default=1.0)
     a = ap.parse_args()
-    global SCALE, PERSPECTIVE, NOISE
-    SCALE, PERSPECTIVE, NOISE = tuple(a.scale), a.perspective, a.noise
+    global SCALE, PERSPECTIVE, NOISE, DUSK
+    SCALE, PERSPECTIVE, NOISE, DUSK = tuple(a.scale), a.perspective, a.noise, a.dusk
     random.seed(a.seed)
     np.random.seed(a.seed)
     torch.manual_seed(a.seed)
