@@ -25,6 +25,17 @@ import numpy as np
 from PIL import Image
 
 
+def replace_whole(target, write):
+    """Calls write(tmp) on a file beside target, then renames it over
+    target: an interrupted run leaves no half-written file, and nothing but
+    a regular file is replaced."""
+    if os.path.exists(target) and not os.path.isfile(target):
+        raise SystemExit(f"{target} exists and is not a regular file: not replaced")
+    tmp = target + ".part"
+    write(tmp)
+    os.replace(tmp, target)
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("src")
@@ -45,10 +56,11 @@ def main():
         x = 0.55 * x ** 1.8 * tint + rng.normal(0.0, 0.03, x.shape)
         stem = os.path.splitext(os.path.basename(p))[0]
         out = (x.clip(0.0, 1.0) * 255.0).round().astype(np.uint8)
-        Image.fromarray(out).save(os.path.join(a.dst, "images", stem + ".jpg"), quality=40)
+        replace_whole(os.path.join(a.dst, "images", stem + ".jpg"),
+                      lambda t: Image.fromarray(out).save(t, format="JPEG", quality=40))
         label = os.path.join(a.src, "labels", stem + ".txt")
         if os.path.exists(label):
-            shutil.copy(label, os.path.join(a.dst, "labels", stem + ".txt"))
+            replace_whole(os.path.join(a.dst, "labels", stem + ".txt"), lambda t: shutil.copyfile(label, t))
     print(f"{len(files)} photos into {a.dst}")
 
 

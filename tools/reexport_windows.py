@@ -70,6 +70,8 @@ def main():
     ap.add_argument("--head", type=int, default=48, help='the stride-8 width of arch "lite"')
     ap.add_argument("--out", required=True)
     a = ap.parse_args()
+    if not 8 <= a.head <= 256:
+        ap.error(f"--head {a.head}: from 8 to 256 channels")
     src = onnx.load(a.onnx)
     net = rebuilt(src, a.arch, a.head)
     dims = [d.dim_value for d in src.graph.input[0].type.tensor_type.shape.dim]

@@ -376,6 +376,10 @@ def main():
                     help="also learn from this trained model's outputs (one of this script's, arch fpn3x3)")
     ap.add_argument("--teacher-weight", type=float, default=1.0)
     a = ap.parse_args()
+    if not 0.0 <= a.dusk <= 1.0:
+        ap.error(f"--dusk {a.dusk}: a share, from 0 to 1")
+    if not 8 <= a.head <= 256:
+        ap.error(f"--head {a.head}: from 8 to 256 channels")
     global SCALE, PERSPECTIVE, NOISE, DUSK
     SCALE, PERSPECTIVE, NOISE, DUSK = tuple(a.scale), a.perspective, a.noise, a.dusk
     random.seed(a.seed)

@@ -62,6 +62,7 @@ fn main() {
     let a: Vec<String> = std::env::args().collect();
     let seed: u64 = a.get(1).map_or(1, |s| s.parse().unwrap());
     let out = a.get(2).map_or("outfits.png".to_string(), |s| s.clone());
+    deixis_sim::check_replaceable(std::path::Path::new(&out)).unwrap();
     let assets = BodyAssets::load(&deixis_sim::body::default_dir()).unwrap();
     let n = assets.outfits.len();
     let facade = Facade::new(
@@ -105,6 +106,13 @@ fn main() {
         imageops::replace(&mut sheet, &front, x, 0);
         imageops::replace(&mut sheet, &behind, x, i64::from(PANEL.1));
     }
-    sheet.save(&out).unwrap();
+    // Written whole beside its name, then renamed over it; never over
+    // anything but a regular file.
+    let path = std::path::Path::new(&out);
+    deixis_sim::check_replaceable(path).unwrap();
+    let format = image::ImageFormat::from_path(path).expect("OUT ends in .png or .jpg");
+    let tmp = format!("{out}.tmp");
+    sheet.save_with_format(&tmp, format).unwrap();
+    std::fs::rename(&tmp, path).unwrap();
     eprintln!("wrote {out}: {n} outfits");
 }
