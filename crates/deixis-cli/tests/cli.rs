@@ -376,15 +376,23 @@ fn simulate_is_deterministic() {
     assert_eq!(stdout(&a), stdout(&b));
 }
 
-#[test]
-fn select_streams_standard_input() {
-    use std::io::Write;
+/// The simulated Table 2 written into a new folder: the folder and its
+/// observation log's path.
+fn table2_written() -> (tempfile::TempDir, String) {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path().to_str().unwrap();
     assert!(deixis(&["simulate", "--protocol", "table2", "--write", d])
         .status
         .success());
-    let log = std::fs::read(format!("{d}/table2-gazebo.jsonl")).unwrap();
+    let log = format!("{d}/table2-gazebo.jsonl");
+    (dir, log)
+}
+
+#[test]
+fn select_streams_standard_input() {
+    use std::io::Write;
+    let (_dir, log_path) = table2_written();
+    let log = std::fs::read(&log_path).unwrap();
     let mut child = Command::new(env!("CARGO_BIN_EXE_deixis"))
         .args(["select", "--log", "-"])
         .stdin(std::process::Stdio::piped())
@@ -395,7 +403,7 @@ fn select_streams_standard_input() {
     let o = child.wait_with_output().unwrap();
     assert!(o.status.success());
     // A stream gives the decisions a file gives.
-    let file = deixis(&["select", "--log", &format!("{d}/table2-gazebo.jsonl")]);
+    let file = deixis(&["select", "--log", &log_path]);
     assert_eq!(stdout(&o), stdout(&file));
     assert_eq!(stdout(&o).lines().count(), 104);
 }
@@ -487,13 +495,8 @@ fn ate_on_the_real_orbslam_run() {
 
 #[test]
 fn draw_a_trial() {
-    let dir = tempfile::tempdir().unwrap();
-    let d = dir.path().to_str().unwrap();
-    assert!(deixis(&["simulate", "--protocol", "table2", "--write", d])
-        .status
-        .success());
+    let (dir, log) = table2_written();
     let png = dir.path().join("t.png");
-    let log = format!("{d}/table2-gazebo.jsonl");
     let o = deixis(&[
         "draw",
         "--log",
@@ -527,12 +530,7 @@ fn draw_a_trial() {
 /// log's camera are refused.
 #[test]
 fn draw_over_the_frames() {
-    let dir = tempfile::tempdir().unwrap();
-    let d = dir.path().to_str().unwrap();
-    assert!(deixis(&["simulate", "--protocol", "table2", "--write", d])
-        .status
-        .success());
-    let log = format!("{d}/table2-gazebo.jsonl");
+    let (dir, log) = table2_written();
     // The trial's middle frame: its times start at 0, 16 a second.
     let ts: Vec<f64> = std::fs::read_to_string(&log)
         .unwrap()
