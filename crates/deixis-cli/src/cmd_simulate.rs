@@ -93,6 +93,11 @@ pub struct Args {
     /// number of cores]. The output is the same for any number.
     #[arg(long, value_name = "N")]
     jobs: Option<usize>,
+    /// With --pixels: each frame through an H.264 link (OpenH264, rate
+    /// control at K kbit/s, a key frame each second) before perception, as a
+    /// drone's video stream arrives; the calibration's frames too.
+    #[arg(long, value_name = "K")]
+    h264_kbps: Option<u32>,
 }
 
 /// The most clips `--pixels` runs at once.
@@ -118,6 +123,10 @@ fn pixel_options(a: &Args) -> Result<deixis_pipeline::pixels::PixelOptions> {
     if a.gesture_frames.is_some_and(|n| n == 0 || n > 10_000) || a.slide_frames > 10_000 {
         bail!("--gesture-frames must be 1 to 10000 and --slide-frames at most 10000");
     }
+    if let Some(k) = a.h264_kbps.filter(|k| !(100..=100_000).contains(k)) {
+        bail!("--h264-kbps {k}: must be 100 to 100000");
+    }
+    o.h264_kbps = a.h264_kbps;
     o.every = a.every;
     o.jobs = match a.jobs {
         Some(n) if n == 0 || n > MAX_JOBS => bail!("--jobs must be 1 to {MAX_JOBS}"),

@@ -77,6 +77,12 @@ fn sizes_from_flags_are_bounded_before_allocating() {
     for n in ["0", "100000"] {
         fails(&["simulate", "--pixels", "--jobs", n], "--jobs must be 1 to 256");
     }
+    for k in ["99", "100001"] {
+        fails(
+            &["simulate", "--pixels", "--h264-kbps", k],
+            &format!("--h264-kbps {k}: must be 100 to 100000"),
+        );
+    }
     // A negative number is a value, refused by its range.
     fails(
         &["select", "--log", s(&log), "--window-s", "-1"],

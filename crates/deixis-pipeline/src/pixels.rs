@@ -28,6 +28,7 @@ use deixis_sim::scene::{ground_truth, window_box, Window, MIN_VISIBLE};
 use deixis_vision::blazepose::{LandmarkModel, PoseOptions};
 use deixis_vision::detect::iou;
 use deixis_vision::infer::Runtime;
+use deixis_vision::media::H264Link;
 use serde_json::json;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -71,6 +72,10 @@ pub struct PixelOptions {
     /// Clips rendered and perceived at once, each on a thread of its own
     /// (with its SLAM on another).
     pub jobs: usize,
+    /// Each frame through an H.264 link at this bit rate (kbit/s) before
+    /// perception, as a drone's stream arrives (`None`: the frames as
+    /// rendered).
+    pub h264_kbps: Option<u32>,
 }
 
 impl PixelOptions {
@@ -90,6 +95,7 @@ impl PixelOptions {
             seed: 1,
             frames_dir: None,
             jobs: 1,
+            h264_kbps: None,
         }
     }
 }
@@ -348,10 +354,36 @@ fn oracle_map(
     out
 }
 
-/// Renders one frame, perceives it and counts the time of each.
+/// What sees a clip's frames: the perception, behind the video link when
+/// the run has one.
+struct Eye {
+    perc: Perception,
+    link: Option<H264Link>,
+}
+
+impl Eye {
+    /// The perception of `stages` for frames of `cam` at `fps`, behind the
+    /// run's link.
+    fn new(cam: &UavCamera, fps: f64, opts: &PixelOptions, stages: Stages) -> Result<Eye, PipelineError> {
+        let link = match opts.h264_kbps {
+            Some(k) => Some(
+                H264Link::new(cam.intrinsics.width, cam.intrinsics.height, fps, k.saturating_mul(1000))
+                    .map_err(|e| PipelineError(e.to_string()))?,
+            ),
+            None => None,
+        };
+        Ok(Eye {
+            perc: perception(cam, opts, stages)?,
+            link,
+        })
+    }
+}
+
+/// Renders one frame, passes it through the link, perceives it and counts
+/// the time of each.
 #[allow(clippy::too_many_arguments)]
 fn shoot(
-    perc: &mut Perception,
+    eye: &mut Eye,
     facade: &Facade,
     cam: &UavCamera,
     people: &[(&Body, &Posed)],
@@ -366,7 +398,10 @@ fn shoot(
     let img = render(facade, cam, people, opts.noise_sigma, opts.seed ^ index);
     account.render_s += t0.elapsed().as_secs_f64();
     account.rendered += 1;
-    let f = to_image(img, index, t, source)?;
+    let mut f = to_image(img, index, t, source)?;
+    if let Some(link) = &mut eye.link {
+        f.image = link.pass(&f.image).map_err(|e| PipelineError(e.to_string()))?;
+    }
     if let Some(dir) = &opts.frames_dir {
         let d = dir.join(source);
         let path = d.join(format!("{index:06}.png"));
@@ -376,7 +411,7 @@ fn shoot(
             .map_err(|e| PipelineError(format!("cannot write {}: {e}", path.display())))?;
     }
     let t0 = std::time::Instant::now();
-    let got = perc.perceive(&f, trial)?;
+    let got = eye.perc.perceive(&f, trial)?;
     account.perceive_s += t0.elapsed().as_secs_f64();
     Ok(got)
 }
@@ -427,8 +462,9 @@ fn calibrate(
     };
     let (arms, _) = arms_for(body, &h, facade.building.distance_m, 0.0);
     let posed = body.pose(&arms, h.position_m, h.heading_rad);
-    let mut p = perception(
+    let mut eye = Eye::new(
         &cam,
+        CALIBRATION_FPS,
         opts,
         Stages {
             pose: !opts.oracle.pose,
@@ -439,13 +475,13 @@ fn calibrate(
     let mut skels = Vec::new();
     for k in 0..10u64 {
         let got = shoot(
-            &mut p,
+            &mut eye,
             facade,
             &cam,
             &[(body, &posed)],
             opts,
             k,
-            k as f64 / 16.0,
+            k as f64 / CALIBRATION_FPS,
             source,
             None,
             account,
@@ -462,6 +498,9 @@ fn calibrate(
         .map(|c| c.0)
         .unwrap_or_else(|| Calibration::general(camera, Some(body.height_m))))
 }
+
+/// The calibration's frame rate (its 10 T-pose frames).
+const CALIBRATION_FPS: f64 = 16.0;
 
 /// The largest image side the pixel-level run renders (4K UHD is 3840).
 pub const MAX_SIDE_PX: u64 = 4096;
@@ -613,7 +652,8 @@ pub fn run(
                             keypoints: (!opts.oracle.pose).then(|| opts.pose_model.keypoints()),
                             meta: Some(json!({"source": "deixis-sim --pixels", "protocol": p.name,
                                 "user": p.users[ui].name, "height_m": p.users[ui].height_m, "seed": opts.seed,
-                                "oracle": {"pose": opts.oracle.pose, "windows": opts.oracle.windows, "map": opts.oracle.map}})),
+                                "oracle": {"pose": opts.oracle.pose, "windows": opts.oracle.windows, "map": opts.oracle.map},
+                                "h264_kbps": opts.h264_kbps})),
                         },
                         frames: Vec::new(),
                     },
@@ -671,8 +711,10 @@ fn run_clip(
     let mut account = StageAccount::default();
     let mut frames = Vec::new();
     let mut truth = Vec::new();
-    let mut perc = perception(
+    let fps = spec0.fps;
+    let mut eye = Eye::new(
         &spec0.camera,
+        fps,
         opts,
         Stages {
             pose: !opts.oracle.pose,
@@ -681,7 +723,6 @@ fn run_clip(
         },
     )?;
     let b = &spec0.building;
-    let fps = spec0.fps;
     let mut index = 0u64;
     let drift = p.noise.drift_sigma_m > 0.0;
     let frame_cam = |k: u64| {
@@ -710,7 +751,7 @@ fn run_clip(
         c.position_m = add(c.position_m, mul(right, s));
         let t = index as f64 / fps;
         shoot(
-            &mut perc,
+            &mut eye,
             &facade,
             &c,
             &[(body, &posed)],
@@ -755,7 +796,7 @@ fn run_clip(
             let people = [(body, &posed)];
             let trial = Some(spec.name.as_str());
             let mut got = shoot(
-                &mut perc,
+                &mut eye,
                 &facade,
                 &cam,
                 &people,

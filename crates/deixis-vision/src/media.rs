@@ -368,35 +368,158 @@ fn strip_start_code(nal: &[u8]) -> &[u8] {
         .unwrap_or(nal)
 }
 
+/// OpenH264's encoder for `width` × `height` frames (both even, at most
+/// 4096) at `fps` and `bitrate_bps`, as a drone's recorder or video link
+/// would encode them: the bit rate held by rate control, a key frame each
+/// second. `what` names the output in errors.
+fn encoder(
+    what: &str,
+    width: u32,
+    height: u32,
+    fps: f64,
+    bitrate_bps: u32,
+) -> Result<openh264::encoder::Encoder, MediaError> {
+    use openh264::encoder::{BitRate, Encoder, EncoderConfig, FrameRate, IntraFramePeriod, RateControlMode};
+    if width == 0 || height == 0 || width % 2 != 0 || height % 2 != 0 || width > 4096 || height > 4096 {
+        return Err(MediaError(format!(
+            "{what}: H.264 frames must have even sides up to 4096 px, not {width}x{height}"
+        )));
+    }
+    if !(fps.is_finite() && (1.0..=240.0).contains(&fps)) || bitrate_bps < 10_000 {
+        return Err(MediaError(format!(
+            "{what}: frame rate {fps} (1-240) or bit rate {bitrate_bps} bit/s (>= 10000) out of range"
+        )));
+    }
+    let config = EncoderConfig::new()
+        .bitrate(BitRate::from_bps(bitrate_bps))
+        .max_frame_rate(FrameRate::from_hz(fps as f32))
+        // The bit rate held by the encoder's rate control, which may
+        // skip a frame to do so (the caller encodes it again).
+        .rate_control_mode(RateControlMode::Bitrate)
+        .skip_frames(true)
+        // A key frame each second: a stream served from the file can be
+        // joined mid-way (RTSP, RTP over UDP), and seeking is quick.
+        .intra_frame_period(IntraFramePeriod::from_num_frames((fps.round() as u32).max(1)));
+    Encoder::with_api_config(openh264::OpenH264API::from_source(), config)
+        .map_err(|e| MediaError(format!("the H.264 encoder does not start: {}", h264_said(&e))))
+}
+
+/// Encodes `frame` (of `size`), encoding it again as an intra frame when
+/// the rate control skips it, so that no frame is lost (the frames' times
+/// are their indices). `what` names the output in errors.
+fn encode_whole(
+    encoder: &mut openh264::encoder::Encoder,
+    size: (u32, u32),
+    frame: &RgbImage,
+    what: &str,
+    index: u64,
+) -> Result<Coded, MediaError> {
+    use openh264::formats::{RgbSliceU8, YUVBuffer};
+    if frame.dimensions() != size {
+        return Err(MediaError(format!(
+            "{what}: frame {index} is {}x{}, the video {}x{}",
+            frame.width(),
+            frame.height(),
+            size.0,
+            size.1
+        )));
+    }
+    let yuv = YUVBuffer::from_rgb_source(RgbSliceU8::new(frame.as_raw(), (size.0 as usize, size.1 as usize)));
+    let fail = |e: openh264::Error| MediaError(format!("{what}: frame {index} does not encode: {}", h264_said(&e)));
+    let mut coded = Coded::of(&encoder.encode(&yuv).map_err(fail)?);
+    if coded.skipped {
+        encoder.force_intra_frame();
+        coded = Coded::of(&encoder.encode(&yuv).map_err(fail)?);
+    }
+    if coded.skipped {
+        return Err(MediaError(format!(
+            "{what}: the encoder skips frame {index} even as an intra frame: the bit rate is too low"
+        )));
+    }
+    Ok(coded)
+}
+
+/// Frames through an H.264 link and back, in memory: each frame encoded by
+/// OpenH264 (as [`VideoWriter`] encodes, rate control and a key frame each
+/// second) and decoded at once, so that what comes out carries the codec's
+/// blocks, ringing and smoothing at the link's bit rate, as a drone's
+/// stream does. OpenH264's baseline stream has no reordered frames, so each
+/// frame decodes as soon as it is coded.
+pub struct H264Link {
+    encoder: openh264::encoder::Encoder,
+    decoder: openh264::decoder::Decoder,
+    size: (u32, u32),
+    index: u64,
+    packet: Vec<u8>,
+}
+
+impl H264Link {
+    /// A link for `width` × `height` frames (both even) at `fps`,
+    /// `bitrate_bps`.
+    pub fn new(width: u32, height: u32, fps: f64, bitrate_bps: u32) -> Result<H264Link, MediaError> {
+        let encoder = encoder("the H.264 link", width, height, fps, bitrate_bps)?;
+        let decoder = openh264::decoder::Decoder::new()
+            .map_err(|e| MediaError(format!("the H.264 decoder does not start: {}", h264_said(&e))))?;
+        Ok(H264Link {
+            encoder,
+            decoder,
+            size: (width, height),
+            index: 0,
+            packet: Vec::new(),
+        })
+    }
+
+    /// `frame` as it arrives at the other end of the link.
+    pub fn pass(&mut self, frame: &RgbImage) -> Result<RgbImage, MediaError> {
+        let index = self.index;
+        let coded = encode_whole(&mut self.encoder, self.size, frame, "the H.264 link", index)?;
+        // Length-prefixed NAL units (and the parameter sets) → Annex B.
+        self.packet.clear();
+        for nal in [&coded.sps, &coded.pps].into_iter().flatten() {
+            self.packet.extend_from_slice(&[0, 0, 0, 1]);
+            self.packet.extend_from_slice(nal);
+        }
+        let mut p = 0;
+        let b = &coded.sample;
+        while p + 4 <= b.len() {
+            let n = u32::from_be_bytes([b[p], b[p + 1], b[p + 2], b[p + 3]]) as usize;
+            p += 4;
+            if p + n > b.len() {
+                break;
+            }
+            self.packet.extend_from_slice(&[0, 0, 0, 1]);
+            self.packet.extend_from_slice(&b[p..p + n]);
+            p += n;
+        }
+        let said = |e: openh264::Error| {
+            MediaError(format!(
+                "the H.264 link: frame {index} does not decode: {}",
+                h264_said(&e)
+            ))
+        };
+        let out = match self.decoder.decode(&self.packet).map_err(said)? {
+            Some(yuv) => yuv_to_rgb(&yuv),
+            None => None,
+        };
+        self.index += 1;
+        out.ok_or_else(|| {
+            MediaError(format!(
+                "the H.264 link: frame {index} came out of the decoder late or empty"
+            ))
+        })
+    }
+
+    /// Frames passed so far.
+    pub fn frames(&self) -> u64 {
+        self.index
+    }
+}
+
 impl VideoWriter {
     /// A new video of `width` × `height` frames (both even) at `fps`,
     /// encoded at `bitrate_bps`.
     pub fn create(path: &Path, width: u32, height: u32, fps: f64, bitrate_bps: u32) -> Result<VideoWriter, MediaError> {
-        use openh264::encoder::{BitRate, Encoder, EncoderConfig, FrameRate, IntraFramePeriod, RateControlMode};
-        if width == 0 || height == 0 || width % 2 != 0 || height % 2 != 0 || width > 4096 || height > 4096 {
-            return Err(MediaError(format!(
-                "{}: H.264 frames must have even sides up to 4096 px, not {width}x{height}",
-                path.display()
-            )));
-        }
-        if !(fps.is_finite() && (1.0..=240.0).contains(&fps)) || bitrate_bps < 10_000 {
-            return Err(MediaError(format!(
-                "{}: frame rate {fps} (1-240) or bit rate {bitrate_bps} bit/s (>= 10000) out of range",
-                path.display()
-            )));
-        }
-        let config = EncoderConfig::new()
-            .bitrate(BitRate::from_bps(bitrate_bps))
-            .max_frame_rate(FrameRate::from_hz(fps as f32))
-            // The bit rate held by the encoder's rate control, which may
-            // skip a frame to do so (`write` encodes it again).
-            .rate_control_mode(RateControlMode::Bitrate)
-            .skip_frames(true)
-            // A key frame each second: a stream served from the file can be
-            // joined mid-way (RTSP, RTP over UDP), and seeking is quick.
-            .intra_frame_period(IntraFramePeriod::from_num_frames((fps.round() as u32).max(1)));
-        let encoder = Encoder::with_api_config(openh264::OpenH264API::from_source(), config)
-            .map_err(|e| MediaError(format!("the H.264 encoder does not start: {}", h264_said(&e))))?;
+        let encoder = encoder(&path.display().to_string(), width, height, fps, bitrate_bps)?;
         let file =
             std::fs::File::create(path).map_err(|e| MediaError(format!("cannot create {}: {e}", path.display())))?;
         let brand = |s: &str| {
@@ -424,38 +547,13 @@ impl VideoWriter {
 
     /// Encodes one frame (of the video's size) and appends it.
     pub fn write(&mut self, frame: &RgbImage) -> Result<(), MediaError> {
-        use openh264::formats::{RgbSliceU8, YUVBuffer};
-        if frame.dimensions() != self.size {
-            return Err(MediaError(format!(
-                "{}: frame {} is {}x{}, the video {}x{}",
-                self.path.display(),
-                self.index,
-                frame.width(),
-                frame.height(),
-                self.size.0,
-                self.size.1
-            )));
-        }
-        let yuv = YUVBuffer::from_rgb_source(RgbSliceU8::new(
-            frame.as_raw(),
-            (self.size.0 as usize, self.size.1 as usize),
-        ));
-        // A frame the rate control skips would be a frame lost (the frames'
-        // times are their indices): it is encoded again as an intra frame.
-        let (path, index) = (self.path.display().to_string(), self.index);
-        let fail = |e: openh264::Error| MediaError(format!("{path}: frame {index} does not encode: {}", h264_said(&e)));
-        let mut coded = Coded::of(&self.encoder.encode(&yuv).map_err(fail)?);
-        if coded.skipped {
-            self.encoder.force_intra_frame();
-            coded = Coded::of(&self.encoder.encode(&yuv).map_err(fail)?);
-        }
-        if coded.skipped {
-            return Err(MediaError(format!(
-                "{}: the encoder skips frame {} even as an intra frame: the bit rate is too low",
-                self.path.display(),
-                self.index
-            )));
-        }
+        let coded = encode_whole(
+            &mut self.encoder,
+            self.size,
+            frame,
+            &self.path.display().to_string(),
+            self.index,
+        )?;
         let Coded {
             sps,
             pps,

@@ -1,7 +1,7 @@
 //! H.264/MP4 writing, read back through the project's own decoder.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use deixis_vision::media::{Frames, VideoWriter};
+use deixis_vision::media::{Frames, H264Link, VideoWriter};
 use image::RgbImage;
 
 /// A textured frame that moves by `shift` px (smooth value noise, so that the
@@ -44,6 +44,69 @@ fn frames_written_read_back_alike() {
         let psnr = 10.0 * (255.0 * 255.0 / mse.max(1e-9)).log10();
         assert!(psnr > 30.0, "frame {i}: PSNR {psnr:.1} dB");
     }
+}
+
+/// PSNR of the grey level (green channel) of `a` against `b`, dB.
+fn psnr(a: &RgbImage, b: &RgbImage) -> f64 {
+    let mse = a
+        .pixels()
+        .zip(b.pixels())
+        .map(|(x, y)| (f64::from(x[1]) - f64::from(y[1])).powi(2))
+        .sum::<f64>()
+        / f64::from(a.width() * a.height());
+    10.0 * (255.0 * 255.0 / mse.max(1e-9)).log10()
+}
+
+/// The link in memory gives each frame as the same encoder's MP4 file,
+/// read back, gives it: byte for byte, frame for frame, and the same on
+/// every run. A lower bit rate costs detail.
+#[test]
+fn the_h264_link_gives_what_the_file_gives() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("link.mp4");
+    let (w, h) = (320, 240);
+    let mut v = VideoWriter::create(&path, w, h, 16.0, 300_000).unwrap();
+    let mut link = H264Link::new(w, h, 16.0, 300_000).unwrap();
+    let mut again = H264Link::new(w, h, 16.0, 300_000).unwrap();
+    let mut passed = Vec::new();
+    for i in 0..24 {
+        let f = frame(w, h, 3 * i);
+        v.write(&f).unwrap();
+        let out = link.pass(&f).unwrap();
+        assert_eq!(out, again.pass(&f).unwrap(), "frame {i} differs between runs");
+        passed.push(out);
+    }
+    assert_eq!(link.frames(), 24);
+    v.finish().unwrap();
+    let back: Vec<_> = Frames::open(&path, None).unwrap().map(|f| f.unwrap().image).collect();
+    assert_eq!(back.len(), passed.len());
+    for (i, (a, b)) in back.iter().zip(&passed).enumerate() {
+        assert!(a == b, "frame {i}: the link's picture is not the file's");
+    }
+    // Compression is there, and grows as the rate falls.
+    let mean_psnr = |bps: u32| {
+        let mut l = H264Link::new(w, h, 16.0, bps).unwrap();
+        (0..24)
+            .map(|i| {
+                let f = frame(w, h, 3 * i);
+                psnr(&l.pass(&f).unwrap(), &f)
+            })
+            .sum::<f64>()
+            / 24.0
+    };
+    let (high, low) = (mean_psnr(2_000_000), mean_psnr(100_000));
+    eprintln!("link PSNR: {high:.2} dB at 2 Mbit/s, {low:.2} dB at 100 kbit/s");
+    // Measured: 45.71 and 40.47 dB (OpenH264 is deterministic; the
+    // tolerance is for another CPU's code path).
+    assert!(
+        (high - 45.71).abs() < 0.5 && (low - 40.47).abs() < 0.5,
+        "{high:.2} / {low:.2} dB"
+    );
+    // A frame of another size than the link's, and bad settings.
+    let e = link.pass(&frame(160, 120, 0)).unwrap_err();
+    assert!(e.to_string().contains("160x120"), "{e}");
+    assert!(H264Link::new(321, 240, 16.0, 300_000).is_err());
+    assert!(H264Link::new(320, 240, 16.0, 10).is_err());
 }
 
 #[test]
