@@ -114,44 +114,45 @@ fn the_detector_on_every_source_held_out() {
     }
 }
 
-/// Measured with the shipped weights (sha256 5e642511…, the stop-15 weights
-/// re-exported with a free input size by tools/reexport_windows.py), each
-/// photo in the input of 288² pixels that shows it largest. In a 288
-/// square, as before (sha256 1ea358f0…): 0.879 / 0.498 / 0.693, 0.718 /
-/// 0.370 / 0.632, 0.872 / 0.477 / 0.816; the previous model, trained on St
-/// Petersburg alone: 0.868 / 0.483 / 0.234.
+/// Measured with the shipped weights (sha256 d8757f34…, stop 32: the
+/// stop-15 command with `--dusk 0.15`), each photo in the input of 288²
+/// pixels that shows it largest. The weights before them (sha256 5e642511…,
+/// the stop-15 weights re-exported with a free input size): 0.876 / 0.515 /
+/// 0.707, 0.746 / 0.400 / 0.670, 0.917 / 0.522 / 0.885; in a 288 square
+/// (sha256 1ea358f0…): 0.879 / 0.498 / 0.693, 0.718 / 0.370 / 0.632, 0.872 /
+/// 0.477 / 0.816; the model trained on St Petersburg alone: 0.868 / 0.483 /
+/// 0.234.
 const SPB_VAL: Want = Want {
     photos: 57,
     windows: 507,
-    ap50: 0.876,
-    ap50_95: 0.515,
-    ap50_small: 0.707,
+    ap50: 0.878,
+    ap50_95: 0.510,
+    ap50_small: 0.688,
 };
 const CMP_HELD_OUT: Want = Want {
     photos: 75,
     windows: 2709,
-    ap50: 0.746,
-    ap50_95: 0.400,
-    ap50_small: 0.670,
+    ap50: 0.750,
+    ap50_95: 0.402,
+    ap50_small: 0.668,
 };
 const RENDERED: Want = Want {
     photos: 150,
     windows: 4267,
-    ap50: 0.917,
-    ap50_95: 0.522,
-    ap50_small: 0.885,
+    ap50: 0.905,
+    ap50_95: 0.510,
+    ap50_small: 0.864,
 };
 
-/// `--tiles 2`, measured with the same weights (in a 288 square: 0.874 /
-/// 0.502 / 0.700, 0.789 / 0.424 / 0.727, 0.950 / 0.570 / 0.939).
-const SPB_VAL_TILES2: Want = scores(&SPB_VAL, 0.867, 0.508, 0.694);
-const CMP_HELD_OUT_TILES2: Want = scores(&CMP_HELD_OUT, 0.800, 0.437, 0.739);
-const RENDERED_TILES2: Want = scores(&RENDERED, 0.967, 0.585, 0.961);
+/// `--tiles 2`, measured with the same weights (the weights before them:
+/// 0.867 / 0.508 / 0.694, 0.800 / 0.437 / 0.739, 0.967 / 0.585 / 0.961).
+const SPB_VAL_TILES2: Want = scores(&SPB_VAL, 0.868, 0.507, 0.706);
+const CMP_HELD_OUT_TILES2: Want = scores(&CMP_HELD_OUT, 0.799, 0.438, 0.737);
+const RENDERED_TILES2: Want = scores(&RENDERED, 0.957, 0.567, 0.947);
 
-/// `--input-side 384`, measured with the same weights (a sweep of the side,
-/// README "Windows from images": 320 gives 0.884 / 0.776 / 0.935, 352 0.874
-/// / 0.797 / 0.950, 416 0.854 / 0.805 / 0.968 on St Petersburg / CMP /
-/// rendered).
-const SPB_VAL_SIDE384: Want = scores(&SPB_VAL, 0.864, 0.502, 0.699);
-const CMP_HELD_OUT_SIDE384: Want = scores(&CMP_HELD_OUT, 0.814, 0.439, 0.761);
-const RENDERED_SIDE384: Want = scores(&RENDERED, 0.959, 0.580, 0.954);
+/// `--input-side 384`, measured with the same weights (the weights before
+/// them: 0.864 / 0.502 / 0.699, 0.814 / 0.439 / 0.761, 0.959 / 0.580 /
+/// 0.954, the only setting where those met all three bars).
+const SPB_VAL_SIDE384: Want = scores(&SPB_VAL, 0.855, 0.501, 0.691);
+const CMP_HELD_OUT_SIDE384: Want = scores(&CMP_HELD_OUT, 0.778, 0.431, 0.706);
+const RENDERED_SIDE384: Want = scores(&RENDERED, 0.955, 0.561, 0.948);
