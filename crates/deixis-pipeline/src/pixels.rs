@@ -400,7 +400,7 @@ fn shoot(
     account.rendered += 1;
     let mut f = to_image(img, index, t, source)?;
     if let Some(link) = &mut eye.link {
-        f.image = link.pass(&f.image).map_err(|e| PipelineError(e.to_string()))?;
+        link.pass(&mut f.image).map_err(|e| PipelineError(e.to_string()))?;
     }
     if let Some(dir) = &opts.frames_dir {
         let d = dir.join(source);

@@ -272,21 +272,8 @@ impl Iterator for VideoReader {
                     ))));
                 }
             };
-            // AVCC (length-prefixed NAL units) → Annex B (start codes).
             self.packet.clear();
-            let b = &sample.bytes[..];
-            let mut p = 0;
-            let ls = self.length_size;
-            while p + ls <= b.len() {
-                let n = b[p..p + ls].iter().fold(0usize, |a, &x| (a << 8) | usize::from(x));
-                p += ls;
-                if n == 0 || p + n > b.len() {
-                    break;
-                }
-                self.packet.extend_from_slice(&[0, 0, 0, 1]);
-                self.packet.extend_from_slice(&b[p..p + n]);
-                p += n;
-            }
+            avcc_to_annex_b(&sample.bytes, self.length_size, &mut self.packet);
             match self.decoder.decode(&self.packet) {
                 Ok(Some(y)) => {
                     if let Some(img) = Self::to_rgb(&y) {
@@ -366,6 +353,26 @@ fn strip_start_code(nal: &[u8]) -> &[u8] {
     nal.strip_prefix(&[0, 0, 0, 1][..])
         .or_else(|| nal.strip_prefix(&[0, 0, 1][..]))
         .unwrap_or(nal)
+}
+
+/// Appends the NAL units of an AVCC sample (each prefixed by its length in
+/// `length_size` big-endian bytes, as MP4 stores them) to `out` as Annex B
+/// (each after a start code), as the decoder reads them; a unit cut short
+/// or of length 0 ends the sample.
+fn avcc_to_annex_b(sample: &[u8], length_size: usize, out: &mut Vec<u8>) {
+    let mut p = 0;
+    while p + length_size <= sample.len() {
+        let n = sample[p..p + length_size]
+            .iter()
+            .fold(0usize, |a, &x| (a << 8) | usize::from(x));
+        p += length_size;
+        if n == 0 || p + n > sample.len() {
+            break;
+        }
+        out.extend_from_slice(&[0, 0, 0, 1]);
+        out.extend_from_slice(&sample[p..p + n]);
+        p += n;
+    }
 }
 
 /// OpenH264's encoder for `width` × `height` frames (both even, at most
@@ -469,44 +476,36 @@ impl H264Link {
         })
     }
 
-    /// `frame` as it arrives at the other end of the link.
-    pub fn pass(&mut self, frame: &RgbImage) -> Result<RgbImage, MediaError> {
+    /// `frame` as it arrives at the other end of the link, decoded into
+    /// its own buffer (no new image a frame).
+    pub fn pass(&mut self, frame: &mut RgbImage) -> Result<(), MediaError> {
         let index = self.index;
         let coded = encode_whole(&mut self.encoder, self.size, frame, "the H.264 link", index)?;
-        // Length-prefixed NAL units (and the parameter sets) → Annex B.
+        // The parameter sets and the sample's NAL units, as Annex B.
         self.packet.clear();
         for nal in [&coded.sps, &coded.pps].into_iter().flatten() {
             self.packet.extend_from_slice(&[0, 0, 0, 1]);
             self.packet.extend_from_slice(nal);
         }
-        let mut p = 0;
-        let b = &coded.sample;
-        while p + 4 <= b.len() {
-            let n = u32::from_be_bytes([b[p], b[p + 1], b[p + 2], b[p + 3]]) as usize;
-            p += 4;
-            if p + n > b.len() {
-                break;
-            }
-            self.packet.extend_from_slice(&[0, 0, 0, 1]);
-            self.packet.extend_from_slice(&b[p..p + n]);
-            p += n;
-        }
+        avcc_to_annex_b(&coded.sample, 4, &mut self.packet);
         let said = |e: openh264::Error| {
             MediaError(format!(
                 "the H.264 link: frame {index} does not decode: {}",
                 h264_said(&e)
             ))
         };
-        let out = match self.decoder.decode(&self.packet).map_err(said)? {
-            Some(yuv) => yuv_to_rgb(&yuv),
-            None => None,
-        };
+        use openh264::formats::YUVSource;
+        let decoded = self.decoder.decode(&self.packet).map_err(said)?;
         self.index += 1;
-        out.ok_or_else(|| {
-            MediaError(format!(
-                "the H.264 link: frame {index} came out of the decoder late or empty"
-            ))
-        })
+        match decoded {
+            Some(yuv) if yuv.dimensions() == (self.size.0 as usize, self.size.1 as usize) => {
+                yuv.write_rgb8(frame);
+                Ok(())
+            }
+            _ => Err(MediaError(format!(
+                "the H.264 link: frame {index} came out of the decoder late, empty or of another size"
+            ))),
+        }
     }
 
     /// Frames passed so far.

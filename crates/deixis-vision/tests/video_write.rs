@@ -72,8 +72,10 @@ fn the_h264_link_gives_what_the_file_gives() {
     for i in 0..24 {
         let f = frame(w, h, 3 * i);
         v.write(&f).unwrap();
-        let out = link.pass(&f).unwrap();
-        assert_eq!(out, again.pass(&f).unwrap(), "frame {i} differs between runs");
+        let (mut out, mut out_again) = (f.clone(), f.clone());
+        link.pass(&mut out).unwrap();
+        again.pass(&mut out_again).unwrap();
+        assert_eq!(out, out_again, "frame {i} differs between runs");
         passed.push(out);
     }
     assert_eq!(link.frames(), 24);
@@ -89,7 +91,9 @@ fn the_h264_link_gives_what_the_file_gives() {
         (0..24)
             .map(|i| {
                 let f = frame(w, h, 3 * i);
-                psnr(&l.pass(&f).unwrap(), &f)
+                let mut out = f.clone();
+                l.pass(&mut out).unwrap();
+                psnr(&out, &f)
             })
             .sum::<f64>()
             / 24.0
@@ -103,7 +107,7 @@ fn the_h264_link_gives_what_the_file_gives() {
         "{high:.2} / {low:.2} dB"
     );
     // A frame of another size than the link's, and bad settings.
-    let e = link.pass(&frame(160, 120, 0)).unwrap_err();
+    let e = link.pass(&mut frame(160, 120, 0)).unwrap_err();
     assert!(e.to_string().contains("160x120"), "{e}");
     assert!(H264Link::new(321, 240, 16.0, 300_000).is_err());
     assert!(H264Link::new(320, 240, 16.0, 10).is_err());
