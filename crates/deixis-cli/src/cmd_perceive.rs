@@ -57,6 +57,12 @@ pub struct Args {
     pose_model: LandmarkModel,
     #[arg(long, value_name = "N", default_value_t = deixis_vision::blazepose::TILE_SIDES.len(), help = crate::io::POSE_TILES_HELP)]
     pose_tiles: usize,
+    /// The upper-body refiner after BlazePose (`builtin` or an ONNX file):
+    /// joints 1-8 placed by a network trained on rendered people, in the
+    /// rig's joint definition (README, "The upper-body refiner"). Off by
+    /// default: it has not been measured on real people.
+    #[arg(long, value_name = "builtin|FILE")]
+    refiner: Option<deixis_vision::refine::RefinerModel>,
     /// A YOLO window detector (ONNX) instead of the built-in one.
     #[arg(long, value_name = "FILE")]
     detector_model: Option<PathBuf>,
@@ -107,6 +113,7 @@ pub fn run(a: Args) -> Result<()> {
         ..defaults
     };
     cfg.detector_model = a.detector_model.clone();
+    cfg.refiner.clone_from(&a.refiner);
     let mut perception = Perception::new(cfg)?;
     let mut outputs = crate::io::Outputs::new();
     if let Some(d) = &a.draw {

@@ -98,6 +98,13 @@ pub struct Args {
     /// drone's video stream arrives; the calibration's frames too.
     #[arg(long, value_name = "K")]
     h264_kbps: Option<u32>,
+    /// With --pixels: the upper-body refiner after BlazePose — `builtin`
+    /// (the default here: trained on rendered people of other seeds), `off`
+    /// (BlazePose's joints with the heavy model's corrections), or an ONNX
+    /// file of `tools/train_refiner.py`. It places the neck, the shoulders
+    /// and the mid-hip (README, "The upper-body refiner").
+    #[arg(long, value_name = "builtin|off|FILE", default_value = "builtin")]
+    refiner: String,
 }
 
 /// The most clips `--pixels` runs at once.
@@ -127,6 +134,16 @@ fn pixel_options(a: &Args) -> Result<deixis_pipeline::pixels::PixelOptions> {
         bail!("--h264-kbps {k}: must be 100 to 100000");
     }
     o.h264_kbps = a.h264_kbps;
+    o.refiner = match a.refiner.as_str() {
+        "off" => None,
+        r => {
+            let m: deixis_vision::refine::RefinerModel =
+                r.parse().map_err(|e: String| anyhow::anyhow!("--refiner: {e}"))?;
+            // Refused here, before anything is rendered.
+            deixis_vision::refine::Refiner::open(&m).map_err(|e| anyhow::anyhow!("--refiner: {e}"))?;
+            Some(m)
+        }
+    };
     o.every = a.every;
     o.jobs = match a.jobs {
         Some(n) if n == 0 || n > MAX_JOBS => bail!("--jobs must be 1 to {MAX_JOBS}"),

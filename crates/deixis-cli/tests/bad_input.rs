@@ -83,6 +83,14 @@ fn sizes_from_flags_are_bounded_before_allocating() {
             &format!("--h264-kbps {k}: must be 100 to 100000"),
         );
     }
+    fails(
+        &["simulate", "--pixels", "--refiner", "/nonexistent/refiner.onnx"],
+        "--refiner: cannot read /nonexistent/refiner.onnx",
+    );
+    fails(
+        &["simulate", "--pixels", "--refiner", ""],
+        "--refiner: an empty refiner",
+    );
     // A negative number is a value, refused by its range.
     fails(
         &["select", "--log", s(&log), "--window-s", "-1"],

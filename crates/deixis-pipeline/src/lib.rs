@@ -21,6 +21,7 @@ pub mod flight;
 pub mod live;
 pub mod perception;
 pub mod pixels;
+pub mod refiner_scenes;
 pub mod source;
 pub mod undistort;
 

@@ -11,6 +11,7 @@ use deixis_slam::orb::Gray;
 use deixis_slam::system::{FrameResult, Slam, SlamError, SlamParams};
 use deixis_vision::blazepose::{Person, PoseEstimator, PoseOptions};
 use deixis_vision::infer::Runtime;
+use deixis_vision::refine::{Refiner, RefinerModel};
 use deixis_vision::windows::{DetectOptions, Window, WindowDetector};
 use std::path::PathBuf;
 use std::sync::mpsc;
@@ -64,6 +65,10 @@ pub struct PerceptionConfig {
     /// detector is a third of a frame's time. 1 (every frame) by default;
     /// `deixis live` uses 3.
     pub windows_every: usize,
+    /// The upper-body refiner (ONNX) run on each person BlazePose finds
+    /// (`deixis_vision::refine`); the log's keypoints are then the
+    /// refiner's, with no corrections named.
+    pub refiner: Option<RefinerModel>,
 }
 
 impl PerceptionConfig {
@@ -79,6 +84,7 @@ impl PerceptionConfig {
             slam: SlamParams::default(),
             stages: Stages::default(),
             windows_every: 1,
+            refiner: None,
         }
     }
 
@@ -189,6 +195,7 @@ pub struct Perception {
     slam: Option<SlamThread>,
     describe: [String; 3],
     keypoints: Option<Keypoints>,
+    refiner: Option<Refiner>,
     windows_every: usize,
     last_boxes: Vec<Window>,
     /// Frames perceived.
@@ -242,6 +249,10 @@ impl Perception {
         } else {
             None
         };
+        let refiner = match (&cfg.refiner, cfg.stages.pose) {
+            (Some(p), true) => Some(Refiner::open(p).map_err(|e| PipelineError(e.to_string()))?),
+            _ => None,
+        };
         let slam = track.map(SlamThread::start);
         let describe = [
             pose.as_ref().map_or("off".into(), |p| {
@@ -264,7 +275,11 @@ impl Perception {
             windows,
             slam,
             describe,
-            keypoints: cfg.stages.pose.then(|| cfg.pose.model.keypoints()),
+            keypoints: cfg.stages.pose.then(|| match &refiner {
+                Some(_) => deixis_vision::refine::keypoints(cfg.pose.model),
+                None => cfg.pose.model.keypoints(),
+            }),
+            refiner,
             windows_every: cfg.windows_every.max(1),
             last_boxes: Vec::new(),
             frames: 0,
@@ -334,6 +349,12 @@ impl Perception {
             None => None,
         };
         let mut skeletons: Vec<Skeleton> = people.iter().map(Person::body25).collect();
+        if let Some(r) = &mut self.refiner {
+            for s in &mut skeletons {
+                r.refine(&f.image, s)
+                    .map_err(|e| PipelineError(e.to_string()).context(at()))?;
+            }
+        }
         undistort::people(&self.camera, &mut skeletons);
         self.frames += 1;
         self.people += skeletons.len();

@@ -76,6 +76,9 @@ pub struct PixelOptions {
     /// perception, as a drone's stream arrives (`None`: the frames as
     /// rendered).
     pub h264_kbps: Option<u32>,
+    /// The upper-body refiner (ONNX) after BlazePose (`None`: BlazePose's
+    /// joints as they come, with the heavy model's corrections named).
+    pub refiner: Option<deixis_vision::refine::RefinerModel>,
 }
 
 impl PixelOptions {
@@ -96,6 +99,7 @@ impl PixelOptions {
             frames_dir: None,
             jobs: 1,
             h264_kbps: None,
+            refiner: None,
         }
     }
 }
@@ -432,6 +436,7 @@ fn perception(cam: &UavCamera, opts: &PixelOptions, stages: Stages) -> Result<Pe
         ..PoseOptions::default()
     };
     cfg.stages = stages;
+    cfg.refiner.clone_from(&opts.refiner);
     Perception::new(cfg)
 }
 
@@ -649,7 +654,10 @@ pub fn run(
                             camera: p.camera,
                             calibration: cal,
                             // The rig's joints are the pivots themselves.
-                            keypoints: (!opts.oracle.pose).then(|| opts.pose_model.keypoints()),
+                            keypoints: (!opts.oracle.pose).then(|| match opts.refiner {
+                                Some(_) => deixis_vision::refine::keypoints(opts.pose_model),
+                                None => opts.pose_model.keypoints(),
+                            }),
                             meta: Some(json!({"source": "deixis-sim --pixels", "protocol": p.name,
                                 "user": p.users[ui].name, "height_m": p.users[ui].height_m, "seed": opts.seed,
                                 "oracle": {"pose": opts.oracle.pose, "windows": opts.oracle.windows, "map": opts.oracle.map},

@@ -25,6 +25,7 @@ pub mod infer;
 pub mod media;
 pub mod onnx;
 pub mod pose;
+pub mod refine;
 pub mod stream;
 pub mod tflite;
 pub mod windows;
