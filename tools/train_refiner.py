@@ -78,49 +78,6 @@ class Net(nn.Module):
         return self.head(self.features(x))
 
 
-def augment(x, y, base, g):
-    """x: N x C x S x S (RGB in 0..1, then the heat maps if any), y and
-    base: N x 8 x 2 (crop units). Returns copies."""
-    n = x.shape[0]
-    flip = torch.rand(n, generator=g) < 0.5
-    xm = x.flip(3)
-    if x.shape[1] > 3:
-        xm = torch.cat([xm[:, :3], xm[:, 3:][:, MIRROR]], 1)
-    x = torch.where(flip[:, None, None, None], xm, x)
-
-    def mirror(v):
-        vm = v[:, MIRROR].clone()
-        vm[..., 0] = -vm[..., 0]
-        return torch.where(flip[:, None, None], vm, v)
-
-    y, base = mirror(y), mirror(base)
-    # Scale s and shift (tx, ty) of the crop: the sampled crop is the
-    # original's centre + t, side s (crop units); a point p becomes (p - t) / s.
-    s = torch.exp((torch.rand(n, generator=g) - 0.5) * 2 * math.log(1.08))
-    t = (torch.rand(n, 2, generator=g) - 0.5) * 0.08
-    theta = torch.zeros(n, 2, 3)
-    theta[:, 0, 0] = s
-    theta[:, 1, 1] = s
-    theta[:, :, 2] = 2 * t
-    grid = F.affine_grid(theta, x.shape, align_corners=False)
-    x = F.grid_sample(x, grid, mode="bilinear", padding_mode="zeros", align_corners=False)
-    y = (y - t[:, None, :]) / s[:, None, None]
-    # A missing joint's base stays the centre (it has no heat map to move).
-    moved = (base - t[:, None, :]) / s[:, None, None]
-    base = torch.where((base == 0).all(2, keepdim=True), base, moved)
-    rgb = x[:, :3]
-    gain = 1 + (torch.rand(n, 3, 1, 1, generator=g) - 0.5) * 0.5
-    bright = (torch.rand(n, 1, 1, 1, generator=g) - 0.5) * 0.3
-    rgb = rgb * gain * (0.6 + 0.8 * torch.rand(n, 1, 1, 1, generator=g)) + bright
-    rgb = rgb + torch.randn(rgb.shape, generator=g) * 0.03 * torch.rand(n, 1, 1, 1, generator=g)
-    x = torch.cat([rgb.clamp(0, 1), x[:, 3:]], 1)
-    return x, y, base
-
-
-def to_tensor(raw):
-    return torch.from_numpy(raw).permute(0, 3, 1, 2).float() / 255.0
-
-
 # The heat maps' spread, crop pixels (deixis_vision::refine::HEAT_SIGMA_PX).
 HEAT_SIGMA = 2.0
 

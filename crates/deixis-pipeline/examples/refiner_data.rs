@@ -34,8 +34,15 @@ fn main() {
         },
     )
     .unwrap();
-    let mut bin = std::io::BufWriter::new(std::fs::File::create(format!("{out}.bin")).unwrap());
-    let mut csv = std::io::BufWriter::new(std::fs::File::create(format!("{out}.csv")).unwrap());
+    // Written beside their names and renamed over them at the end, so an
+    // interrupted run leaves the files as they were; neither may be other
+    // than a regular file.
+    let (bin_path, csv_path) = (format!("{out}.bin"), format!("{out}.csv"));
+    for p in [&bin_path, &csv_path] {
+        deixis_sim::check_replaceable(std::path::Path::new(p)).unwrap();
+    }
+    let mut bin = std::io::BufWriter::new(std::fs::File::create(format!("{bin_path}.tmp")).unwrap());
+    let mut csv = std::io::BufWriter::new(std::fs::File::create(format!("{csv_path}.tmp")).unwrap());
     let mut head = vec!["person".to_string(), "kind".into(), "outfit".into(), "right".into()];
     for j in REFINED_JOINTS {
         head.extend([format!("bx{j}"), format!("by{j}"), format!("bc{j}")]);
@@ -102,5 +109,8 @@ fn main() {
     }
     bin.flush().unwrap();
     csv.flush().unwrap();
+    for p in [&bin_path, &csv_path] {
+        std::fs::rename(format!("{p}.tmp"), p).unwrap();
+    }
     println!("{people} people, {found} found, {kept} crops written to {out}.bin and {out}.csv");
 }

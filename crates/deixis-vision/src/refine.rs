@@ -23,6 +23,9 @@ use image::RgbImage;
 /// command, data and figures in `weights/refiner.json`).
 pub const BUILTIN_REFINER: &[u8] = include_bytes!("../weights/refiner.onnx");
 
+/// The largest refiner file read, bytes (the built-in one is 3.4 MB).
+pub const MAX_REFINER_BYTES: u64 = 256 << 20;
+
 /// The network's input side, pixels.
 pub const REFINE_SIDE: usize = 128;
 /// The crop's side in torso lengths.
@@ -187,7 +190,19 @@ impl Refiner {
 
     /// A refiner from an ONNX file.
     pub fn load(path: &std::path::Path) -> Result<Refiner, InferError> {
-        let b = std::fs::read(path).map_err(|e| InferError(format!("cannot read {}: {e}", path.display())))?;
+        let cannot = |e: String| InferError(format!("cannot read {}: {e}", path.display()));
+        // Sized before it is read: a regular file of at most MAX_REFINER_BYTES.
+        let m = std::fs::metadata(path).map_err(|e| cannot(e.to_string()))?;
+        if !m.is_file() {
+            return Err(cannot("not a regular file".into()));
+        }
+        if m.len() > MAX_REFINER_BYTES {
+            return Err(cannot(format!(
+                "{} bytes, more than a refiner's {MAX_REFINER_BYTES}",
+                m.len()
+            )));
+        }
+        let b = std::fs::read(path).map_err(|e| cannot(e.to_string()))?;
         Self::from_onnx_bytes(&b).map_err(|e| InferError(format!("{}: {}", path.display(), e.0)))
     }
 

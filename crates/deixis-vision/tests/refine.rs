@@ -78,6 +78,9 @@ fn a_network_of_another_shape_is_refused_or_fails_clearly() {
     let e = r.joints(&img, &sk).unwrap_err();
     assert!(e.0.contains("16 numbers"), "{}", e.0);
     assert!(Refiner::from_onnx_bytes(b"not a model").is_err());
+    // Not a regular file: refused before anything is read.
+    let e = Refiner::load(std::path::Path::new("/dev/zero")).unwrap_err();
+    assert!(e.0.contains("not a regular file"), "{}", e.0);
     let e = r.in_crop(&[0; 12], &[None; 8]).unwrap_err();
     assert!(e.0.contains("bytes"), "{}", e.0);
 }
