@@ -3,7 +3,7 @@
 
 use anyhow::{Context, Result};
 use deixis_core::camera::Camera;
-use deixis_sim::render::{expose, slide_and_hover_at, TexturedScene};
+use deixis_sim::render::{expose, slide_and_hover_at, TexturedScene, SHUTTER_SAMPLES};
 use deixis_slam::trajectory::Pose;
 use deixis_vision::media::VideoWriter;
 use std::path::PathBuf;
@@ -219,11 +219,7 @@ pub fn run(a: Args) -> Result<()> {
     let mut truth = Vec::with_capacity(n);
     for i in 0..n {
         // Five renders spread over the open shutter, centred on the frame.
-        let offsets: &[f64] = if a.exposure > 0.0 {
-            &[-0.4, -0.2, 0.0, 0.2, 0.4]
-        } else {
-            &[0.0]
-        };
+        let offsets: &[f64] = if a.exposure > 0.0 { &SHUTTER_SAMPLES } else { &[0.0] };
         let exposure = offsets
             .iter()
             .map(|o| scene.render(&cam, &at(i as f64 + o * a.exposure)))

@@ -105,6 +105,12 @@ pub struct Args {
     /// and the mid-hip (README, "The upper-body refiner").
     #[arg(long, value_name = "builtin|off|FILE", default_value = "builtin")]
     refiner: String,
+    /// With --pixels: the shutter open for this fraction of the frame
+    /// interval (0 to 1): frames of the slide, of the drone's drift and of
+    /// a moving arm are each the mean of five renders along it (motion
+    /// blur); 0, an instant.
+    #[arg(long, value_name = "FRACTION", default_value_t = 0.0)]
+    exposure: f64,
 }
 
 /// The most clips `--pixels` runs at once.
@@ -134,6 +140,8 @@ fn pixel_options(a: &Args) -> Result<deixis_pipeline::pixels::PixelOptions> {
         bail!("--h264-kbps {k}: must be 100 to 100000");
     }
     o.h264_kbps = a.h264_kbps;
+    crate::io::in_range_f64("--exposure", a.exposure, 0.0, 1.0)?;
+    o.exposure = a.exposure;
     o.refiner = match a.refiner.as_str() {
         "off" => None,
         r => {

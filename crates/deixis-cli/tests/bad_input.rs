@@ -91,6 +91,12 @@ fn sizes_from_flags_are_bounded_before_allocating() {
         &["simulate", "--pixels", "--refiner", ""],
         "--refiner: an empty refiner",
     );
+    for e in ["1.5", "-0.1", "NaN", "inf"] {
+        fails(
+            &["simulate", "--pixels", "--exposure", e],
+            &format!("--exposure {}: must be a number from 0 to 1", e.parse::<f64>().unwrap()),
+        );
+    }
     // A negative number is a value, refused by its range.
     fails(
         &["select", "--log", s(&log), "--window-s", "-1"],

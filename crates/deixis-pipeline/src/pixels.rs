@@ -22,8 +22,9 @@ use deixis_sim::body::{ArmsPose, Body, BodyAssets, Look, Posed};
 use deixis_sim::geom::{add, mul, sub, unit, UavCamera, V3};
 use deixis_sim::human::{Human, Pose, HANG};
 use deixis_sim::observe::trial_seed;
-use deixis_sim::pixels::{render, Facade};
+use deixis_sim::pixels::{expose, render, Facade};
 use deixis_sim::protocol::{Protocol, SimRun};
+use deixis_sim::render::SHUTTER_SAMPLES;
 use deixis_sim::scene::{ground_truth, window_box, Window, MIN_VISIBLE};
 use deixis_vision::blazepose::{LandmarkModel, PoseOptions};
 use deixis_vision::detect::iou;
@@ -79,6 +80,11 @@ pub struct PixelOptions {
     /// The upper-body refiner (ONNX) after BlazePose (`None`: BlazePose's
     /// joints as they come, with the heavy model's corrections named).
     pub refiner: Option<deixis_vision::refine::RefinerModel>,
+    /// The shutter open for this fraction of the frame interval: each frame
+    /// of a moving camera or a moving person the mean of five renders along
+    /// it (motion blur, [`deixis_sim::render::SHUTTER_SAMPLES`]); 0, the
+    /// default, an instant.
+    pub exposure: f64,
 }
 
 impl PixelOptions {
@@ -100,6 +106,7 @@ impl PixelOptions {
             jobs: 1,
             h264_kbps: None,
             refiner: None,
+            exposure: 0.0,
         }
     }
 }
@@ -383,14 +390,21 @@ impl Eye {
     }
 }
 
+/// Where the camera is and how the person stands at an offset from a
+/// frame's time, in frame intervals: what the open shutter sweeps.
+type Sweep<'a> = &'a dyn Fn(f64) -> (UavCamera, Posed);
+
 /// Renders one frame, passes it through the link, perceives it and counts
-/// the time of each.
+/// the time of each. With `sweep` (a moving camera or person) and an
+/// exposure, the frame is the mean of renders along the open shutter, the
+/// one at the frame's time being of `cam` and `people`.
 #[allow(clippy::too_many_arguments)]
 fn shoot(
     eye: &mut Eye,
     facade: &Facade,
     cam: &UavCamera,
     people: &[(&Body, &Posed)],
+    sweep: Option<Sweep<'_>>,
     opts: &PixelOptions,
     index: u64,
     t: f64,
@@ -399,7 +413,24 @@ fn shoot(
     account: &mut StageAccount,
 ) -> Result<crate::Perceived, PipelineError> {
     let t0 = std::time::Instant::now();
-    let img = render(facade, cam, people, opts.noise_sigma, opts.seed ^ index);
+    let seed = opts.seed ^ index;
+    let img = match (sweep, people) {
+        (Some(at), [(body, _)]) if opts.exposure > 0.0 => {
+            let renders: Vec<_> = SHUTTER_SAMPLES
+                .iter()
+                .map(|&o| {
+                    if o == 0.0 {
+                        render(facade, cam, people, 0.0, seed)
+                    } else {
+                        let (c, posed) = at(o * opts.exposure);
+                        render(facade, &c, &[(body, &posed)], 0.0, seed)
+                    }
+                })
+                .collect();
+            expose(&renders, opts.noise_sigma, seed).ok_or_else(|| PipelineError("no frame exposed".into()))?
+        }
+        _ => render(facade, cam, people, opts.noise_sigma, seed),
+    };
     account.render_s += t0.elapsed().as_secs_f64();
     account.rendered += 1;
     let mut f = to_image(img, index, t, source)?;
@@ -484,6 +515,7 @@ fn calibrate(
             facade,
             &cam,
             &[(body, &posed)],
+            None,
             opts,
             k,
             k as f64 / CALIBRATION_FPS,
@@ -661,7 +693,7 @@ pub fn run(
                             meta: Some(json!({"source": "deixis-sim --pixels", "protocol": p.name,
                                 "user": p.users[ui].name, "height_m": p.users[ui].height_m, "seed": opts.seed,
                                 "oracle": {"pose": opts.oracle.pose, "windows": opts.oracle.windows, "map": opts.oracle.map},
-                                "h264_kbps": opts.h264_kbps})),
+                                "h264_kbps": opts.h264_kbps, "exposure": opts.exposure})),
                         },
                         frames: Vec::new(),
                     },
@@ -733,10 +765,10 @@ fn run_clip(
     let b = &spec0.building;
     let mut index = 0u64;
     let drift = p.noise.drift_sigma_m > 0.0;
-    let frame_cam = |k: u64| {
+    let frame_cam_at = |k: f64| {
         let mut c = spec0.camera;
         if drift {
-            let t = k as f64 / fps;
+            let t = k / fps;
             c.position_m[0] += 0.03 * (0.9 * t).sin();
             c.position_m[1] += 0.03 * (0.6 * t + 0.5).sin();
             c.position_m[2] += 0.015 * (1.3 * t).sin();
@@ -744,6 +776,7 @@ fn run_clip(
         }
         c
     };
+    let frame_cam = |k: u64| frame_cam_at(k as f64);
     // The slide: 1 m to the right, ending where the gestures are seen
     // from; the user stands with arms hanging.
     let stand = Human {
@@ -753,16 +786,22 @@ fn run_clip(
     let (arms, _) = arms_for(body, &stand, b.distance_m, 0.0);
     let posed = body.pose(&arms, stand.position_m, stand.heading_rad);
     let right = spec0.camera.axes()[0];
-    for k in 0..opts.slide_frames {
-        let s = k as f64 / (opts.slide_frames.max(2) - 1) as f64 - 1.0;
+    let slide_cam = |k: f64| {
+        let s = (k / (opts.slide_frames.max(2) - 1) as f64).min(1.0) - 1.0;
         let mut c = frame_cam(0);
         c.position_m = add(c.position_m, mul(right, s));
+        c
+    };
+    for k in 0..opts.slide_frames {
+        let c = slide_cam(k as f64);
         let t = index as f64 / fps;
+        let at = |o: f64| (slide_cam((k as f64 + o).max(0.0)), posed.clone());
         shoot(
             &mut eye,
             &facade,
             &c,
             &[(body, &posed)],
+            Some(&at),
             opts,
             index,
             t,
@@ -803,11 +842,23 @@ fn run_clip(
             }
             let people = [(body, &posed)];
             let trial = Some(spec.name.as_str());
+            // What the shutter sweeps: the camera's drift, a moving arm.
+            let at = |o: f64| {
+                let c = frame_cam_at(index as f64 + o);
+                let p = if moves {
+                    let (arms, _) = arms_for(body, &spec.human, b.distance_m, ((k as f64 + o) / fps).max(0.0));
+                    body.pose(&arms, spec.human.position_m, spec.human.heading_rad)
+                } else {
+                    posed.clone()
+                };
+                (c, p)
+            };
             let mut got = shoot(
                 &mut eye,
                 &facade,
                 &cam,
                 &people,
+                (drift || moves).then_some(&at as Sweep<'_>),
                 opts,
                 index,
                 t,

@@ -459,3 +459,56 @@ fn far_users_are_found_in_tiles_and_kept() {
         assert!(med < 1.5, "joint error {med}");
     }
 }
+
+/// Motion blur: with the shutter open, the slide's frames (the camera moving
+/// 1 m) are the mean of renders along it and differ from the instant's,
+/// while the gestures' frames of a still camera and a still person are the
+/// same to the byte; the logs' meta records the exposure.
+#[test]
+fn an_open_shutter_blurs_what_moves_and_nothing_else() {
+    let dir = std::env::temp_dir().join(format!("deixis-exposure-{}", std::process::id()));
+    let p = deixis_sim::protocol::table2(1);
+    let mut o = PixelOptions::new(default_model_dir());
+    o.every = 32;
+    o.gesture_frames = Some(2);
+    o.slide_frames = 6;
+    o.oracle = Oracle {
+        pose: true,
+        windows: true,
+        map: true,
+    };
+    let mut frames = Vec::new();
+    for (k, exposure) in [0.0, 1.0].into_iter().enumerate() {
+        o.exposure = exposure;
+        o.frames_dir = Some(dir.join(k.to_string()));
+        let r = deixis_pipeline::pixels::run(&p, &o, |_, _| {}).unwrap();
+        let meta = r.run.logs[0].1.header.meta.as_ref().unwrap();
+        assert_eq!(meta["exposure"], exposure);
+        let log = dir.join(k.to_string()).join(&r.run.logs[0].0);
+        let mut names: Vec<_> = std::fs::read_dir(&log).unwrap().map(|e| e.unwrap().path()).collect();
+        names.sort();
+        frames.push(
+            names
+                .iter()
+                .map(|n| image::open(n).unwrap().to_rgb8())
+                .collect::<Vec<_>>(),
+        );
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+    let (instant, open) = (&frames[0], &frames[1]);
+    assert_eq!(instant.len(), open.len());
+    assert!(instant.len() > 6, "{} frames", instant.len());
+    for (k, (a, b)) in instant.iter().zip(open).enumerate() {
+        let differ = a.as_raw().iter().zip(b.as_raw()).filter(|(x, y)| x != y).count();
+        if k < 6 {
+            // The slide moves 0.2 m a frame here: the blur reaches most of
+            // the picture (measured: 77-85% of the channels).
+            assert!(
+                differ * 10 > a.as_raw().len() * 7,
+                "slide frame {k}: {differ} channels differ"
+            );
+        } else {
+            assert_eq!(differ, 0, "still frame {k}");
+        }
+    }
+}

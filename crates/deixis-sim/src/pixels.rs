@@ -10,7 +10,7 @@
 
 use crate::body::{Body, Posed};
 use crate::geom::{add, cross, dot, mul, sub, unit, UavCamera, V3};
-use crate::render::{hash, texture};
+use crate::render::{hash, sensor_normal, texture};
 use crate::scene::{Building, Window};
 
 /// The light a scene is seen in.
@@ -345,8 +345,7 @@ pub fn render(f: &Facade, cam: &UavCamera, people: &[(&Body, &Posed)], noise_sig
     }
     if noise_sigma > 0.0 {
         for (i, px) in rgb.chunks_exact_mut(3).enumerate() {
-            let (u1, u2) = (hash(noise_seed, i as i64, 1).max(1e-12), hash(noise_seed, i as i64, 2));
-            let z = noise_sigma * (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos();
+            let z = noise_sigma * sensor_normal(noise_seed, i);
             for c in px {
                 *c = (f64::from(*c) + z).round().clamp(0.0, 255.0) as u8;
             }
@@ -357,6 +356,41 @@ pub fn render(f: &Facade, cam: &UavCamera, people: &[(&Body, &Posed)], noise_sig
         height: h,
         rgb,
     }
+}
+
+/// What the sensor records over an open shutter: each channel of each pixel
+/// the mean of `exposure` (frames rendered without noise at the times the
+/// shutter passes through, [`crate::render::SHUTTER_SAMPLES`]: motion blur),
+/// then Gaussian noise of `noise_sigma` grey levels seeded by `noise_seed`
+/// (the same per pixel as [`render`]'s), rounded to 8 bits. One frame with
+/// its noise is [`render`]'s frame with that noise. `None` if there are no
+/// frames or their sizes differ.
+pub fn expose(exposure: &[Frame], noise_sigma: f64, noise_seed: u64) -> Option<Frame> {
+    let first = exposure.first()?;
+    if exposure
+        .iter()
+        .any(|f| (f.width, f.height) != (first.width, first.height) || f.rgb.len() != first.rgb.len())
+    {
+        return None;
+    }
+    let n = exposure.len() as f64;
+    let mut rgb = vec![0u8; first.rgb.len()];
+    for (i, px) in rgb.chunks_exact_mut(3).enumerate() {
+        let z = if noise_sigma > 0.0 {
+            noise_sigma * sensor_normal(noise_seed, i)
+        } else {
+            0.0
+        };
+        for (c, out) in px.iter_mut().enumerate() {
+            let s: u32 = exposure.iter().map(|f| u32::from(f.rgb[i * 3 + c])).sum();
+            *out = (f64::from(s) / n + z).round().clamp(0.0, 255.0) as u8;
+        }
+    }
+    Some(Frame {
+        width: first.width,
+        height: first.height,
+        rgb,
+    })
 }
 
 /// Draws one posed body over `rgb`: triangles at 2×2 samples a pixel with a

@@ -375,12 +375,25 @@ pub fn expose(mut exposure: Vec<Rendered>, sigma: f64, seed: u64) -> Option<Rend
     }
     let mut out = exposure.swap_remove(n / 2);
     for (i, (o, s)) in out.gray.iter_mut().zip(&sum).enumerate() {
-        // Box–Muller on two hashed uniforms per pixel.
-        let (u1, u2) = (hash(seed, i as i64, 1).max(1e-12), hash(seed, i as i64, 2));
-        let z = (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos();
-        *o = (f64::from(*s) / n as f64 + sigma * z).round().clamp(0.0, 255.0) as u8;
+        *o = (f64::from(*s) / n as f64 + sigma * sensor_normal(seed, i))
+            .round()
+            .clamp(0.0, 255.0) as u8;
     }
     Some(out)
+}
+
+/// Where in the frame interval the renders of one exposure are taken, as
+/// fractions of the open shutter centred on the frame's time: five, so
+/// that a blur of a few pixels is smooth (`deixis render --exposure` and
+/// the pixel-level run's `exposure`).
+pub const SHUTTER_SAMPLES: [f64; 5] = [-0.4, -0.2, 0.0, 0.2, 0.4];
+
+/// The sensor noise of pixel `pixel` under `seed`: a standard normal,
+/// Box–Muller on two hashed uniforms (the same seed and pixel, the same
+/// value).
+pub fn sensor_normal(seed: u64, pixel: usize) -> f64 {
+    let (u1, u2) = (hash(seed, pixel as i64, 1).max(1e-12), hash(seed, pixel as i64, 2));
+    (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
 }
 
 #[cfg(test)]

@@ -210,3 +210,64 @@ fn body_depth_tells_a_hidden_wrist_from_a_visible_one() {
     // Off the body: nothing.
     assert_eq!(deixis_sim::pixels::body_depth(&cam, &body, &sideways, 2.0, 2.0), None);
 }
+
+/// The open shutter: the mean of the renders along it, then the noise.
+/// One render exposed with noise is the render with that noise; a still
+/// scene's renders average to themselves; an arm swept across the shutter
+/// leaves a trail of the in-between, and the rest of the frame is as still.
+#[test]
+fn an_exposure_averages_its_renders_then_adds_the_noise() {
+    use deixis_sim::pixels::expose;
+    let a = assets();
+    let body = Body::new(a, &Look::seeded(a, 2), 1.75).unwrap();
+    let b = Building::default();
+    let f = Facade::new(&b, 3);
+    let cam = UavCamera {
+        intrinsics: Camera::BEBOP2,
+        position_m: [0.0, 0.0, 1.6],
+        yaw_rad: 0.0,
+        pitch_rad: 0.0,
+    };
+    let posed_at = |t: f64| {
+        let d = unit([(1.2 * t).cos(), 0.0, (1.2 * t).sin()]);
+        let arms = ArmsPose {
+            right: (d, d),
+            left: body.rest_arms().left,
+        };
+        body.pose(&arms, [0.0, 4.0], std::f64::consts::PI)
+    };
+    let clean: Vec<_> = (0..5)
+        .map(|k| render(&f, &cam, &[(&body, &posed_at(0.2 * f64::from(k)))], 0.0, 1))
+        .collect();
+    // One frame: render's own noise, pixel for pixel.
+    assert_eq!(
+        expose(&clean[..1], 3.0, 9),
+        Some(render(&f, &cam, &[(&body, &posed_at(0.0))], 3.0, 9))
+    );
+    assert_eq!(expose(&clean[..1], 0.0, 9).as_ref(), Some(&clean[0]));
+    // Still renders average to themselves.
+    assert_eq!(expose(&vec![clean[2].clone(); 5], 0.0, 9).as_ref(), Some(&clean[2]));
+    // The swept arm: each channel the rounded mean of the five.
+    let blur = expose(&clean, 0.0, 9).unwrap();
+    let mut trail = 0;
+    for (i, &v) in blur.rgb.iter().enumerate() {
+        let s: u32 = clean.iter().map(|c| u32::from(c.rgb[i])).sum();
+        assert_eq!(v, (f64::from(s) / 5.0).round() as u8, "channel {i}");
+        trail += usize::from(clean.iter().any(|c| c.rgb[i] != clean[0].rgb[i]));
+    }
+    // The trail is the arm's sweep through 0.8 rad: 0.93% of the frame's
+    // channels measured, more than the arm moved between two renders.
+    const TRAIL: f64 = 0.0093;
+    let share = trail as f64 / blur.rgb.len() as f64;
+    let step = clean[0].rgb.iter().zip(&clean[1].rgb).filter(|(x, y)| x != y).count() as f64 / blur.rgb.len() as f64;
+    assert!(
+        (share - TRAIL).abs() < 0.0005 && share > 2.0 * step,
+        "trail {share}, one step {step}"
+    );
+    // Nothing to expose, or renders of two sizes: none.
+    assert_eq!(expose(&[], 1.0, 1), None);
+    let mut small = clean[0].clone();
+    small.width -= 1;
+    small.rgb.truncate(small.width * small.height * 3);
+    assert_eq!(expose(&[clean[0].clone(), small], 0.0, 1), None);
+}
