@@ -223,6 +223,23 @@ fn reduced_pixel_level_table2() {
         (4, 8, 1, 0),
         "the real chain changed: {c:?}; update the README and this"
     );
+    // What `deixis simulate --pixels` runs by default: the built-in
+    // upper-body refiner after BlazePose. Measured (the same 13 trials):
+    // joints 2-7 4.0 px from the rig (the refiner places the neck,
+    // shoulders and mid-hip; 4.9 without), the same decisions.
+    o.refiner = Some(deixis_vision::refine::RefinerModel::Builtin);
+    let r = deixis_pipeline::pixels::run(&p, &o, |_, _| {}).unwrap();
+    let c = score(&r.run, deixis_core::select::Method::FusedRay);
+    println!("real chain, refined: fused-ray {c:?}\n{}", r.account.summary());
+    let mut e = r.account.joint_err_px.clone();
+    e.sort_by(f64::total_cmp);
+    let med = e[e.len() / 2];
+    assert!((med - 4.0).abs() < 0.3, "joint error median with the refiner {med}");
+    assert_eq!(
+        (c.tp, c.tn, c.fp, c.fn_),
+        (4, 8, 1, 0),
+        "the refined chain changed: {c:?}; update the README and this"
+    );
 }
 
 /// The pipeline: perception into the engine, a decision when a trial ends
