@@ -160,6 +160,26 @@ fn sizes_from_flags_are_bounded_before_allocating() {
         fails(&args, "--pose-tiles 4: must be 0 to 3");
         assert!(!out.exists());
     }
+    // The refiner of `perceive` and `live`: a file that is not there is
+    // named before any frame is read, and nothing is written.
+    for cmd in ["perceive", "live"] {
+        let src = if cmd == "live" { "--source" } else { "--input" };
+        let out = d.path().join("never.jsonl");
+        let mut args = vec![
+            cmd,
+            src,
+            s(d.path()),
+            "--camera",
+            s(&cam),
+            "--refiner",
+            "/nonexistent/r.onnx",
+        ];
+        if cmd == "perceive" {
+            args.extend(["--log", s(&out)]);
+        }
+        fails(&args, "cannot read /nonexistent/r.onnx");
+        assert!(!out.exists());
+    }
     fails(
         &["detect", "--input", s(d.path()), "--min-score", "NaN"],
         "--min-score NaN: must be a number from 0 to 1",

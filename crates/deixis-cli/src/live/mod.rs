@@ -111,6 +111,12 @@ pub struct Args {
     /// exported with a free input size (the built-in one is).
     #[arg(long, value_name = "N")]
     input_side: Option<u32>,
+    /// The upper-body refiner after BlazePose (`builtin` or an ONNX file),
+    /// as `deixis perceive --refiner`: joints 1-8 placed by a network
+    /// trained on rendered people. Off by default: it has not been
+    /// measured on real people.
+    #[arg(long, value_name = "builtin|FILE")]
+    refiner: Option<deixis_vision::refine::RefinerModel>,
     /// A calibration file (JSON) from `deixis calibrate`.
     #[arg(long, value_name = "FILE", conflicts_with = "tpose_distance_m")]
     calibration: Option<PathBuf>,
@@ -565,6 +571,7 @@ pub fn run(a: Args) -> Result<()> {
     cfg.windows_every = a.windows_every;
     cfg.detect.tiles = a.tiles;
     cfg.detect.input_side = a.input_side;
+    cfg.refiner.clone_from(&a.refiner);
     let mut perception = Perception::new(cfg)?;
     let header = perception.header(Some(&a.source));
     let mut opts = LiveOptions::new(
