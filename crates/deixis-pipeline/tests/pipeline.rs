@@ -193,9 +193,8 @@ fn reduced_pixel_level_table2() {
     // Measured (seed 1, 208 gesture frames, BlazePose heavy, the built-in
     // detector at its 0.5 threshold): the user found in every frame,
     // joints 2-7 4.9 px from the rig (median; 6.8 with the full model), box
-    // recall 1.00 and precision 0.926 (1664 matched, 133 false; stop 34's
-    // weights, CMP counted twice; stop 32's, trained with dusk copies, 0.996
-    // and 6 false; the weights before them 0.90, 191
+    // recall 1.00 and precision 0.996 (1664 matched, 6 false; stop 32's
+    // weights, trained with dusk copies; the weights before them 0.90, 191
     // false, and in a 288 square rather than the fitted 352 × 224, 96 false
     // and 0.95; the detector trained on St Petersburg alone gave 0.91 and
     // 1.00), every
@@ -215,7 +214,7 @@ fn reduced_pixel_level_table2() {
     let recall = a.boxes_tp as f64 / (a.boxes_tp + a.boxes_fn) as f64;
     let precision = a.boxes_tp as f64 / (a.boxes_tp + a.boxes_fp) as f64;
     assert!(
-        recall > 0.99 && (precision - 0.926).abs() < 0.005,
+        recall > 0.99 && (precision - 0.996).abs() < 0.005,
         "{recall} {precision}"
     );
     assert_eq!(a.slam_posed, a.frames);
