@@ -364,7 +364,8 @@ def main():
     ap.add_argument("--train", action="append", default=[], metavar="DIR",
                     help="a further folder in YOLO layout to train on, all of it (class 0 is a window)")
     ap.add_argument("--train-fifths", action="append", default=[], metavar="DIR",
-                    help="a further folder without a split: trains on all but its held-out fifth")
+                    help="a further folder without a split: trains on all but its held-out fifth "
+                         "(given twice, its photos count twice in each epoch)")
     ap.add_argument("--scale", type=float, nargs=2, default=[0.55, 1.6])
     ap.add_argument("--perspective", type=float, default=4e-4)
     ap.add_argument("--noise", type=float, default=0.0)
