@@ -26,8 +26,16 @@ pub mod joint {
     pub const MID_HIP: usize = 8;
     /// Right hip.
     pub const R_HIP: usize = 9;
+    /// Right knee.
+    pub const R_KNEE: usize = 10;
+    /// Right ankle.
+    pub const R_ANKLE: usize = 11;
     /// Left hip.
     pub const L_HIP: usize = 12;
+    /// Left knee.
+    pub const L_KNEE: usize = 13;
+    /// Left ankle.
+    pub const L_ANKLE: usize = 14;
     /// Right eye.
     pub const R_EYE: usize = 15;
     /// Left eye.
@@ -222,6 +230,49 @@ impl Skeleton {
         self.bbox().map_or(0.0, |b| (b[2] - b[0]) * (b[3] - b[1]))
     }
 
+    /// The share of the box `[x1, y1, x2, y2]` that this person's trunk and
+    /// legs cover in the image: the body as capsules of radius
+    /// [`BODY_RADIUS`] × the torso (neck→mid-hip) along neck→mid-hip, the
+    /// shoulders, the hips, shoulder→hip on each side and hip→knee→ankle,
+    /// sampled on an 8 × 8 grid of the box. The arms are left out: a
+    /// pointing arm seen from behind lies over the window it points at.
+    /// 0 without a neck and a mid-hip, or for an empty box.
+    pub fn body_cover(&self, b: [f64; 4]) -> f64 {
+        const SEGMENTS: [(usize, usize); 9] = [
+            (joint::NECK, joint::MID_HIP),
+            (joint::R_SHOULDER, joint::L_SHOULDER),
+            (joint::R_HIP, joint::L_HIP),
+            (joint::R_SHOULDER, joint::R_HIP),
+            (joint::L_SHOULDER, joint::L_HIP),
+            (joint::R_HIP, joint::R_KNEE),
+            (joint::R_KNEE, joint::R_ANKLE),
+            (joint::L_HIP, joint::L_KNEE),
+            (joint::L_KNEE, joint::L_ANKLE),
+        ];
+        const GRID: usize = 8;
+        let (Some(neck), Some(hip)) = (self.get(joint::NECK), self.get(joint::MID_HIP)) else {
+            return 0.0;
+        };
+        let r = BODY_RADIUS * neck.dist(&hip);
+        let (w, h) = (b[2] - b[0], b[3] - b[1]);
+        if !(w > 0.0 && h > 0.0 && r > 0.0) {
+            return 0.0;
+        }
+        let mut inside = 0usize;
+        for i in 0..GRID {
+            for j in 0..GRID {
+                let x = b[0] + (i as f64 + 0.5) / GRID as f64 * w;
+                let y = b[1] + (j as f64 + 0.5) / GRID as f64 * h;
+                let on = SEGMENTS.iter().any(|&(a, c)| match (self.get(a), self.get(c)) {
+                    (Some(a), Some(c)) => segment_distance([x, y], a, c) < r,
+                    _ => false,
+                });
+                inside += usize::from(on);
+            }
+        }
+        inside as f64 / (GRID * GRID) as f64
+    }
+
     /// The point tracking follows: the neck, or when missing the mean of the
     /// present joints.
     pub fn anchor(&self) -> Option<[f64; 2]> {
@@ -236,6 +287,22 @@ impl Skeleton {
         }
         (n > 0).then(|| [sx / n as f64, sy / n as f64])
     }
+}
+
+/// The radius of the trunk and legs in [`Skeleton::body_cover`], a share of
+/// the torso (neck→mid-hip): wide enough for clothes.
+pub const BODY_RADIUS: f64 = 0.2;
+
+/// The distance of `p` from the segment `a`–`b`, px.
+fn segment_distance(p: [f64; 2], a: Keypoint, b: Keypoint) -> f64 {
+    let (vx, vy) = (b.x - a.x, b.y - a.y);
+    let l2 = vx * vx + vy * vy;
+    let t = if l2 > 0.0 {
+        (((p[0] - a.x) * vx + (p[1] - a.y) * vy) / l2).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    (p[0] - a.x - t * vx).hypot(p[1] - a.y - t * vy)
 }
 
 /// The joints of one arm: shoulder, elbow, wrist.

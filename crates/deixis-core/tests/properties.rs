@@ -340,3 +340,61 @@ proptest! {
         }
     }
 }
+
+/// A person seen from behind, 100 px of torso: neck (100, 100), mid-hip
+/// (100, 200), knees at 280, ankles at 360, the right arm raised.
+fn standing() -> Skeleton {
+    let mut s = Skeleton::default();
+    let at = |x: f64, y: f64| Some(Keypoint { x, y, c: 0.9 });
+    s.joints[1] = at(100.0, 100.0);
+    s.joints[2] = at(70.0, 105.0);
+    s.joints[3] = at(50.0, 60.0);
+    s.joints[4] = at(35.0, 20.0);
+    s.joints[5] = at(130.0, 105.0);
+    s.joints[8] = at(100.0, 200.0);
+    s.joints[9] = at(85.0, 200.0);
+    s.joints[10] = at(85.0, 280.0);
+    s.joints[11] = at(85.0, 360.0);
+    s.joints[12] = at(115.0, 200.0);
+    s.joints[13] = at(115.0, 280.0);
+    s.joints[14] = at(115.0, 360.0);
+    s
+}
+
+#[test]
+fn a_box_on_the_legs_is_covered_and_one_beside_or_at_the_hand_is_not() {
+    let s = standing();
+    // The thighs and the trunk: every sample is within 20 px of a segment.
+    assert_eq!(s.body_cover([80.0, 210.0, 120.0, 270.0]), 1.0);
+    assert_eq!(s.body_cover([75.0, 110.0, 125.0, 190.0]), 1.0);
+    // Beside the body, and around the raised hand (the arms are left out).
+    assert_eq!(s.body_cover([200.0, 100.0, 260.0, 160.0]), 0.0);
+    assert_eq!(s.body_cover([15.0, 0.0, 55.0, 40.0]), 0.0);
+    // A box over the left leg's outer edge: its sample columns at x 95,
+    // 105, …, 165, of which the leg (x 115, radius 20) covers four.
+    let half = s.body_cover([90.0, 220.0, 170.0, 260.0]);
+    assert_eq!(half, 0.5, "{half}");
+    // No mid-hip, no torso to measure the body by; an empty box.
+    let mut no_hip = s;
+    no_hip.joints[8] = None;
+    assert_eq!(no_hip.body_cover([80.0, 210.0, 120.0, 270.0]), 0.0);
+    assert_eq!(s.body_cover([100.0, 200.0, 100.0, 260.0]), 0.0);
+    assert_eq!(s.body_cover([f64::NAN, 200.0, 120.0, 260.0]), 0.0);
+}
+
+proptest! {
+    #[test]
+    fn body_cover_is_a_share_and_ignores_the_arms(
+        s in skeleton(),
+        b in proptest::array::uniform4(any_f64()),
+        arm in proptest::array::uniform4((any_f64(), any_f64())),
+    ) {
+        let c = s.body_cover(b);
+        prop_assert!((0.0..=1.0).contains(&c), "{c}");
+        let mut moved = s;
+        for (j, (x, y)) in [3, 4, 6, 7].into_iter().zip(arm) {
+            moved.joints[j] = Some(Keypoint { x, y, c: 0.5 });
+        }
+        prop_assert_eq!(moved.body_cover(b), c);
+    }
+}

@@ -187,6 +187,12 @@ impl Drop for SlamThread {
     }
 }
 
+/// The share of a window box that a person's trunk and legs may cover
+/// ([`Skeleton::body_cover`]) before the box counts as the person and is
+/// dropped. On the pixel-level Table 2 the detector's boxes on people
+/// cover 0.54–0.71 of their box and the true windows' none.
+pub const ON_BODY: f64 = 0.5;
+
 /// The perception stages, loaded once, run frame after frame.
 pub struct Perception {
     camera: CameraFile,
@@ -204,6 +210,9 @@ pub struct Perception {
     pub people: usize,
     /// Window boxes found, over all frames.
     pub boxes: usize,
+    /// The detector's boxes dropped for lying on a person
+    /// ([`ON_BODY`]), over all frames.
+    pub on_body: usize,
     /// Frames with a SLAM pose.
     pub posed: usize,
 }
@@ -285,6 +294,7 @@ impl Perception {
             frames: 0,
             people: 0,
             boxes: 0,
+            on_body: 0,
             posed: 0,
         })
     }
@@ -331,7 +341,7 @@ impl Perception {
                 .map_err(|e| PipelineError(e.to_string()).context(at()))?,
             None => Vec::new(),
         };
-        let boxes = match &mut self.windows {
+        let mut boxes = match &mut self.windows {
             Some(d) if self.frames % self.windows_every == 0 => {
                 let b = d
                     .detect(&f.image)
@@ -355,6 +365,17 @@ impl Perception {
                     .map_err(|e| PipelineError(e.to_string()).context(at()))?;
             }
         }
+        // A box over a person's trunk or legs is the person (trousers and
+        // jackets can look like a window to the detector): the person
+        // stands between the camera and the facade, so no window shows
+        // there.
+        let before = boxes.len();
+        boxes.retain(|b| {
+            skeletons
+                .iter()
+                .all(|s| s.body_cover([b.x1, b.y1, b.x2, b.y2]) < ON_BODY)
+        });
+        self.on_body += before - boxes.len();
         undistort::people(&self.camera, &mut skeletons);
         self.frames += 1;
         self.people += skeletons.len();

@@ -128,6 +128,9 @@ pub struct StageAccount {
     pub boxes_fp: usize,
     /// True boxes in view not matched.
     pub boxes_fn: usize,
+    /// The detector's boxes dropped for lying on a person
+    /// ([`crate::perception::ON_BODY`]); not in the three counts above.
+    pub boxes_on_body: usize,
     /// Gesture frames with a SLAM pose.
     pub slam_posed: usize,
     /// Per frame with map points: median relative depth error of the map
@@ -174,7 +177,7 @@ impl StageAccount {
         let (tp, fp, fn_) = (self.boxes_tp as f64, self.boxes_fp as f64, self.boxes_fn as f64);
         format!(
             "pose: user found in {}/{} frames; joints 2-7: median error {} px, 90th percentile {} px, {} missing\n\
-             windows: recall {} precision {} ({} matched, {} false, {} missed)\n\
+             windows: recall {} precision {} ({} matched, {} false, {} missed; {} dropped on the person)\n\
              slam: posed in {}/{} gesture frames; map-point depth error after scale, median of frames {}\n\
              pointing wrist hidden by the body in {}/{} gesture frames ({} trials mostly hidden)\n\
              time: {} frames rendered, {:.0} ms a frame rendering, {:.0} ms a frame perceiving",
@@ -188,6 +191,7 @@ impl StageAccount {
             self.boxes_tp,
             self.boxes_fp,
             self.boxes_fn,
+            self.boxes_on_body,
             self.slam_posed,
             self.frames,
             f(median(&self.depth_err)),
@@ -560,6 +564,7 @@ impl StageAccount {
         self.boxes_tp += o.boxes_tp;
         self.boxes_fp += o.boxes_fp;
         self.boxes_fn += o.boxes_fn;
+        self.boxes_on_body += o.boxes_on_body;
         self.slam_posed += o.slam_posed;
         self.depth_err.extend(o.depth_err);
         self.render_s += o.render_s;
@@ -853,6 +858,7 @@ fn run_clip(
                 };
                 (c, p)
             };
+            let dropped = eye.perc.on_body;
             let mut got = shoot(
                 &mut eye,
                 &facade,
@@ -867,6 +873,7 @@ fn run_clip(
                 &mut account,
             )?;
             index += 1;
+            account.boxes_on_body += eye.perc.on_body - dropped;
             let rig = rig_skeleton(&cam, &posed.joints);
             if let Some(j) = pointing_wrist {
                 let c = cam.to_camera(posed.joints[j]);
