@@ -114,9 +114,12 @@ fn the_detector_on_every_source_held_out() {
     }
 }
 
-/// Measured with the shipped weights (sha256 d8757f34…, stop 32: the
-/// stop-15 command with `--dusk 0.15`), each photo in the input of 288²
-/// pixels that shows it largest. The weights before them (sha256 5e642511…,
+/// Measured with the shipped weights (sha256 ba4a4e7a…, stop 34: stop 32's
+/// command with CMP's four fifths counted twice), each photo in the input
+/// of 288² pixels that shows it largest. Stop 32's weights (sha256
+/// d8757f34…, the stop-15 command with `--dusk 0.15`): 0.878 / 0.510 /
+/// 0.688, 0.750 / 0.402 / 0.668, 0.905 / 0.510 / 0.864. The weights before
+/// them (sha256 5e642511…,
 /// the stop-15 weights re-exported with a free input size): 0.876 / 0.515 /
 /// 0.707, 0.746 / 0.400 / 0.670, 0.917 / 0.522 / 0.885; in a 288 square
 /// (sha256 1ea358f0…): 0.879 / 0.498 / 0.693, 0.718 / 0.370 / 0.632, 0.872 /
@@ -126,33 +129,36 @@ const SPB_VAL: Want = Want {
     photos: 57,
     windows: 507,
     ap50: 0.878,
-    ap50_95: 0.510,
-    ap50_small: 0.688,
+    ap50_95: 0.509,
+    ap50_small: 0.687,
 };
 const CMP_HELD_OUT: Want = Want {
     photos: 75,
     windows: 2709,
-    ap50: 0.750,
-    ap50_95: 0.402,
-    ap50_small: 0.668,
+    ap50: 0.775,
+    ap50_95: 0.431,
+    ap50_small: 0.689,
 };
 const RENDERED: Want = Want {
     photos: 150,
     windows: 4267,
-    ap50: 0.905,
-    ap50_95: 0.510,
-    ap50_small: 0.864,
+    ap50: 0.912,
+    ap50_95: 0.521,
+    ap50_small: 0.874,
 };
 
-/// `--tiles 2`, measured with the same weights (the weights before them:
-/// 0.867 / 0.508 / 0.694, 0.800 / 0.437 / 0.739, 0.967 / 0.585 / 0.961).
-const SPB_VAL_TILES2: Want = scores(&SPB_VAL, 0.868, 0.507, 0.706);
-const CMP_HELD_OUT_TILES2: Want = scores(&CMP_HELD_OUT, 0.799, 0.438, 0.737);
-const RENDERED_TILES2: Want = scores(&RENDERED, 0.957, 0.567, 0.947);
+/// `--tiles 2`, measured with the same weights (stop 32's: 0.868 / 0.507 /
+/// 0.706, 0.799 / 0.438 / 0.737, 0.957 / 0.567 / 0.947; the weights before
+/// them: 0.867 / 0.508 / 0.694, 0.800 / 0.437 / 0.739, 0.967 / 0.585 /
+/// 0.961).
+const SPB_VAL_TILES2: Want = scores(&SPB_VAL, 0.867, 0.506, 0.707);
+const CMP_HELD_OUT_TILES2: Want = scores(&CMP_HELD_OUT, 0.826, 0.456, 0.761);
+const RENDERED_TILES2: Want = scores(&RENDERED, 0.959, 0.580, 0.953);
 
-/// `--input-side 384`, measured with the same weights (the weights before
-/// them: 0.864 / 0.502 / 0.699, 0.814 / 0.439 / 0.761, 0.959 / 0.580 /
-/// 0.954, the only setting where those met all three bars).
-const SPB_VAL_SIDE384: Want = scores(&SPB_VAL, 0.855, 0.501, 0.691);
-const CMP_HELD_OUT_SIDE384: Want = scores(&CMP_HELD_OUT, 0.778, 0.431, 0.706);
-const RENDERED_SIDE384: Want = scores(&RENDERED, 0.955, 0.561, 0.948);
+/// `--input-side 384`, measured with the same weights: all three bars met
+/// in one pass (stop 32's: 0.855 / 0.501 / 0.691, 0.778 / 0.431 / 0.706,
+/// 0.955 / 0.561 / 0.948; the weights before them: 0.864 / 0.502 / 0.699,
+/// 0.814 / 0.439 / 0.761, 0.959 / 0.580 / 0.954).
+const SPB_VAL_SIDE384: Want = scores(&SPB_VAL, 0.853, 0.496, 0.709);
+const CMP_HELD_OUT_SIDE384: Want = scores(&CMP_HELD_OUT, 0.827, 0.455, 0.769);
+const RENDERED_SIDE384: Want = scores(&RENDERED, 0.956, 0.571, 0.950);

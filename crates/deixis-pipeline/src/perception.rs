@@ -189,8 +189,9 @@ impl Drop for SlamThread {
 
 /// The share of a window box that a person's trunk and legs may cover
 /// ([`Skeleton::body_cover`]) before the box counts as the person and is
-/// dropped. On the pixel-level Table 2 the detector's boxes on people
-/// cover 0.54–0.71 of their box and the true windows' none.
+/// dropped. On a reduced pixel-level Table 2 (`--every 6`, 320 gesture
+/// frames) the detector's 52 boxes on the person were 0.7–0.8 covered and
+/// the 2560 true windows' boxes not at all.
 pub const ON_BODY: f64 = 0.5;
 
 /// The perception stages, loaded once, run frame after frame.
