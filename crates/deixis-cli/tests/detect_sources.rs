@@ -114,9 +114,11 @@ fn the_detector_on_every_source_held_out() {
     }
 }
 
-/// Measured with the shipped weights (sha256 ba4a4e7a…, stop 34: stop 32's
-/// command with CMP's four fifths counted twice), each photo in the input
-/// of 288² pixels that shows it largest. Stop 32's weights (sha256
+/// Measured with the shipped weights (sha256 94fa6997…, stop 35: stop 32's
+/// command with CMP's four fifths counted twice and 45 epochs), each photo
+/// in the input of 288² pixels that shows it largest. The same at 30
+/// epochs (sha256 ba4a4e7a…): 0.878 / 0.509 / 0.687, 0.775 / 0.431 /
+/// 0.689, 0.912 / 0.521 / 0.874. Stop 32's weights (sha256
 /// d8757f34…, the stop-15 command with `--dusk 0.15`): 0.878 / 0.510 /
 /// 0.688, 0.750 / 0.402 / 0.668, 0.905 / 0.510 / 0.864. The weights before
 /// them (sha256 5e642511…,
@@ -129,36 +131,39 @@ const SPB_VAL: Want = Want {
     photos: 57,
     windows: 507,
     ap50: 0.878,
-    ap50_95: 0.509,
-    ap50_small: 0.687,
+    ap50_95: 0.519,
+    ap50_small: 0.737,
 };
 const CMP_HELD_OUT: Want = Want {
     photos: 75,
     windows: 2709,
-    ap50: 0.775,
-    ap50_95: 0.431,
-    ap50_small: 0.689,
+    ap50: 0.798,
+    ap50_95: 0.450,
+    ap50_small: 0.725,
 };
 const RENDERED: Want = Want {
     photos: 150,
     windows: 4267,
-    ap50: 0.912,
-    ap50_95: 0.521,
-    ap50_small: 0.874,
+    ap50: 0.929,
+    ap50_95: 0.545,
+    ap50_small: 0.900,
 };
 
-/// `--tiles 2`, measured with the same weights (stop 32's: 0.868 / 0.507 /
+/// `--tiles 2`, measured with the same weights: all three bars met (at 30
+/// epochs 0.867 / 0.506 / 0.707, 0.826 / 0.456 / 0.761, 0.959 / 0.580 /
+/// 0.953; stop 32's: 0.868 / 0.507 /
 /// 0.706, 0.799 / 0.438 / 0.737, 0.957 / 0.567 / 0.947; the weights before
 /// them: 0.867 / 0.508 / 0.694, 0.800 / 0.437 / 0.739, 0.967 / 0.585 /
 /// 0.961).
-const SPB_VAL_TILES2: Want = scores(&SPB_VAL, 0.867, 0.506, 0.707);
-const CMP_HELD_OUT_TILES2: Want = scores(&CMP_HELD_OUT, 0.826, 0.456, 0.761);
-const RENDERED_TILES2: Want = scores(&RENDERED, 0.959, 0.580, 0.953);
+const SPB_VAL_TILES2: Want = scores(&SPB_VAL, 0.880, 0.525, 0.688);
+const CMP_HELD_OUT_TILES2: Want = scores(&CMP_HELD_OUT, 0.871, 0.496, 0.832);
+const RENDERED_TILES2: Want = scores(&RENDERED, 0.971, 0.606, 0.964);
 
 /// `--input-side 384`, measured with the same weights: all three bars met
-/// in one pass (stop 32's: 0.855 / 0.501 / 0.691, 0.778 / 0.431 / 0.706,
+/// in one pass (at 30 epochs 0.853 / 0.496 / 0.709, 0.827 / 0.455 / 0.769,
+/// 0.956 / 0.571 / 0.950; stop 32's: 0.855 / 0.501 / 0.691, 0.778 / 0.431 / 0.706,
 /// 0.955 / 0.561 / 0.948; the weights before them: 0.864 / 0.502 / 0.699,
 /// 0.814 / 0.439 / 0.761, 0.959 / 0.580 / 0.954).
-const SPB_VAL_SIDE384: Want = scores(&SPB_VAL, 0.853, 0.496, 0.709);
-const CMP_HELD_OUT_SIDE384: Want = scores(&CMP_HELD_OUT, 0.827, 0.455, 0.769);
-const RENDERED_SIDE384: Want = scores(&RENDERED, 0.956, 0.571, 0.950);
+const SPB_VAL_SIDE384: Want = scores(&SPB_VAL, 0.869, 0.526, 0.667);
+const CMP_HELD_OUT_SIDE384: Want = scores(&CMP_HELD_OUT, 0.865, 0.496, 0.826);
+const RENDERED_SIDE384: Want = scores(&RENDERED, 0.967, 0.600, 0.955);

@@ -193,10 +193,11 @@ fn reduced_pixel_level_table2() {
     // Measured (seed 1, 208 gesture frames, BlazePose heavy, the built-in
     // detector at its 0.5 threshold): the user found in every frame,
     // joints 2-7 4.9 px from the rig (median; 6.8 with the full model), box
-    // recall 1.00 and precision 1.00 (1664 matched, 0 false, and 133 boxes
-    // on the person dropped by the perception, `ON_BODY`; stop 35's
-    // weights, CMP counted twice; before the drop 133 false, precision
-    // 0.926; stop 32's weights, trained with dusk copies, 0.996 and 6 false;
+    // recall 1.00 and precision 1.00 (1664 matched, 0 false, none on the
+    // person to drop; stop 35's weights, CMP counted twice, 45 epochs; at
+    // 30 epochs 133 boxes on the person, dropped by the perception's
+    // `ON_BODY`, precision 0.926 before the drop; stop 32's weights,
+    // trained with dusk copies, 0.996 and 6 false;
     // the weights before them 0.90, 191
     // false, and in a 288 square rather than the fitted 352 × 224, 96 false
     // and 0.95; the detector trained on St Petersburg alone gave 0.91 and
@@ -217,11 +218,7 @@ fn reduced_pixel_level_table2() {
     let recall = a.boxes_tp as f64 / (a.boxes_tp + a.boxes_fn) as f64;
     let precision = a.boxes_tp as f64 / (a.boxes_tp + a.boxes_fp) as f64;
     assert!(recall > 0.99 && (precision - 1.0).abs() < 0.005, "{recall} {precision}");
-    assert!(
-        a.boxes_on_body.abs_diff(133) <= 5,
-        "{} dropped on the person",
-        a.boxes_on_body
-    );
+    assert!(a.boxes_on_body <= 3, "{} dropped on the person", a.boxes_on_body);
     assert_eq!(a.slam_posed, a.frames);
     assert_eq!(
         (c.tp, c.tn, c.fp, c.fn_),
@@ -231,10 +228,9 @@ fn reduced_pixel_level_table2() {
     // What `deixis simulate --pixels` runs by default: the built-in
     // upper-body refiner after BlazePose. Measured (the same 13 trials):
     // joints 2-7 4.0 px from the rig (the refiner places the neck,
-    // shoulders and mid-hip; 4.9 without); fused-ray 4 TP, 6 TN, 3 FP,
-    // 0 FN with stop 35's window weights (4/8/1/0 with stop 32's: two
-    // trials whose truth is none now name a window; on the whole Table 2
-    // the two weights differ by two trials of 80, README).
+    // shoulders and mid-hip; 4.9 without); the same decisions (with the
+    // 30-epoch CMP-twice weights 4 TP, 6 TN, 3 FP, 0 FN: two trials whose
+    // truth is none named a window).
     o.refiner = Some(deixis_vision::refine::RefinerModel::Builtin);
     let r = deixis_pipeline::pixels::run(&p, &o, |_, _| {}).unwrap();
     let c = score(&r.run, deixis_core::select::Method::FusedRay);
@@ -245,7 +241,7 @@ fn reduced_pixel_level_table2() {
     assert!((med - 4.0).abs() < 0.3, "joint error median with the refiner {med}");
     assert_eq!(
         (c.tp, c.tn, c.fp, c.fn_),
-        (4, 6, 3, 0),
+        (4, 8, 1, 0),
         "the refined chain changed: {c:?}; update the README and this"
     );
 }

@@ -49,17 +49,18 @@ fn builtin_detector_on_the_validation_photos() {
         files.len()
     );
     assert_eq!(files.len(), 57);
-    // Measured with the shipped weights (stop 34, CMP counted twice) run at
-    // the input that fits each photo (README, "Windows from images"): AP50
-    // 0.878, AP50:95 0.509, precision 0.685 and recall 0.921 at 0.5 (stop
-    // 32's: 0.878, 0.510, 0.678, 0.927; the weights before them: 0.876,
-    // 0.515, 0.712, 0.923). The network is deterministic; the tolerance is
-    // for another CPU's float rounding.
+    // Measured with the shipped weights (stop 35, CMP counted twice, 45
+    // epochs) run at the input that fits each photo (README, "Windows from
+    // images"): AP50 0.878, AP50:95 0.519, precision 0.701 and recall 0.923
+    // at 0.5 (the same at 30 epochs: 0.878, 0.509, 0.685, 0.921; stop 32's:
+    // 0.878, 0.510, 0.678, 0.927; the weights before them: 0.876, 0.515,
+    // 0.712, 0.923). The network is deterministic; the tolerance is for
+    // another CPU's float rounding.
     const TOL: f64 = 0.01;
     assert!((ap50 - 0.878).abs() < TOL, "AP50 {ap50:.3}");
-    assert!((ap - 0.509).abs() < TOL, "AP50:95 {ap:.3}");
+    assert!((ap - 0.519).abs() < TOL, "AP50:95 {ap:.3}");
     assert!(
-        (p - 0.685).abs() < TOL && (r - 0.921).abs() < TOL,
+        (p - 0.701).abs() < TOL && (r - 0.923).abs() < TOL,
         "precision {p:.3}, recall {r:.3} at score 0.5"
     );
 }
