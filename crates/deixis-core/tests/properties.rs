@@ -344,20 +344,24 @@ proptest! {
 /// A person seen from behind, 100 px of torso: neck (100, 100), mid-hip
 /// (100, 200), knees at 280, ankles at 360, the right arm raised.
 fn standing() -> Skeleton {
+    const JOINTS: [(usize, f64, f64); 12] = [
+        (1, 100.0, 100.0),
+        (2, 70.0, 105.0),
+        (3, 50.0, 60.0),
+        (4, 35.0, 20.0),
+        (5, 130.0, 105.0),
+        (8, 100.0, 200.0),
+        (9, 85.0, 200.0),
+        (10, 85.0, 280.0),
+        (11, 85.0, 360.0),
+        (12, 115.0, 200.0),
+        (13, 115.0, 280.0),
+        (14, 115.0, 360.0),
+    ];
     let mut s = Skeleton::default();
-    let at = |x: f64, y: f64| Some(Keypoint { x, y, c: 0.9 });
-    s.joints[1] = at(100.0, 100.0);
-    s.joints[2] = at(70.0, 105.0);
-    s.joints[3] = at(50.0, 60.0);
-    s.joints[4] = at(35.0, 20.0);
-    s.joints[5] = at(130.0, 105.0);
-    s.joints[8] = at(100.0, 200.0);
-    s.joints[9] = at(85.0, 200.0);
-    s.joints[10] = at(85.0, 280.0);
-    s.joints[11] = at(85.0, 360.0);
-    s.joints[12] = at(115.0, 200.0);
-    s.joints[13] = at(115.0, 280.0);
-    s.joints[14] = at(115.0, 360.0);
+    for (j, x, y) in JOINTS {
+        s.joints[j] = Some(Keypoint { x, y, c: 0.9 });
+    }
     s
 }
 
