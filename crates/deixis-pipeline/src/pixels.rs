@@ -974,14 +974,10 @@ fn run_clip(
     Ok(ClipOut { frames, truth, account })
 }
 
+/// Whether (u, v) lies within the person's joints' box grown by a quarter
+/// of its height on every side.
 fn near_person(s: &Skeleton, u: f64, v: f64) -> bool {
-    let (mut x0, mut y0, mut x1, mut y1) = (f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY);
-    for k in s.joints.iter().flatten() {
-        x0 = x0.min(k.x);
-        y0 = y0.min(k.y);
-        x1 = x1.max(k.x);
-        y1 = y1.max(k.y);
-    }
+    let Some([x0, y0, x1, y1]) = s.bbox() else { return false };
     let m = 0.25 * (y1 - y0).max(1.0);
     u >= x0 - m && u <= x1 + m && v >= y0 - m && v <= y1 + m
 }
