@@ -30,6 +30,7 @@ import glob
 import json
 import math
 import os
+import pickle
 import random
 import time
 
@@ -376,11 +377,15 @@ def main():
     ap.add_argument("--teacher", metavar="ONNX",
                     help="also learn from this trained model's outputs (one of this script's, arch fpn3x3)")
     ap.add_argument("--teacher-weight", type=float, default=1.0)
+    ap.add_argument("--init", metavar="PT",
+                    help="start from these weights (a .pt this script wrote, of the same --arch and --head): a fine-tune")
     a = ap.parse_args()
     if not 0.0 <= a.dusk <= 1.0:
         ap.error(f"--dusk {a.dusk}: a share, from 0 to 1")
     if not 8 <= a.head <= 256:
         ap.error(f"--head {a.head}: from 8 to 256 channels")
+    if a.init and not os.path.isfile(a.init):
+        ap.error(f"--init {a.init}: not a regular file")
     global SCALE, PERSPECTIVE, NOISE, DUSK
     SCALE, PERSPECTIVE, NOISE, DUSK = tuple(a.scale), a.perspective, a.noise, a.dusk
     random.seed(a.seed)
@@ -403,6 +408,12 @@ def main():
     imgs = torch.from_numpy(np.concatenate(all_imgs))
     print(f"{len(boxes)} training images, {sum(len(b) for b in boxes)} windows, cached in {time.time() - t0:.1f} s", flush=True)
     net = Net(arch=a.arch, head=a.head)
+    if a.init:
+        try:
+            net.load_state_dict(torch.load(a.init, map_location="cpu", weights_only=True))
+        except (RuntimeError, KeyError, ValueError, EOFError, OSError, pickle.UnpicklingError) as e:
+            raise SystemExit(f"--init {a.init}: not weights of --arch {a.arch} --head {a.head} ({e})")
+        print(f"starting from {a.init}", flush=True)
     teacher = None
     if a.teacher:
         import onnx
