@@ -273,6 +273,20 @@ impl Skeleton {
         inside as f64 / (GRID * GRID) as f64
     }
 
+    /// Whether the box `[x1, y1, x2, y2]` holds this person's whole torso in
+    /// the image: the neck and the mid-hip both inside it. Seen from a drone
+    /// above the user's chest, the line of sight through the torso meets the
+    /// ground, not the facade, so such a box is the person, however little
+    /// of it the trunk covers (legs out of the frame, arms raised). False
+    /// without a neck or a mid-hip, or for an empty or NaN box.
+    pub fn holds_torso(&self, b: [f64; 4]) -> bool {
+        let inside = |k: Keypoint| k.x > b[0] && k.x < b[2] && k.y > b[1] && k.y < b[3];
+        match (self.get(joint::NECK), self.get(joint::MID_HIP)) {
+            (Some(n), Some(h)) => inside(n) && inside(h),
+            _ => false,
+        }
+    }
+
     /// The point tracking follows: the neck, or when missing the mean of the
     /// present joints.
     pub fn anchor(&self) -> Option<[f64; 2]> {

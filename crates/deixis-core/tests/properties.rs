@@ -386,6 +386,26 @@ fn a_box_on_the_legs_is_covered_and_one_beside_or_at_the_hand_is_not() {
     assert_eq!(s.body_cover([f64::NAN, 200.0, 120.0, 260.0]), 0.0);
 }
 
+#[test]
+fn a_box_around_the_torso_holds_it_and_one_over_half_of_it_does_not() {
+    let s = standing();
+    // Neck (100, 100) and mid-hip (100, 200) inside: the person, even where
+    // the trunk covers little of the box.
+    let wide = [20.0, 60.0, 180.0, 230.0];
+    assert!(s.holds_torso(wide));
+    assert!(s.body_cover(wide) < 0.5, "{}", s.body_cover(wide));
+    // The upper half only, a box beside the body, a box whose edge runs
+    // through the neck.
+    assert!(!s.holds_torso([60.0, 60.0, 140.0, 150.0]));
+    assert!(!s.holds_torso([200.0, 60.0, 260.0, 230.0]));
+    assert!(!s.holds_torso([100.0, 60.0, 180.0, 230.0]));
+    // No mid-hip, and a NaN box.
+    let mut no_hip = s;
+    no_hip.joints[8] = None;
+    assert!(!no_hip.holds_torso(wide));
+    assert!(!s.holds_torso([f64::NAN, 60.0, 180.0, 230.0]));
+}
+
 proptest! {
     #[test]
     fn body_cover_is_a_share_and_ignores_the_arms(

@@ -189,7 +189,8 @@ impl Drop for SlamThread {
 
 /// The share of a window box that a person's trunk and legs may cover
 /// ([`Skeleton::body_cover`]) before the box counts as the person and is
-/// dropped. On a reduced pixel-level Table 2 (`--every 6`, 320 gesture
+/// dropped (as is a box that holds the person's whole torso,
+/// [`Skeleton::holds_torso`]). On a reduced pixel-level Table 2 (`--every 6`, 320 gesture
 /// frames) the detector's 52 boxes on the person were 0.7–0.8 covered and
 /// the 2560 true windows' boxes not at all.
 pub const ON_BODY: f64 = 0.5;
@@ -369,12 +370,11 @@ impl Perception {
         // A box over a person's trunk or legs is the person (trousers and
         // jackets can look like a window to the detector): the person
         // stands between the camera and the facade, so no window shows
-        // there.
+        // there. So is a box around the whole torso.
         let before = boxes.len();
         boxes.retain(|b| {
-            skeletons
-                .iter()
-                .all(|s| s.body_cover([b.x1, b.y1, b.x2, b.y2]) < ON_BODY)
+            let b = [b.x1, b.y1, b.x2, b.y2];
+            skeletons.iter().all(|s| s.body_cover(b) < ON_BODY && !s.holds_torso(b))
         });
         self.on_body += before - boxes.len();
         undistort::people(&self.camera, &mut skeletons);
