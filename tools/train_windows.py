@@ -18,7 +18,9 @@ so the same decoder reads it as any ultralytics export.
         --out crates/deixis-vision/weights/windows.onnx
 
 --dusk P (off by default) darkens and tints a share P of the training
-photos as at dusk (README, "At dusk").
+photos as at dusk (README, "At dusk"); --haze P sees a share P through
+haze or smoke. --arch s4 moves the output to stride 4, and --init FILE.pt
+--init-partial starts it from fpn3x3 weights (README, "One photo in 75").
 
 That command made the shipped weights (2553 s on 2 cores; 1407 photos,
 30 412 windows). Everything is seeded (--seed 7) and deterministic. The
@@ -48,6 +50,8 @@ PERSPECTIVE = 4e-4
 NOISE = 0.0
 # The share of photos made dusk-dark (0: none).
 DUSK = 0.0
+# The share of photos seen through haze or smoke (0: none).
+HAZE = 0.0
 
 
 def held_out(i):
@@ -113,13 +117,18 @@ def reduced(ci, co, mid):
     return nn.Sequential(nn.Conv2d(ci, mid, 1, bias=False), nn.BatchNorm2d(mid), nn.SiLU(), conv(mid, co))
 
 
+def pointwise(ci, co):
+    """A 1x1 convolution with BatchNorm and SiLU."""
+    return nn.Sequential(nn.Conv2d(ci, co, 1, bias=False), nn.BatchNorm2d(co), nn.SiLU())
+
+
 def down(ci, co):
     """A cheap stride-2 3x3: depthwise 3x3 at stride 2, then 1x1 to co channels."""
     return nn.Sequential(nn.Conv2d(ci, ci, 3, 2, 1, groups=ci, bias=False), nn.BatchNorm2d(ci), nn.SiLU(),
                          nn.Conv2d(ci, co, 1, bias=False), nn.BatchNorm2d(co), nn.SiLU())
 
 
-ARCHS = ["fpn3x3", "fpnsep", "stemsep", "allsep", "lite"]
+ARCHS = ["fpn3x3", "fpnsep", "stemsep", "allsep", "lite", "s4"]
 
 
 class Net(nn.Module):
@@ -138,11 +147,18 @@ class Net(nn.Module):
     `head` channels wide (48 by default) and s4 is "stemsep"'s: 323 M
     multiply-adds at 512 x 288 (289 M at 40, 260 M at 32) against 619 M.
     Trained at 40 and 32, it loses 0.05-0.06 AP50 on CMP as the other two
-    do (README, "The input side")."""
+    do (README, "The input side").
+    "s4" is "fpn3x3" with its output moved to stride 4, for windows a few
+    pixels wide: the stride-8 head's features, reduced by a 1x1 to 32
+    channels, upsampled and added to a 1x1 of the backbone's stride-4
+    features, then a depthwise 3x3, a 1x1 and the output 1x1 (about 15 M
+    multiply-adds more at 352 x 224). Its other layers are named as in
+    "fpn3x3", so `--init-partial` starts it from "fpn3x3" weights."""
     STRIDE = 8
 
     def __init__(self, w=(16, 32, 64, 96, 128), arch="fpn3x3", head=48):
         super().__init__()
+        self.stride = 4 if arch == "s4" else Net.STRIDE
         self.s2 = conv(3, w[0], 2)
         full = lambda ci, co: conv(ci, co, 2)  # noqa: E731
         d4 = down if arch in ("stemsep", "allsep", "lite") else full
@@ -155,20 +171,34 @@ class Net(nn.Module):
             self.lat16 = reduced(w[4] + w[3], w[3], 64)
             self.lat8 = reduced(w[3] + w[2], head, head)
             self.head = nn.Sequential(conv(head, head), Block(head), nn.Conv2d(head, 5, 1))
+        elif arch == "s4":
+            self.lat16 = conv(w[4] + w[3], w[3])
+            self.lat8 = conv(w[3] + w[2], 64)
+            self.head = nn.Sequential(conv(64, 64), Block(64))
+            self.red8 = pointwise(64, 32)
+            self.lat4 = pointwise(w[1], 32)
+            self.head4 = nn.Sequential(nn.Conv2d(32, 32, 3, 1, 1, groups=32, bias=False), nn.BatchNorm2d(32), nn.SiLU(),
+                                       pointwise(32, 32), nn.Conv2d(32, 5, 1))
         else:
             c3 = conv if arch == "fpn3x3" else sep
             self.lat16 = c3(w[4] + w[3], w[3])
             self.lat8 = c3(w[3] + w[2], 64)
             self.head = nn.Sequential(c3(64, 64), Block(64), nn.Conv2d(64, 5, 1))
-        nn.init.constant_(self.head[-1].bias[:1], -4.0)
+        out = self.head4 if arch == "s4" else self.head
+        nn.init.constant_(out[-1].bias[:1], -4.0)
 
     def raw(self, x):
-        x8 = self.s8(self.s4(self.s2(x)))
+        x4 = self.s4(self.s2(x))
+        x8 = self.s8(x4)
         x16 = self.s16(x8)
         x32 = self.s32(x16)
         p16 = self.lat16(torch.cat([F.interpolate(x32, scale_factor=2.0, mode="nearest"), x16], 1))
         p8 = self.lat8(torch.cat([F.interpolate(p16, scale_factor=2.0, mode="nearest"), x8], 1))
-        return self.head(p8)  # [B, 5, H/8, W/8]: score logit, l t r b (log, stride units)
+        h = self.head(p8)
+        if self.stride == 4:
+            h = F.interpolate(self.red8(h), scale_factor=2.0, mode="nearest") + self.lat4(x4)
+            return self.head4(h)  # [B, 5, H/4, W/4]
+        return h  # [B, 5, H/8, W/8]: score logit, l t r b (log, stride units)
 
 
 class Export(nn.Module):
@@ -183,12 +213,13 @@ class Export(nn.Module):
     def forward(self, x):
         raw = self.net.raw(x)  # [1, 5, h, w]
         h, w = raw.shape[2], raw.shape[3]
-        ys = (torch.arange(h, dtype=torch.float32) + 0.5) * Net.STRIDE
-        xs = (torch.arange(w, dtype=torch.float32) + 0.5) * Net.STRIDE
+        st = self.net.stride
+        ys = (torch.arange(h, dtype=torch.float32) + 0.5) * st
+        xs = (torch.arange(w, dtype=torch.float32) + 0.5) * st
         cy = (ys[:, None] + 0.0 * xs[None, :]).reshape(-1)
         cx = (xs[None, :] + 0.0 * ys[:, None]).reshape(-1)
         o = raw.flatten(2)  # [1, 5, N]
-        d = torch.exp(o[:, 1:5].clamp(max=6.0)) * Net.STRIDE
+        d = torch.exp(o[:, 1:5].clamp(max=6.0)) * st
         x1, y1, x2, y2 = cx - d[:, 0], cy - d[:, 1], cx + d[:, 2], cy + d[:, 3]
         return torch.stack([(x1 + x2) / 2, (y1 + y2) / 2, x2 - x1, y2 - y1, torch.sigmoid(o[:, 0])], 1)
 
@@ -253,6 +284,14 @@ def warp_batch(imgs, boxes, rng, size):
     col = torch.from_numpy(rng.uniform(0.85, 1.15, (n, 3, 1, 1))).float()
     m = x.mean((1, 2, 3), keepdim=True)
     x = ((x - m) * g + m + bsh) * col
+    if HAZE > 0:
+        # Haze or smoke (Koschmieder's model): the photo seen through a
+        # transmission t, the rest a light grey airlight, on a share HAZE of
+        # the photos; low-contrast glass and far facades look so too.
+        haze = torch.from_numpy(rng.random(n) < HAZE).view(n, 1, 1, 1)
+        t = torch.from_numpy(rng.uniform(0.35, 0.9, (n, 1, 1, 1))).float()
+        air = torch.from_numpy(rng.uniform(0.55, 0.95, (n, 1, 1, 1)) * rng.uniform(0.92, 1.08, (n, 3, 1, 1))).float()
+        x = torch.where(haze, x * t + air * (1 - t), x)
     if DUSK > 0:
         # Dusk and night: darker and bluer, the dark tones more so (a gamma),
         # on a share DUSK of the photos.
@@ -273,11 +312,12 @@ def warp_batch(imgs, boxes, rng, size):
     return x.clamp(0, 1), out_boxes
 
 
-def targets(boxes, size):
-    """Per stride-8 cell: positive if its centre lies in a box's central
-    region (radius 1.5 cells, clipped to the box) — the smallest such box."""
-    g = size // Net.STRIDE
-    c = (torch.arange(g, dtype=torch.float32) + 0.5) * Net.STRIDE
+def targets(boxes, size, stride=Net.STRIDE):
+    """Per output cell (of `stride` px): positive if its centre lies in a
+    box's central region (radius 1.5 cells, clipped to the box) — the
+    smallest such box."""
+    g = size // stride
+    c = (torch.arange(g, dtype=torch.float32) + 0.5) * stride
     cy, cx = torch.meshgrid(c, c, indexing="ij")
     n = len(boxes)
     pos = torch.zeros(n, g, g, dtype=torch.bool)
@@ -288,12 +328,12 @@ def targets(boxes, size):
         b = torch.from_numpy(b)
         area = (b[:, 2] - b[:, 0]) * (b[:, 3] - b[:, 1])
         bcx, bcy = (b[:, 0] + b[:, 2]) / 2, (b[:, 1] + b[:, 3]) / 2
-        r = 1.5 * Net.STRIDE
+        r = 1.5 * stride
         inside = ((cx[None] > torch.maximum(b[:, 0], bcx - r)[:, None, None]) & (cx[None] < torch.minimum(b[:, 2], bcx + r)[:, None, None]) &
                   (cy[None] > torch.maximum(b[:, 1], bcy - r)[:, None, None]) & (cy[None] < torch.minimum(b[:, 3], bcy + r)[:, None, None]))
         # The cell holding each centre is always positive (tiny windows).
         for k in range(len(b)):
-            gx, gy = int(bcx[k] // Net.STRIDE), int(bcy[k] // Net.STRIDE)
+            gx, gy = int(bcx[k] // stride), int(bcy[k] // stride)
             if 0 <= gx < g and 0 <= gy < g:
                 inside[k, gy, gx] = True
         a = torch.where(inside, area[:, None, None], torch.full_like(inside, float("inf"), dtype=torch.float32))
@@ -317,11 +357,11 @@ def giou(p, t):
     return iou - (enc - union) / enc, iou
 
 
-def loss_fn(raw, pos, tb):
+def loss_fn(raw, pos, tb, stride=Net.STRIDE):
     n, _, g, _ = raw.shape
-    c = (torch.arange(g, dtype=torch.float32) + 0.5) * Net.STRIDE
+    c = (torch.arange(g, dtype=torch.float32) + 0.5) * stride
     cy, cx = torch.meshgrid(c, c, indexing="ij")
-    d = torch.exp(raw[:, 1:5].clamp(max=6.0)) * Net.STRIDE
+    d = torch.exp(raw[:, 1:5].clamp(max=6.0)) * stride
     pb = torch.stack([cx - d[:, 0], cy - d[:, 1], cx + d[:, 2], cy + d[:, 3]], 1)
     logit = raw[:, 0]
     npos = max(int(pos.sum()), 1)
@@ -372,6 +412,8 @@ def main():
     ap.add_argument("--noise", type=float, default=0.0)
     ap.add_argument("--dusk", type=float, default=0.0,
                     help="share of photos darkened and tinted blue as at dusk (gamma 1.2-2.4, level 0.3-0.9)")
+    ap.add_argument("--haze", type=float, default=0.0,
+                    help="the share of training photos seen through haze or smoke (off by default)")
     ap.add_argument("--arch", choices=ARCHS, default="fpn3x3")
     ap.add_argument("--head", type=int, default=48, help='the stride-8 width of arch "lite"')
     ap.add_argument("--teacher", metavar="ONNX",
@@ -379,15 +421,23 @@ def main():
     ap.add_argument("--teacher-weight", type=float, default=1.0)
     ap.add_argument("--init", metavar="PT",
                     help="start from these weights (a .pt this script wrote, of the same --arch and --head): a fine-tune")
+    ap.add_argument("--init-partial", action="store_true",
+                    help="with --init: take only the layers whose names and shapes match (e.g. --arch s4 from fpn3x3 weights); the others start fresh")
     a = ap.parse_args()
     if not 0.0 <= a.dusk <= 1.0:
         ap.error(f"--dusk {a.dusk}: a share, from 0 to 1")
     if not 8 <= a.head <= 256:
         ap.error(f"--head {a.head}: from 8 to 256 channels")
+    if not 0.0 <= a.haze <= 1.0:
+        ap.error(f"--haze {a.haze}: a share, from 0 to 1")
+    if a.init_partial and not a.init:
+        ap.error("--init-partial needs --init")
+    if a.teacher and a.arch == "s4":
+        ap.error("--teacher: the teacher's stride-8 output does not match --arch s4's stride 4")
     if a.init and not os.path.isfile(a.init):
         ap.error(f"--init {a.init}: not a regular file")
-    global SCALE, PERSPECTIVE, NOISE, DUSK
-    SCALE, PERSPECTIVE, NOISE, DUSK = tuple(a.scale), a.perspective, a.noise, a.dusk
+    global SCALE, PERSPECTIVE, NOISE, DUSK, HAZE
+    SCALE, PERSPECTIVE, NOISE, DUSK, HAZE = tuple(a.scale), a.perspective, a.noise, a.dusk, a.haze
     random.seed(a.seed)
     np.random.seed(a.seed)
     torch.manual_seed(a.seed)
@@ -410,7 +460,19 @@ def main():
     net = Net(arch=a.arch, head=a.head)
     if a.init:
         try:
-            net.load_state_dict(torch.load(a.init, map_location="cpu", weights_only=True))
+            state = torch.load(a.init, map_location="cpu", weights_only=True)
+            if a.init_partial:
+                if not isinstance(state, dict):
+                    raise ValueError("not a dictionary of tensors")
+                own = net.state_dict()
+                taken = {k: v for k, v in state.items() if k in own and getattr(v, "shape", None) == own[k].shape}
+                if not taken:
+                    raise ValueError("no layer matches")
+                net.load_state_dict(taken, strict=False)
+                fresh = sorted({k.split(".")[0] for k in own if k not in taken})
+                print(f"took {len(taken)} of {len(own)} tensors; fresh: {', '.join(fresh) or 'none'}", flush=True)
+            else:
+                net.load_state_dict(state)
         except (RuntimeError, KeyError, ValueError, EOFError, OSError, pickle.UnpicklingError) as e:
             raise SystemExit(f"--init {a.init}: not weights of --arch {a.arch} --head {a.head} ({e})")
         print(f"starting from {a.init}", flush=True)
@@ -436,12 +498,12 @@ def main():
         for k in range(0, len(order), a.batch):
             idx = order[k:k + a.batch]
             x, bx = warp_batch(imgs[idx], [boxes[i] for i in idx], rng, a.size)
-            pos, tb = targets(bx, a.size)
+            pos, tb = targets(bx, a.size, net.stride)
             # BatchNorm's running statistics move in the forward pass, before
             # the loss is known: kept so that a skipped batch leaves none.
             stats = [b.clone() for b in bn_buffers]
             raw = net.raw(x)
-            loss, lc, lb = loss_fn(raw, pos, tb)
+            loss, lc, lb = loss_fn(raw, pos, tb, net.stride)
             if teacher is not None:
                 with torch.no_grad():
                     traw = teacher.raw(x)
@@ -484,7 +546,7 @@ def main():
     # interrupted run leaves the previous files whole.
     torch.save(net.state_dict(), stem + ".pt.part")
     export_onnx(net, a.size, a.out + ".part")
-    cfg = dict(vars(a), model=f"fcos-lite stride 8, light FPN ({a.arch})", parameters=sum(p.numel() for p in net.parameters()),
+    cfg = dict(vars(a), model=f"fcos-lite stride {net.stride}, light FPN ({a.arch})", parameters=sum(p.numel() for p in net.parameters()),
                classes="window (labels 0 and 4 of --data, 0 of the others)", sources=sources,
                train_seconds=round(time.time() - t0), torch=torch.__version__, epoch_losses=losses)
     with open(stem + ".json.part", "w") as f:

@@ -53,19 +53,24 @@ fn bench(c: &mut Criterion) {
         c.bench_function(&format!("windows/{name}-856x480"), |b| {
             b.iter(|| d.detect(black_box(&img)).unwrap())
         });
-        // And within 384², beside the built-in model's side384 case.
-        let mut d = WindowDetector::load_onnx(
-            std::path::Path::new(path),
-            DetectOptions {
-                input_side: Some(384),
-                ..DetectOptions::default()
-            },
-        )
-        .unwrap();
-        d.detect(&img).unwrap();
-        c.bench_function(&format!("windows/{name}-856x480-side384"), |b| {
-            b.iter(|| d.detect(black_box(&img)).unwrap())
-        });
+        // A free-size model also within the built-in model's budget and
+        // within 384², beside the built-in cases (a fixed-size one takes
+        // no input side, and has only the case above).
+        for side in [deixis_vision::windows::BUILTIN_SIDE as u32, 384] {
+            let Ok(mut d) = WindowDetector::load_onnx(
+                std::path::Path::new(path),
+                DetectOptions {
+                    input_side: Some(side),
+                    ..DetectOptions::default()
+                },
+            ) else {
+                continue;
+            };
+            d.detect(&img).unwrap();
+            c.bench_function(&format!("windows/{name}-856x480-side{side}"), |b| {
+                b.iter(|| d.detect(black_box(&img)).unwrap())
+            });
+        }
     }
     // The same model on ONNX Runtime (one intra-op thread), as `deixis live
     // --backend ort` runs it.
