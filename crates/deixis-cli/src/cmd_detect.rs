@@ -18,7 +18,9 @@ use std::path::{Path, PathBuf};
 shape. With --eval, scores folders in YOLO layout (images/ and labels/)
 COCO-style: a table with a row per folder of AP50, AP50:95, AP50 of the
 small (< 32x32 px), medium and large windows with their counts, and
-precision and recall at score 0.5. --held-out scores only the held-out
+precision and recall at score 0.5; then, per folder, the three photos
+that miss the most windows at 0.5 (a folder's score sums over its
+windows, so one photo of many can decide it). --held-out scores only the held-out
 fifth of each folder (every 5th photo in name order), the photos
 tools/train_windows.py --train-fifths leaves out of training.
 
@@ -199,9 +201,15 @@ fn eval(
                     )
                 })
                 .collect();
+            let missed: Vec<_> = s
+                .most_missed
+                .iter()
+                .map(|m| json!({"photo": m.photo, "windows": m.windows, "missed": m.missed}))
+                .collect();
             let line = json!({
                 "folder": name, "held_out": held_out, "images": s.photos, "windows": s.windows,
                 "ap50": r4(s.ap50), "ap50_95": r4(s.ap50_95), "by_size": sizes, "pr_iou50": pr,
+                "most_missed": missed,
             });
             text += &format!("{line}\n");
         }
@@ -230,6 +238,18 @@ fn eval(
             cell(s.ap50_by_size[1], s.windows_by_size[1]),
             cell(s.ap50_by_size[2], s.windows_by_size[2]),
         );
+    }
+    // A folder's score sums over its windows: the photos that weigh most.
+    for (name, s) in &rows {
+        if s.most_missed.is_empty() {
+            continue;
+        }
+        let list: Vec<String> = s
+            .most_missed
+            .iter()
+            .map(|m| format!("{} {} of {}", m.photo, m.missed, m.windows))
+            .collect();
+        text += &format!("most windows missed at 0.5, {name}: {}\n", list.join(", "));
     }
     out(&text)
 }

@@ -732,6 +732,7 @@ fn detect_with_an_onnx_model() {
     assert!(o.status.success(), "{}", stderr(&o));
     let v: serde_json::Value = serde_json::from_str(stdout(&o).trim()).unwrap();
     assert_eq!(v["ap50"].as_f64(), Some(1.0));
+    assert_eq!(v["most_missed"], serde_json::json!([]), "nothing missed");
     // A model that is not a detector, a missing one.
     let o = deixis(&[
         "detect",

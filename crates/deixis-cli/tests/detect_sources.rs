@@ -81,6 +81,14 @@ fn the_detector_on_every_source_held_out() {
     let rows = eval(&[cmp.to_str().unwrap(), "--held-out", "--truth-class", "0"]);
     assert_eq!(rows[0]["held_out"], true);
     check(&rows[0], &CMP_HELD_OUT);
+    // One photo decides CMP's bar (README, "One photo in 75"): a glass
+    // tower whose 311 windows are 6 px high at the default, 2 of them found
+    // at 0.5 (the other 74 photos give AP50 0.881).
+    let worst = &rows[0]["most_missed"][0];
+    assert_eq!(worst["photo"], "cmp_b0045.jpg", "{}", rows[0]["most_missed"]);
+    assert_eq!(worst["windows"].as_u64(), Some(311));
+    let missed = worst["missed"].as_u64().unwrap();
+    assert!((307..=311).contains(&missed), "{missed} of 311 missed (measured: 309)");
     let rows = eval(&[rendered.to_str().unwrap(), "--truth-class", "0"]);
     check(&rows[0], &RENDERED);
     // The same with a 2 × 2 grid of tiles besides the whole photo (small
