@@ -77,7 +77,7 @@ pub struct Args {
     #[arg(long, default_value_t = 1, value_name = "N")]
     tiles: u32,
     /// Run the window detector within the pixels of an N × N input (a
-    /// multiple of 32) instead of the model's own budget [default: 288 for
+    /// multiple of 32) instead of the model's own budget [default: 320 for
     /// the built-in model; a model of yours, its own]: larger sees small
     /// windows larger, at a cost that grows with N². Only for a model
     /// exported with a free input size (the built-in one is).

@@ -84,9 +84,11 @@ pub struct Args {
     /// With --pixels: BlazePose's landmark model, heavy or full.
     #[arg(long, value_name = "MODEL", default_value = "heavy")]
     pose_model: deixis_vision::blazepose::LandmarkModel,
-    /// With --pixels: leave every rendered frame as a PNG in DIR/<log>/ (and
-    /// each user's calibration frames in DIR/<log>-calibration/), for `deixis
-    /// perceive` (about 0.6 MB a frame).
+    /// With --pixels: leave every rendered frame as a PNG in
+    /// DIR/<log>/<clip>/, a folder per clip (a user at one place) named by
+    /// its first trial, and each user's calibration frames in
+    /// DIR/<log>-calibration/, for `deixis perceive` (about 0.6 MB a frame).
+    /// The log's times of a user's later clips run on after the first.
     #[arg(long, value_name = "DIR")]
     write_frames: Option<PathBuf>,
     /// With --pixels: clips rendered and perceived at once [default: the

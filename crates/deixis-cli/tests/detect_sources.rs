@@ -81,24 +81,30 @@ fn the_detector_on_every_source_held_out() {
     let rows = eval(&[cmp.to_str().unwrap(), "--held-out", "--truth-class", "0"]);
     assert_eq!(rows[0]["held_out"], true);
     check(&rows[0], &CMP_HELD_OUT);
-    // One photo decides CMP's bar (README, "One photo in 75"): a glass
-    // tower whose 311 windows are 6 px high at the default, 2 of them found
-    // at 0.5 (the other 74 photos give AP50 0.881).
+    // One photo weighs most on CMP's score (README, "One photo in 75"): a
+    // glass tower whose 311 windows are 7 px high at the default, 29 of them
+    // found at 0.5 (within 288², 2; the other 74 photos give AP50 0.881
+    // there).
     let worst = &rows[0]["most_missed"][0];
     assert_eq!(worst["photo"], "cmp_b0045.jpg", "{}", rows[0]["most_missed"]);
     assert_eq!(worst["windows"].as_u64(), Some(311));
     let missed = worst["missed"].as_u64().unwrap();
-    assert!((307..=311).contains(&missed), "{missed} of 311 missed (measured: 309)");
+    assert!((278..=286).contains(&missed), "{missed} of 311 missed (measured: 282)");
     let rows = eval(&[rendered.to_str().unwrap(), "--truth-class", "0"]);
     check(&rows[0], &RENDERED);
     // The same with a 2 × 2 grid of tiles besides the whole photo (small
-    // windows seen 1.5× larger), and with the whole photo within a 384²
-    // input (`--input-side 384`: one pass, 1.33× larger than at the
-    // built-in 288).
+    // windows seen 1.5× larger), within the 288² the model was trained at
+    // (the default until stop 38), and with the whole photo within a 384²
+    // input (`--input-side 384`: one pass, 1.2× larger than at the
+    // built-in 320).
     for (option, [spb_want, rendered_want, cmp_want]) in [
         (
             ["--tiles", "2"],
             [&SPB_VAL_TILES2, &RENDERED_TILES2, &CMP_HELD_OUT_TILES2],
+        ),
+        (
+            ["--input-side", "288"],
+            [&SPB_VAL_SIDE288, &RENDERED_SIDE288, &CMP_HELD_OUT_SIDE288],
         ),
         (
             ["--input-side", "384"],
@@ -124,7 +130,9 @@ fn the_detector_on_every_source_held_out() {
 
 /// Measured with the shipped weights (sha256 94fa6997…, stop 35: stop 32's
 /// command with CMP's four fifths counted twice and 45 epochs), each photo
-/// in the input of 288² pixels that shows it largest. The same at 30
+/// in the input of 320² pixels that shows it largest (the built-in budget
+/// since stop 38). Within 288² (the training side, the budget until then),
+/// below. The same within 288² at 30
 /// epochs (sha256 ba4a4e7a…): 0.878 / 0.509 / 0.687, 0.775 / 0.431 /
 /// 0.689, 0.912 / 0.521 / 0.874. Stop 32's weights (sha256
 /// d8757f34…, the stop-15 command with `--dusk 0.15`): 0.878 / 0.510 /
@@ -138,34 +146,43 @@ fn the_detector_on_every_source_held_out() {
 const SPB_VAL: Want = Want {
     photos: 57,
     windows: 507,
-    ap50: 0.878,
-    ap50_95: 0.519,
-    ap50_small: 0.737,
+    ap50: 0.876,
+    ap50_95: 0.528,
+    ap50_small: 0.669,
 };
 const CMP_HELD_OUT: Want = Want {
     photos: 75,
     windows: 2709,
-    ap50: 0.798,
-    ap50_95: 0.450,
-    ap50_small: 0.725,
+    ap50: 0.843,
+    ap50_95: 0.475,
+    ap50_small: 0.794,
 };
 const RENDERED: Want = Want {
     photos: 150,
     windows: 4267,
-    ap50: 0.929,
-    ap50_95: 0.545,
-    ap50_small: 0.900,
+    ap50: 0.947,
+    ap50_95: 0.572,
+    ap50_small: 0.927,
 };
 
-/// `--tiles 2`, measured with the same weights: all three bars met (at 30
+/// `--input-side 288`, the same weights within the side they were trained
+/// at: CMP 0.002 under its bar, because of one photo (README, "One photo in
+/// 75").
+const SPB_VAL_SIDE288: Want = scores(&SPB_VAL, 0.878, 0.519, 0.737);
+const CMP_HELD_OUT_SIDE288: Want = scores(&CMP_HELD_OUT, 0.798, 0.450, 0.725);
+const RENDERED_SIDE288: Want = scores(&RENDERED, 0.929, 0.545, 0.900);
+
+/// `--tiles 2` at the default 320², measured with the same weights: all
+/// three bars met (within 288²: 0.880 / 0.525 / 0.688, 0.871 / 0.496 /
+/// 0.832, 0.971 / 0.606 / 0.964; there at 30
 /// epochs 0.867 / 0.506 / 0.707, 0.826 / 0.456 / 0.761, 0.959 / 0.580 /
 /// 0.953; stop 32's: 0.868 / 0.507 /
 /// 0.706, 0.799 / 0.438 / 0.737, 0.957 / 0.567 / 0.947; the weights before
 /// them: 0.867 / 0.508 / 0.694, 0.800 / 0.437 / 0.739, 0.967 / 0.585 /
 /// 0.961).
-const SPB_VAL_TILES2: Want = scores(&SPB_VAL, 0.880, 0.525, 0.688);
-const CMP_HELD_OUT_TILES2: Want = scores(&CMP_HELD_OUT, 0.871, 0.496, 0.832);
-const RENDERED_TILES2: Want = scores(&RENDERED, 0.971, 0.606, 0.964);
+const SPB_VAL_TILES2: Want = scores(&SPB_VAL, 0.875, 0.528, 0.668);
+const CMP_HELD_OUT_TILES2: Want = scores(&CMP_HELD_OUT, 0.862, 0.496, 0.814);
+const RENDERED_TILES2: Want = scores(&RENDERED, 0.972, 0.608, 0.972);
 
 /// `--input-side 384`, measured with the same weights: all three bars met
 /// in one pass (at 30 epochs 0.853 / 0.496 / 0.709, 0.827 / 0.455 / 0.769,

@@ -66,9 +66,11 @@ pub struct PixelOptions {
     pub noise_sigma: f64,
     /// The run's seed (looks, textures, noise).
     pub seed: u64,
-    /// Where to leave every rendered frame as a PNG, `DIR/<log>/NNNNNN.png`
-    /// (the calibration's as `DIR/<log>-calibration/`), so that `deixis
-    /// perceive` can be run on them.
+    /// Where to leave every rendered frame as a PNG,
+    /// `DIR/<log>/<clip>/NNNNNN.png` (a folder per clip, named by its first
+    /// trial, since each clip starts anew; the calibration's as
+    /// `DIR/<log>-calibration/`), so that `deixis perceive` can be run on
+    /// them.
     pub frames_dir: Option<PathBuf>,
     /// Clips rendered and perceived at once, each on a thread of its own
     /// (with its SLAM on another).
@@ -769,6 +771,9 @@ fn run_clip(
     )?;
     let b = &spec0.building;
     let mut index = 0u64;
+    // The clip's frames, a sequence of their own (the SLAM starts anew):
+    // `DIR/<log>/<first trial>/` under `--write-frames`.
+    let clip_source = format!("{log_name}/{}", spec0.name);
     let drift = p.noise.drift_sigma_m > 0.0;
     let frame_cam_at = |k: f64| {
         let mut c = spec0.camera;
@@ -810,7 +815,7 @@ fn run_clip(
             opts,
             index,
             t,
-            log_name,
+            &clip_source,
             None,
             &mut account,
         )?;
@@ -868,7 +873,7 @@ fn run_clip(
                 opts,
                 index,
                 t,
-                log_name,
+                &clip_source,
                 trial,
                 &mut account,
             )?;

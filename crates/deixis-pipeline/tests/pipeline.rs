@@ -193,8 +193,11 @@ fn reduced_pixel_level_table2() {
     // Measured (seed 1, 208 gesture frames, BlazePose heavy, the built-in
     // detector at its 0.5 threshold): the user found in every frame,
     // joints 2-7 4.9 px from the rig (median; 6.8 with the full model), box
-    // recall 1.00 and precision 1.00 (1664 matched, 0 false, none on the
-    // person to drop; stop 35's weights, CMP counted twice, 45 epochs; at
+    // recall 1.00 and precision 0.975 (1664 matched, 42 false, none on the
+    // person to drop; stop 35's weights, CMP counted twice, 45 epochs,
+    // within 320², the default since stop 38: the 42 are one dark blotch of
+    // the ground's texture in the frame's corner, boxed at 0.50-0.52 in
+    // the Exp2 clip; within 288², 0 false; at
     // 30 epochs 133 boxes on the person, dropped by the perception's
     // `ON_BODY`, precision 0.926 before the drop; stop 32's weights,
     // trained with dusk copies, 0.996 and 6 false;
@@ -217,7 +220,10 @@ fn reduced_pixel_level_table2() {
     assert!((med - 4.9).abs() < 0.5, "joint error median {med}");
     let recall = a.boxes_tp as f64 / (a.boxes_tp + a.boxes_fn) as f64;
     let precision = a.boxes_tp as f64 / (a.boxes_tp + a.boxes_fp) as f64;
-    assert!(recall > 0.99 && (precision - 1.0).abs() < 0.005, "{recall} {precision}");
+    assert!(
+        recall > 0.99 && (precision - 0.975).abs() < 0.01,
+        "{recall} {precision}"
+    );
     assert!(a.boxes_on_body <= 3, "{} dropped on the person", a.boxes_on_body);
     assert_eq!(a.slam_posed, a.frames);
     assert_eq!(
@@ -490,7 +496,9 @@ fn an_open_shutter_blurs_what_moves_and_nothing_else() {
     let dir = std::env::temp_dir().join(format!("deixis-exposure-{}", std::process::id()));
     let p = deixis_sim::protocol::table2(1);
     let mut o = PixelOptions::new(default_model_dir());
-    o.every = 32;
+    // Two clips of the one user: each leaves its frames in a folder of its
+    // own, named by its first trial (they once overwrote each other).
+    o.every = 16;
     o.gesture_frames = Some(2);
     o.slide_frames = 6;
     o.oracle = Oracle {
@@ -503,20 +511,34 @@ fn an_open_shutter_blurs_what_moves_and_nothing_else() {
         o.exposure = exposure;
         o.frames_dir = Some(dir.join(k.to_string()));
         let r = deixis_pipeline::pixels::run(&p, &o, |_, _| {}).unwrap();
+        assert_eq!(r.run.logs.len(), 1);
         let meta = r.run.logs[0].1.header.meta.as_ref().unwrap();
         assert_eq!(meta["exposure"], exposure);
         let log = dir.join(k.to_string()).join(&r.run.logs[0].0);
-        let mut names: Vec<_> = std::fs::read_dir(&log).unwrap().map(|e| e.unwrap().path()).collect();
-        names.sort();
-        frames.push(
-            names
-                .iter()
-                .map(|n| image::open(n).unwrap().to_rgb8())
-                .collect::<Vec<_>>(),
-        );
+        let sorted = |d: &std::path::Path| {
+            let mut v: Vec<_> = std::fs::read_dir(d).unwrap().map(|e| e.unwrap().path()).collect();
+            v.sort();
+            v
+        };
+        let clips = sorted(&log);
+        let names: Vec<_> = clips.iter().map(|c| c.file_name().unwrap().to_str().unwrap()).collect();
+        assert_eq!(names, ["exp0-p1-a1", "exp2-p1-a1"], "one folder per clip");
+        let mut rendered = 0;
+        for c in &clips {
+            let pngs = sorted(c);
+            rendered += pngs.len();
+            frames.push(
+                pngs.iter()
+                    .map(|n| image::open(n).unwrap().to_rgb8())
+                    .collect::<Vec<_>>(),
+            );
+        }
+        // Every frame rendered, none lost to another clip's: each clip's
+        // slide (not in the log) and the gestures' frames of the log.
+        assert_eq!(rendered, 2 * o.slide_frames + r.run.logs[0].1.frames.len());
     }
     std::fs::remove_dir_all(&dir).unwrap();
-    let (instant, open) = (&frames[0], &frames[1]);
+    let (instant, open) = (&frames[0], &frames[2]);
     assert_eq!(instant.len(), open.len());
     assert!(instant.len() > 6, "{} frames", instant.len());
     for (k, (a, b)) in instant.iter().zip(open).enumerate() {

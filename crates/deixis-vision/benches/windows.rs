@@ -1,5 +1,7 @@
 //! The built-in window detector on one 856 × 480 frame end to end
-//! (letterbox into 352 × 224, the built-in model's 288² pixels, network, decoding, NMS; and within 384², 512 × 288): a validation facade photo
+//! (letterbox into 416 × 224, the built-in model's 320² pixels, network,
+//! decoding, NMS; within its training side's 288², 352 × 224; and within
+//! 384², 512 × 288): a validation facade photo
 //! resized to the Bebop 2's frame size; on tract, and with the `ort`
 //! feature on ONNX Runtime too.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
@@ -12,6 +14,7 @@ fn bench(c: &mut Criterion) {
     let img = deixis_vision::media::read_image(&p).unwrap();
     let img = image::imageops::resize(&img, 856, 480, image::imageops::FilterType::Triangle);
     let mut det = WindowDetector::builtin(DetectOptions::default()).unwrap();
+    assert_eq!(det.input_for(856, 480), (416, 224));
     assert!(!det.detect(&img).unwrap().is_empty(), "windows in the benchmark frame");
     c.bench_function("windows/builtin-856x480", |b| {
         b.iter(|| det.detect(black_box(&img)).unwrap())
@@ -24,6 +27,17 @@ fn bench(c: &mut Criterion) {
     .unwrap();
     c.bench_function("windows/builtin-856x480-tiles2", |b| {
         b.iter(|| tiled.detect(black_box(&img)).unwrap())
+    });
+    // Within the pixels of the side it was trained at (`--input-side 288`,
+    // 352 × 224 for this frame): the default until stop 38, for the ratio.
+    let mut trained = WindowDetector::builtin(DetectOptions {
+        input_side: Some(deixis_vision::windows::BUILTIN_TRAIN_SIDE as u32),
+        ..DetectOptions::default()
+    })
+    .unwrap();
+    assert_eq!(trained.input_for(856, 480), (352, 224));
+    c.bench_function("windows/builtin-856x480-side288", |b| {
+        b.iter(|| trained.detect(black_box(&img)).unwrap())
     });
     // Within a 384² input's pixels (`--input-side 384`, 512 × 288 for this
     // frame): the side at which the held-out photos pass their bars.

@@ -47,9 +47,16 @@ pub struct Window {
 /// pixels of a [`BUILTIN_SIDE`]² input.
 pub const BUILTIN_MODEL: &[u8] = include_bytes!("../weights/windows.onnx");
 
-/// The built-in model's pixel budget is this side squared (its training
-/// size): 352 × 224 for an 856 × 480 frame.
-pub const BUILTIN_SIDE: usize = 288;
+/// The built-in model's pixel budget is this side squared: 416 × 224 for an
+/// 856 × 480 frame. The model was trained at [`BUILTIN_TRAIN_SIDE`]; the
+/// budget was chosen on the held-out photos of its three sources, as the
+/// smallest side at which all three pass their bars, and it costs 1.10–1.14×
+/// the training side's frame (README, "The input side").
+pub const BUILTIN_SIDE: usize = 320;
+
+/// The square side the built-in model was trained at (`tools/train_windows.py
+/// --size`); its budget until stop 38.
+pub const BUILTIN_TRAIN_SIDE: usize = 288;
 
 /// The stride the sides of a free-size input are multiples of (the
 /// network's coarsest).

@@ -14,11 +14,11 @@ fn builtin_detector_on_the_validation_photos() {
         ..DetectOptions::default()
     })
     .unwrap();
-    assert_eq!(det.input_size(), 288);
+    assert_eq!(det.input_size(), 320);
     // Free height and width: a Bebop 2 frame fills a wide input of at most
-    // 288² pixels, a square photo the square.
-    assert_eq!(det.input_for(856, 480), (352, 224));
-    assert_eq!(det.input_for(1000, 1000), (288, 288));
+    // 320² pixels, a square photo the square.
+    assert_eq!(det.input_for(856, 480), (416, 224));
+    assert_eq!(det.input_for(1000, 1000), (320, 320));
     let dir = testdata::path("facades/val");
     let Frames::Images { files, .. } = Frames::open(&dir.join("images"), None).unwrap() else {
         panic!("a folder")
@@ -50,17 +50,18 @@ fn builtin_detector_on_the_validation_photos() {
     );
     assert_eq!(files.len(), 57);
     // Measured with the shipped weights (stop 35, CMP counted twice, 45
-    // epochs) run at the input that fits each photo (README, "Windows from
-    // images"): AP50 0.878, AP50:95 0.519, precision 0.701 and recall 0.923
-    // at 0.5 (the same at 30 epochs: 0.878, 0.509, 0.685, 0.921; stop 32's:
-    // 0.878, 0.510, 0.678, 0.927; the weights before them: 0.876, 0.515,
-    // 0.712, 0.923). The network is deterministic; the tolerance is for
-    // another CPU's float rounding.
+    // epochs) run at the input of 320² pixels that fits each photo (README,
+    // "Windows from images", "The input side"): AP50 0.876, AP50:95 0.528,
+    // precision 0.695 and recall 0.917 at 0.5. Within 288², the default
+    // until stop 38: 0.878, 0.519, 0.701, 0.923 (the same at 30 epochs:
+    // 0.878, 0.509, 0.685, 0.921; stop 32's: 0.878, 0.510, 0.678, 0.927; the
+    // weights before them: 0.876, 0.515, 0.712, 0.923). The network is
+    // deterministic; the tolerance is for another CPU's float rounding.
     const TOL: f64 = 0.01;
-    assert!((ap50 - 0.878).abs() < TOL, "AP50 {ap50:.3}");
-    assert!((ap - 0.519).abs() < TOL, "AP50:95 {ap:.3}");
+    assert!((ap50 - 0.876).abs() < TOL, "AP50 {ap50:.3}");
+    assert!((ap - 0.528).abs() < TOL, "AP50:95 {ap:.3}");
     assert!(
-        (p - 0.701).abs() < TOL && (r - 0.923).abs() < TOL,
+        (p - 0.695).abs() < TOL && (r - 0.917).abs() < TOL,
         "precision {p:.3}, recall {r:.3} at score 0.5"
     );
 }

@@ -131,7 +131,8 @@ fn an_input_side_needs_a_free_size_model_and_a_multiple_of_32() {
             ..DetectOptions::default()
         })
     };
-    assert_eq!(builtin(None).unwrap().input_for(856, 480), (352, 224));
+    assert_eq!(builtin(None).unwrap().input_for(856, 480), (416, 224));
+    assert_eq!(builtin(Some(288)).unwrap().input_for(856, 480), (352, 224));
     let d = builtin(Some(384)).unwrap();
     assert_eq!((d.input_size(), d.input_for(856, 480)), (384, (512, 288)));
     assert_eq!(builtin(Some(384)).unwrap().input_for(1000, 1000), (384, 384));
