@@ -41,7 +41,9 @@ pub struct Args {
     /// The video or folder of images the log was perceived from: the
     /// drawing is made over the picture of the trial's middle frame (the
     /// log's points are undistorted; a lens with strong distortion puts
-    /// them a little off its picture).
+    /// them a little off its picture). A folder of folders (`simulate
+    /// --pixels --write-frames DIR`'s DIR/<log>) is read as one sequence,
+    /// its folders in name order.
     #[arg(long, value_name = "VIDEO|DIR")]
     frames: Option<PathBuf>,
     /// Frame rate of a folder of images, as given to `perceive`; videos
@@ -53,18 +55,59 @@ pub struct Args {
     output: PathBuf,
 }
 
-/// The picture of the frame of `source` nearest the time `t` (frames come
-/// in time order, so the search stops once they move away from it).
-fn picture_at(source: &std::path::Path, fps: Option<f64>, t: f64) -> Result<image::RgbImage> {
-    let mut frames = deixis_pipeline::source::open(source, fps)?;
-    let mut best: Option<(f64, image::RgbImage)> = None;
-    for f in &mut frames {
-        let f = f.with_context(|| format!("{}", source.display()))?;
-        let d = (f.t - t).abs();
-        if best.as_ref().is_some_and(|(b, _)| d > *b) {
-            break;
+/// The folders of a folder of folders (`simulate --pixels --write-frames`'
+/// folder of a log: a folder per clip), in name order; `None` for a video
+/// or a folder of images.
+fn clip_folders(source: &std::path::Path) -> Result<Option<Vec<PathBuf>>> {
+    if !source.is_dir() {
+        return Ok(None);
+    }
+    let mut dirs = Vec::new();
+    for e in std::fs::read_dir(source).with_context(|| format!("{}", source.display()))? {
+        let e = e.with_context(|| format!("{}", source.display()))?;
+        let path = e.path();
+        if path.is_dir() {
+            dirs.push(path);
+        } else {
+            // A file: a folder of images, read as one.
+            return Ok(None);
         }
-        best = Some((d, f.image));
+    }
+    dirs.sort();
+    Ok((!dirs.is_empty()).then_some(dirs))
+}
+
+/// The picture of the frame of `source` nearest the time `t` (frames come
+/// in time order, so the search stops once they move away from it). A
+/// folder of clip folders is one sequence, the clips one after another,
+/// frame k of it at k / fps.
+fn picture_at(source: &std::path::Path, fps: Option<f64>, t: f64) -> Result<image::RgbImage> {
+    let (parts, chained) = match clip_folders(source)? {
+        Some(dirs) => {
+            let fps = fps.with_context(|| {
+                format!(
+                    "{} is a folder of clip folders: give its frame rate (--fps)",
+                    source.display()
+                )
+            })?;
+            (dirs, Some(fps))
+        }
+        None => (vec![source.to_path_buf()], None),
+    };
+    let mut best: Option<(f64, image::RgbImage)> = None;
+    let mut k = 0u64;
+    'parts: for part in &parts {
+        let mut frames = deixis_pipeline::source::open(part, fps)?;
+        for f in &mut frames {
+            let f = f.with_context(|| format!("{}", part.display()))?;
+            let ft = chained.map_or(f.t, |fps| k as f64 / fps);
+            k += 1;
+            let d = (ft - t).abs();
+            if best.as_ref().is_some_and(|(b, _)| d > *b) {
+                break 'parts;
+            }
+            best = Some((d, f.image));
+        }
     }
     best.map(|(_, img)| img)
         .with_context(|| format!("{} has no frame", source.display()))

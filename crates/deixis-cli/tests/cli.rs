@@ -577,6 +577,37 @@ fn draw_over_the_frames() {
     assert_eq!(img.dimensions(), (856, 480));
     // A corner nothing is drawn on shows the picture of frame 32.
     assert_eq!(img.get_pixel(855, 479).0, [want, 100, 200]);
+    // The same frames as `simulate --pixels --write-frames` leaves a log's:
+    // a folder per clip, read in name order as one sequence.
+    let clips = dir.path().join("clips");
+    for k in 0..48u8 {
+        let (part, n) = if k < 20 {
+            (clips.join("000000-first"), k)
+        } else {
+            (clips.join("000020-second"), k - 20)
+        };
+        std::fs::create_dir_all(&part).unwrap();
+        std::fs::copy(frames.join(format!("{k:06}.png")), part.join(format!("{n:06}.png"))).unwrap();
+    }
+    let over_clips = dir.path().join("over-clips.png");
+    let o = draw(&clips, &over_clips);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let img = image::open(&over_clips).unwrap().to_rgb8();
+    assert_eq!(img.get_pixel(855, 479).0, [want, 100, 200]);
+    // Without a frame rate, such a folder's times are unknown.
+    let o = deixis(&[
+        "draw",
+        "--log",
+        &log,
+        "--trial",
+        "exp3-p2-w3",
+        "--frames",
+        clips.to_str().unwrap(),
+        "-o",
+        dir.path().join("no-fps.png").to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("give its frame rate (--fps)"), "{}", stderr(&o));
     let bad = dir.path().join("bad.png");
     let o = draw(&small, &bad);
     assert_eq!(o.status.code(), Some(2));

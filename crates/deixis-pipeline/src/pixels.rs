@@ -67,10 +67,12 @@ pub struct PixelOptions {
     /// The run's seed (looks, textures, noise).
     pub seed: u64,
     /// Where to leave every rendered frame as a PNG,
-    /// `DIR/<log>/<clip>/NNNNNN.png` (a folder per clip, named by its first
-    /// trial, since each clip starts anew; the calibration's as
-    /// `DIR/<log>-calibration/`), so that `deixis perceive` can be run on
-    /// them.
+    /// `DIR/<log>/<base>-<first trial>/NNNNNN.png`: a folder per clip, since
+    /// each clip starts anew, `base` its first frame's number among the
+    /// user's (slides included; the log's time of a clip's frame k is (base
+    /// + k) / fps); the calibration's as `DIR/<log>-calibration/`. So that
+    /// `deixis perceive` can be run on a clip, and `deixis draw --frames
+    /// DIR/<log>` on the log.
     pub frames_dir: Option<PathBuf>,
     /// Clips rendered and perceived at once, each on a thread of its own
     /// (with its SLAM on another).
@@ -614,6 +616,24 @@ pub fn run(
     }
     let every = opts.every.max(1);
     let clips: Vec<Vec<usize>> = clips.into_iter().step_by(every).collect();
+    // Where each clip's frames start in its user's frames, the clips one
+    // after another (slides included): the log's time of a clip's frame k
+    // is (base + k) / fps, so a user's frame folders, read in order, keep
+    // the log's times.
+    let mut rendered = vec![0u64; p.users.len()];
+    let bases: Vec<u64> = clips
+        .iter()
+        .map(|c| {
+            let ui = p.trials[c[0]].1;
+            let base = rendered[ui];
+            let gestures: usize = c
+                .iter()
+                .map(|&k| opts.gesture_frames.unwrap_or(p.trials[k].0.frames))
+                .sum();
+            rendered[ui] += (opts.slide_frames + gestures) as u64;
+            base
+        })
+        .collect();
     // Each user's body and calibration, before the clips: the users in the
     // order their first clip comes, each calibrated in front of the facade
     // of that clip.
@@ -666,7 +686,14 @@ pub fn run(
                 let clip = &clips[ci];
                 let ui = p.trials[clip[0]].1;
                 match &bodies[ui] {
-                    Some((body, _)) => run_clip(p, opts, clip, body, &format!("{}-{}", p.name, p.users[ui].name)),
+                    Some((body, _)) => run_clip(
+                        p,
+                        opts,
+                        clip,
+                        body,
+                        &format!("{}-{}", p.name, p.users[ui].name),
+                        bases[ci],
+                    ),
                     None => Err(PipelineError(format!("user {} was not calibrated", p.users[ui].name))),
                 }
             })
@@ -678,8 +705,12 @@ pub fn run(
     // in clip order.
     let mut logs: Vec<(String, Log)> = Vec::new();
     let mut truth = Vec::new();
-    for (clip, out) in clips.iter().zip(outs) {
-        let out = out?;
+    for ((clip, out), base) in clips.iter().zip(outs).zip(&bases) {
+        let mut out = out?;
+        let shift = *base as f64 / p.trials[clip[0]].0.fps;
+        for f in &mut out.frames {
+            f.t += shift;
+        }
         let ui = p.trials[clip[0]].1;
         let log_name = format!("{}-{}", p.name, p.users[ui].name);
         let li = match logs.iter().position(|l| l.0 == log_name) {
@@ -712,8 +743,9 @@ pub fn run(
         truth.extend(out.truth);
         account.absorb(out.account);
     }
-    // Frames of one log must be in time order per user: clips of a user
-    // restart the clock, so shift each clip after the last.
+    // Frames of one log must be in time order per user: each clip was
+    // shifted by its base above; a user whose clips differ in frame rate
+    // may still overlap, so shift a clip after the last where it does.
     for (_, l) in &mut logs {
         let mut offset = 0.0;
         let mut last = f64::NEG_INFINITY;
@@ -752,6 +784,7 @@ fn run_clip(
     clip: &[usize],
     body: &Body,
     log_name: &str,
+    base: u64,
 ) -> Result<ClipOut, PipelineError> {
     let (spec0, _) = &p.trials[clip[0]];
     let facade = Facade::new(&spec0.building, trial_seed(opts.seed, &format!("facade-{}", p.name)));
@@ -772,8 +805,9 @@ fn run_clip(
     let b = &spec0.building;
     let mut index = 0u64;
     // The clip's frames, a sequence of their own (the SLAM starts anew):
-    // `DIR/<log>/<first trial>/` under `--write-frames`.
-    let clip_source = format!("{log_name}/{}", spec0.name);
+    // `DIR/<log>/<base>-<first trial>/` under `--write-frames`, so that
+    // name order is clip order.
+    let clip_source = format!("{log_name}/{base:06}-{}", spec0.name);
     let drift = p.noise.drift_sigma_m > 0.0;
     let frame_cam_at = |k: f64| {
         let mut c = spec0.camera;

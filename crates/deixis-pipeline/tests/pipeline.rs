@@ -497,7 +497,9 @@ fn an_open_shutter_blurs_what_moves_and_nothing_else() {
     let p = deixis_sim::protocol::table2(1);
     let mut o = PixelOptions::new(default_model_dir());
     // Two clips of the one user: each leaves its frames in a folder of its
-    // own, named by its first trial (they once overwrote each other).
+    // own (they once overwrote each other), named by its first frame's
+    // number among the user's (6 + 3 × 2 before the second) and its first
+    // trial.
     o.every = 16;
     o.gesture_frames = Some(2);
     o.slide_frames = 6;
@@ -522,7 +524,17 @@ fn an_open_shutter_blurs_what_moves_and_nothing_else() {
         };
         let clips = sorted(&log);
         let names: Vec<_> = clips.iter().map(|c| c.file_name().unwrap().to_str().unwrap()).collect();
-        assert_eq!(names, ["exp0-p1-a1", "exp2-p1-a1"], "one folder per clip");
+        assert_eq!(names, ["000000-exp0-p1-a1", "000012-exp2-p1-a1"], "one folder per clip");
+        // The log's time of each frame is its number among the user's
+        // frames over the frame rate: the clips' folders read in order (as
+        // `deixis draw --frames` reads them) keep the log's times.
+        let fps = p.trials[0].0.fps;
+        let numbers: Vec<f64> = r.run.logs[0].1.frames.iter().map(|f| f.t * fps).collect();
+        let want = [6.0, 7.0, 8.0, 9.0, 10.0, 11.0, 18.0, 19.0, 20.0, 21.0, 22.0, 23.0];
+        assert!(
+            numbers.len() == want.len() && numbers.iter().zip(want).all(|(a, b)| (a - b).abs() < 1e-9),
+            "{numbers:?}"
+        );
         let mut rendered = 0;
         for c in &clips {
             let pngs = sorted(c);
