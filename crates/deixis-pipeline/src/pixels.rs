@@ -69,8 +69,8 @@ pub struct PixelOptions {
     /// Where to leave every rendered frame as a PNG,
     /// `DIR/<log>/<base>-<first trial>/NNNNNN.png`: a folder per clip, since
     /// each clip starts anew, `base` its first frame's number among the
-    /// user's (slides included; the log's time of a clip's frame k is (base
-    /// + k) / fps); the calibration's as `DIR/<log>-calibration/`. So that
+    /// user's (slides included; the log's time of a clip's frame k is
+    /// (base + k) / fps); the calibration's as `DIR/<log>-calibration/`. So that
     /// `deixis perceive` can be run on a clip, and `deixis draw --frames
     /// DIR/<log>` on the log.
     pub frames_dir: Option<PathBuf>,
