@@ -85,10 +85,12 @@ pub struct Args {
     #[arg(long, value_name = "MODEL", default_value = "heavy")]
     pose_model: deixis_vision::blazepose::LandmarkModel,
     /// With --pixels: leave every rendered frame as a PNG in
-    /// DIR/<log>/<clip>/, a folder per clip (a user at one place) named by
-    /// its first trial, and each user's calibration frames in
-    /// DIR/<log>-calibration/, for `deixis perceive` (about 0.6 MB a frame).
-    /// The log's times of a user's later clips run on after the first.
+    /// DIR/<log>/<N>-<trial>/, a folder per clip (a user at one place), N
+    /// its first frame's number among the user's frames (the log's time of
+    /// a frame is its number over the frame rate) and <trial> its first
+    /// trial; each user's calibration frames in DIR/<log>-calibration/. For
+    /// `deixis perceive` on a clip, and `deixis draw --frames DIR/<log>` on
+    /// the log (about 0.6 MB a frame).
     #[arg(long, value_name = "DIR")]
     write_frames: Option<PathBuf>,
     /// With --pixels: clips rendered and perceived at once [default: the
