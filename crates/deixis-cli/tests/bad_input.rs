@@ -450,6 +450,20 @@ fn values_out_of_range_are_refused_wherever_they_enter() {
         &["simulate", "--scenario", s(&neg)],
         "noise.keypoint_sigma_px = -1: must be 0 to 1000",
     );
+    // A name that would reach outside the --write folder.
+    let out = d.path().join("out");
+    for (from, to) in [
+        ("name = \"station-7\"", "name = \"../escape\""),
+        ("name = \"alice\"", "name = \"a/b\""),
+    ] {
+        let bad = write(d.path(), "sname.toml", &sc.replace(from, to));
+        fails(
+            &["simulate", "--scenario", s(&bad), "--write", s(&out)],
+            "letters, digits, `.`, `_` or `-`, not starting with `.` (it names files)",
+        );
+        assert!(!out.exists());
+    }
+    assert!(!d.path().join("escape-truth.jsonl").exists());
     // Time beyond what a clock resolves.
     let far = write(d.path(), "far.jsonl", &format!("{HEADER}\n{{\"t\":1e20}}\n"));
     fails(

@@ -148,9 +148,33 @@ fn default_uav() -> [f64; 3] {
     [0.0, 0.0, 2.5]
 }
 
+/// The longest scenario or user name taken.
+pub const MAX_NAME_CHARS: usize = 64;
+
+/// A scenario's or user's name becomes part of file and folder names
+/// (`simulate --write`, `--write-frames`): letters, digits, `.`, `_` and
+/// `-`, not starting with `.`, at most [`MAX_NAME_CHARS`], so that no name
+/// reaches outside the folder it is written into.
+fn check_name(what: &str, name: &str) -> Result<(), String> {
+    let plain = name
+        .chars()
+        .all(|c| c.is_ascii_alphanumeric() || matches!(c, '.' | '_' | '-'));
+    if name.is_empty() || name.len() > MAX_NAME_CHARS || !plain || name.starts_with('.') {
+        return Err(format!(
+            "{what} `{}`: a name is 1 to {MAX_NAME_CHARS} letters, digits, `.`, `_` or `-`, not starting with `.` (it names files)",
+            name.escape_debug()
+        ));
+    }
+    Ok(())
+}
+
 /// Parses and checks a scenario.
 pub fn parse(text: &str) -> Result<Scenario, String> {
     let s: Scenario = toml::from_str(text).map_err(|e| e.to_string())?;
+    check_name("name", &s.name)?;
+    for u in &s.users {
+        check_name("user", &u.name)?;
+    }
     s.building.validate()?;
     s.noise.validate()?;
     if let Some(c) = &s.camera {
