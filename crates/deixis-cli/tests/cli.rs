@@ -556,8 +556,8 @@ fn draw_over_the_frames() {
         .save(small.join("000000.png"))
         .unwrap();
     let png = dir.path().join("over.png");
-    let draw = |src: &Path, out: &Path| {
-        deixis(&[
+    let draw_at = |src: &Path, out: &Path, fps: &[&str]| {
+        let mut args = vec![
             "draw",
             "--log",
             &log,
@@ -565,12 +565,13 @@ fn draw_over_the_frames() {
             "exp3-p2-w3",
             "--frames",
             src.to_str().unwrap(),
-            "--fps",
-            "16",
             "-o",
             out.to_str().unwrap(),
-        ])
+        ];
+        args.extend_from_slice(fps);
+        deixis(&args)
     };
+    let draw = |src: &Path, out: &Path| draw_at(src, out, &["--fps", "16"]);
     let o = draw(&frames, &png);
     assert!(o.status.success(), "{}", stderr(&o));
     let img = image::open(&png).unwrap().to_rgb8();
@@ -595,17 +596,7 @@ fn draw_over_the_frames() {
     let img = image::open(&over_clips).unwrap().to_rgb8();
     assert_eq!(img.get_pixel(855, 479).0, [want, 100, 200]);
     // Without a frame rate, such a folder's times are unknown.
-    let o = deixis(&[
-        "draw",
-        "--log",
-        &log,
-        "--trial",
-        "exp3-p2-w3",
-        "--frames",
-        clips.to_str().unwrap(),
-        "-o",
-        dir.path().join("no-fps.png").to_str().unwrap(),
-    ]);
+    let o = draw_at(&clips, &dir.path().join("no-fps.png"), &[]);
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("give its frame rate (--fps)"), "{}", stderr(&o));
     let bad = dir.path().join("bad.png");
