@@ -24,8 +24,11 @@ pub struct Args {
     /// Ground truth (JSON Lines: trial, window, row, experiment).
     #[arg(long, value_name = "FILE")]
     truth: PathBuf,
-    /// Group the metrics by `row` or `experiment` (besides the total).
-    #[arg(long, value_name = "row|experiment")]
+    /// Group the metrics by `row`, `experiment` or `arm` (besides the
+    /// total). `arm` splits the trials whose pointing wrist the body hid in
+    /// most frames (`"arm_hidden": true` in the truth, as `simulate
+    /// --pixels` writes it) from the rest, "in sight".
+    #[arg(long, value_name = "row|experiment|arm")]
     by: Option<String>,
     /// Print JSON instead of a table.
     #[arg(long)]
@@ -34,8 +37,8 @@ pub struct Args {
 
 pub fn run(a: Args) -> Result<()> {
     if let Some(b) = &a.by {
-        if b != "row" && b != "experiment" {
-            bail!("--by must be `row` or `experiment`, found `{b}`");
+        if !["row", "experiment", "arm"].contains(&b.as_str()) {
+            bail!("--by must be `row`, `experiment` or `arm`, found `{b}`");
         }
     }
     let truth = read_truth(&read(&a.truth)?).with_context(|| format!("{}", a.truth.display()))?;
@@ -52,6 +55,14 @@ pub fn run(a: Args) -> Result<()> {
         let key = match a.by.as_deref() {
             Some("row") => Some(t.row.map_or("(none)".to_string(), |r| format!("row {r}"))),
             Some("experiment") => Some(t.experiment.clone().unwrap_or_else(|| "(none)".into())),
+            Some("arm") => Some(
+                if t.arm_hidden == Some(true) {
+                    "arm hidden"
+                } else {
+                    "arm in sight"
+                }
+                .into(),
+            ),
             _ => None,
         };
         if let Some(k) = key {

@@ -325,8 +325,9 @@ fn scores(o: &Outcome, col: &Column) -> Vec<(Method, Confusion)> {
 
 /// Each method's score without the pointing trials whose wrist the body
 /// hides (what a pose stage can see at all), beside all trials.
-fn in_sight(o: &Outcome, acc: &deixis_pipeline::pixels::StageAccount) -> String {
-    let hidden = |t: &deixis_core::log::Truth| acc.hidden_trials.contains(&t.trial);
+/// (`deixis eval --by arm` gives the same split from the written truth.)
+fn in_sight(o: &Outcome) -> String {
+    let hidden = |t: &deixis_core::log::Truth| t.arm_hidden == Some(true);
     let mut s = format!(
         "With the pointing arm in sight ({} of {} trials; the others' wrist is hidden by the body in most frames):",
         o.run.truth.iter().filter(|t| !hidden(t)).count(),
@@ -656,7 +657,7 @@ pub fn run(a: Args) -> Result<()> {
                     if a.oracle.is_empty() { "none" } else { &a.oracle },
                     acc.summary()
                 ))?;
-                crate::io::out(&format!("{}\n", in_sight(o, acc)))?;
+                crate::io::out(&format!("{}\n", in_sight(o)))?;
             }
         }
         crate::io::out(&format!(

@@ -848,6 +848,10 @@ pub struct Truth {
     pub row: Option<i64>,
     /// Experiment label, when given.
     pub experiment: Option<String>,
+    /// Whether the body hid the pointing arm's wrist from the camera in
+    /// most of the trial's frames (pixel-level runs say so; `None`
+    /// elsewhere, and for a trial with no pointing arm).
+    pub arm_hidden: Option<bool>,
 }
 
 /// Reads a truth file.
@@ -875,11 +879,19 @@ pub fn read_truth(text: &str) -> Result<Vec<Truth>, FormatError> {
             ),
         };
         let experiment = opt_str(o, "experiment", n, "")?;
+        let arm_hidden = match o.get("arm_hidden") {
+            None | Some(Value::Null) => None,
+            Some(h) => Some(
+                h.as_bool()
+                    .ok_or_else(|| FormatError::line(n, "arm_hidden", "expected true or false"))?,
+            ),
+        };
         out.push(Truth {
             trial,
             window,
             row,
             experiment,
+            arm_hidden,
         });
     }
     Ok(out)
@@ -895,6 +907,9 @@ pub fn truth_to_json(t: &Truth) -> String {
     }
     if let Some(e) = &t.experiment {
         o.insert("experiment".into(), json!(e));
+    }
+    if let Some(h) = t.arm_hidden {
+        o.insert("arm_hidden".into(), json!(h));
     }
     Value::Object(o).to_string()
 }

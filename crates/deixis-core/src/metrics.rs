@@ -217,6 +217,7 @@ mod tests {
             window: window.map(String::from),
             row: Some(row),
             experiment: None,
+            arm_hidden: None,
         }
     }
 

@@ -187,6 +187,22 @@ fn truth_and_decisions() {
         log::read_truth("{\"trial\":\"a\"}\n"),
         Err(FormatError::Line { line: 1, .. })
     ));
+    // The pixel level's arm_hidden: read, written back, and refused when
+    // not a boolean (naming its line and field).
+    let h = log::read_truth(
+        "{\"trial\":\"a\",\"window\":\"w3\",\"arm_hidden\":true}\n{\"trial\":\"b\",\"window\":null,\"arm_hidden\":null}\n",
+    )
+    .unwrap();
+    assert_eq!(
+        (h[0].arm_hidden, h[1].arm_hidden, t[0].arm_hidden),
+        (Some(true), None, None)
+    );
+    assert_eq!(log::read_truth(&log::truth_to_json(&h[0])).unwrap(), vec![h[0].clone()]);
+    assert!(!log::truth_to_json(&t[0]).contains("arm_hidden"));
+    match log::read_truth("{\"trial\":\"a\",\"window\":null}\n{\"trial\":\"b\",\"window\":null,\"arm_hidden\":1}\n") {
+        Err(FormatError::Line { line: 2, field, .. }) => assert_eq!(field, "arm_hidden"),
+        other => panic!("{other:?}"),
+    }
     let d = log::Decision {
         window_camera_m: None,
         gesture: None,

@@ -870,6 +870,8 @@ fn run_clip(
             window: truth_window,
             row: Some(spec.row),
             experiment: Some(spec.experiment.clone()),
+            // Known once the trial's frames are rendered, below.
+            arm_hidden: None,
         });
         let n = opts.gesture_frames.unwrap_or(spec.frames);
         let pointing_wrist = match spec.human.pose {
@@ -1006,8 +1008,12 @@ fn run_clip(
         }
         account.wrist_frames += seen;
         account.wrist_hidden += hidden;
-        if pointing_wrist.is_some() && 2 * hidden > seen {
+        let arm_hidden = pointing_wrist.map(|_| 2 * hidden > seen);
+        if arm_hidden == Some(true) {
             account.hidden_trials.push(spec.name.clone());
+        }
+        if let Some(t) = truth.last_mut() {
+            t.arm_hidden = arm_hidden;
         }
     }
     Ok(ClipOut { frames, truth, account })

@@ -388,6 +388,7 @@ pub fn simulate_trial(spec: &TrialSpec, n: &Noise, seed: u64) -> (Vec<Frame>, Tr
         window: truth_window,
         row: Some(spec.row),
         experiment: Some(spec.experiment.clone()),
+        arm_hidden: None,
     };
 
     let by = (rng.gen::<f64>() < n.bystander_prob).then(|| bystander(&mut rng, &human, b, &spec.camera));
