@@ -190,8 +190,17 @@ def main():
     ap.add_argument("--hold-outfit", type=int, default=None)
     ap.add_argument("--heatmaps", action="store_true",
                     help="also give the net BlazePose's joints as heat maps and have it answer offsets from them")
+    ap.add_argument("--joint-weights", default="1,1,1,1,1,1,1,1",
+                    help="the loss's weight per output joint (neck, r-shoulder, r-elbow, r-wrist, l-shoulder, l-elbow, l-wrist, mid-hip)")
     ap.add_argument("--out", required=True)
     a = ap.parse_args()
+    weights = [float(w) for w in a.joint_weights.split(",")]
+    if len(weights) != 8 or any(not math.isfinite(w) or w < 0 for w in weights) or sum(weights) == 0:
+        ap.error("--joint-weights takes 8 weights of 0 or more, not all 0, comma-separated")
+    # Mirroring swaps the arms, so a weight per arm must be the same on both.
+    if any(weights[i] != weights[MIRROR[i]] for i in range(8)):
+        ap.error("--joint-weights must weigh the right and left arm's joints alike (mirroring swaps them)")
+    joint_w = torch.tensor(weights, dtype=torch.float32)[None, :, None]
     torch.manual_seed(a.seed)
     np.random.seed(a.seed)
     torch.set_num_threads(2)
@@ -232,7 +241,7 @@ def main():
             if not a.heatmaps:
                 base = torch.zeros_like(base)
             pred = net(net_input(x, base, conf, a.heatmaps)).view(-1, 8, 2) + base
-            loss = F.smooth_l1_loss(pred, y, beta=0.01)
+            loss = (F.smooth_l1_loss(pred, y, beta=0.01, reduction="none") * joint_w).sum() / (joint_w.sum() * 2 * len(b))
             opt.zero_grad()
             loss.backward()
             opt.step()

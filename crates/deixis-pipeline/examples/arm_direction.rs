@@ -26,7 +26,11 @@
 //! `deixis_core::arm_fit` on the people found and writes it as the shipped
 //! file's content (`crates/deixis-core/data/arm_fit.json` is
 //! `ARM_FIT=... arm_direction 700 7`). Every run also reports the direction
-//! with the shipped fit applied to BlazePose's skeleton.
+//! with the shipped fit applied to BlazePose's skeleton. With
+//! `ARM_REFINER=1` the built-in upper-body refiner places its joints
+//! (`deixis_vision::refine::APPLIED_JOINTS`) on every skeleton first, as
+//! `simulate --pixels` does, so that what is measured (the wrist reach, the
+//! shoulders' width) is measured in the refined keypoints' definition.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use deixis_core::camera::Camera;
@@ -85,6 +89,13 @@ fn main() {
         },
     )
     .unwrap();
+    let mut refiner = std::env::var_os("ARM_REFINER")
+        .map(|_| deixis_vision::refine::Refiner::open(&deixis_vision::refine::RefinerModel::Builtin).unwrap());
+    // The keypoint definition the skeletons below are in.
+    let keypoints = match refiner {
+        Some(_) => deixis_vision::refine::keypoints(model),
+        None => model.keypoints(),
+    };
     let k = Camera::BEBOP2;
     let (mut e2d, mut elen, mut ewl, mut ewi, mut ez, mut found) = (vec![], vec![], vec![], vec![], vec![], 0);
     let (mut eel, mut emix) = (vec![], vec![]);
@@ -217,7 +228,10 @@ fn main() {
         };
         found += 1;
         // The skeleton as the pose stage writes it.
-        let bp = p.body25();
+        let mut bp = p.body25();
+        if let Some(r) = &mut refiner {
+            r.refine(&img, &mut bp).unwrap();
+        }
         if std::env::var_os("ARM_BIAS").is_some() {
             // BlazePose's right shoulder, elbow and wrist against the rig's,
             // image px, with the arm's elevation and the torso's length.
@@ -252,8 +266,7 @@ fn main() {
             let px = |i: usize| cam.project(j[i]).unwrap().0;
             let (n, h) = (px(1), px(8));
             let tor = (n[0] - h[0]).hypot(n[1] - h[1]);
-            let drop = LandmarkModel::Heavy.keypoints().shoulder_drop;
-            let low = bp.shoulders_lowered(drop);
+            let low = bp.shoulders_lowered(keypoints.shoulder_drop);
             if let (Some(bs), Some(bw), Some(bn), Some(bh)) =
                 (low.joints[js], bp.joints[jw], bp.joints[1], bp.joints[8])
             {

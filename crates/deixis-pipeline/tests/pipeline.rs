@@ -236,7 +236,9 @@ fn reduced_pixel_level_table2() {
     // joints 2-7 4.0 px from the rig (the refiner places the neck,
     // shoulders and mid-hip; 4.9 without); the same decisions (with the
     // 30-epoch CMP-twice weights 4 TP, 6 TN, 3 FP, 0 FN: two trials whose
-    // truth is none named a window).
+    // truth is none named a window). With stop 39's wrist reach measured
+    // against the refined shoulders (0.105 / 0.137, was the heavy model's
+    // 0.115 / 0.168) the decisions are the same.
     o.refiner = Some(deixis_vision::refine::RefinerModel::Builtin);
     let r = deixis_pipeline::pixels::run(&p, &o, |_, _| {}).unwrap();
     let c = score(&r.run, deixis_core::select::Method::FusedRay);

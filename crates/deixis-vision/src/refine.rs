@@ -16,6 +16,7 @@
 //! crop's centre where it is missing).
 
 use crate::infer::{Backend, InferError, Tract};
+use deixis_core::log::WristReach;
 use deixis_core::skeleton::{Keypoint, Skeleton};
 use image::RgbImage;
 
@@ -315,15 +316,39 @@ impl Refiner {
     }
 }
 
+/// How far short of the rig's wrist the heavy model puts the wrist of a
+/// foreshortened arm once the refiner has placed the shoulders and the
+/// torso (`base − slope · f` torso lengths, as
+/// [`crate::blazepose::WRIST_REACH_HEAVY`] for the heavy model alone): the
+/// same 400 rendered people, measured in the refined keypoints' definition
+/// (the arm from the refined shoulder, f against the refined torso;
+/// Theil-Sen over the 164 arms with the wrist in sight and f under 0.9 of
+/// 374 found; `ARM_WIDE=1 ARM_REFINER=1 cargo run --release -p
+/// deixis-pipeline --example arm_direction -- 400 8`; medians by quarter
+/// of f: 0.047, 0.026, -0.026, -0.035 torso lengths). The same run puts the
+/// rig's pointing shoulder 0.013 of the half shoulder line beyond the
+/// refined one (median; 0.112 beyond BlazePose's), which is why the refined
+/// logs name no `shoulder_out`.
+pub const WRIST_REACH_HEAVY_REFINED: WristReach = WristReach {
+    base: 0.105,
+    slope: 0.137,
+};
+
 /// The keypoint definition of a log whose joints of [`APPLIED_JOINTS`] the
 /// refiner placed after `model`: those are the rig's joints themselves, so
 /// no shoulder drop or widening is named; the elbows and wrists are still
-/// `model`'s, with its wrist reach.
+/// `model`'s, with the wrist reach measured against the refined shoulders
+/// and torso ([`WRIST_REACH_HEAVY_REFINED`] for the heavy model; none for
+/// the full model, for which nothing was measured).
 pub fn keypoints(model: crate::blazepose::LandmarkModel) -> deixis_core::log::Keypoints {
     deixis_core::log::Keypoints {
         estimator: Some(format!("blazepose-{}+refiner", model.name())),
         shoulder_drop: 0.0,
         shoulder_out: 0.0,
+        wrist_reach: match model {
+            crate::blazepose::LandmarkModel::Heavy => Some(WRIST_REACH_HEAVY_REFINED),
+            crate::blazepose::LandmarkModel::Full => None,
+        },
         ..model.keypoints()
     }
 }
