@@ -253,15 +253,19 @@ fn eval_table_and_errors() {
         "d.jsonl",
         "{\"trial\":\"a\",\"window\":\"w1\"}\n{\"trial\":\"b\",\"window\":\"w2\"}\n",
     );
-    let o = deixis(&[
-        "eval",
-        "--decisions",
-        dec.to_str().unwrap(),
-        "--truth",
-        truth.to_str().unwrap(),
-        "--by",
-        "row",
-    ]);
+    // `deixis eval` of decisions `d` against truth `t`, with `extra`.
+    let eval = |d: &std::path::Path, t: &std::path::Path, extra: &[&str]| {
+        let mut args = vec![
+            "eval",
+            "--decisions",
+            d.to_str().unwrap(),
+            "--truth",
+            t.to_str().unwrap(),
+        ];
+        args.extend_from_slice(extra);
+        deixis(&args)
+    };
+    let o = eval(&dec, &truth, &["--by", "row"]);
     assert!(o.status.success(), "{}", stderr(&o));
     let s = stdout(&o);
     // all: TP 1, FP 1 → precision 0.5, recall 1, F1 0.667; MCC N/A (no TN, no FN).
@@ -271,27 +275,41 @@ fn eval_table_and_errors() {
         "{s}"
     );
     assert!(s.lines().any(|l| l.starts_with("row 2")));
-    let o = deixis(&[
-        "eval",
-        "--decisions",
-        dec.to_str().unwrap(),
-        "--truth",
-        truth.to_str().unwrap(),
-        "--json",
-    ]);
+    let o = eval(&dec, &truth, &["--json"]);
     let v: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
     assert_eq!(v["all"]["mcc"], serde_json::Value::Null);
     assert_eq!(v["all"]["tp"], 1);
     let short = write(dir.path(), "s.jsonl", "{\"trial\":\"a\",\"window\":\"w1\"}\n");
-    let o = deixis(&[
-        "eval",
-        "--decisions",
-        short.to_str().unwrap(),
-        "--truth",
-        truth.to_str().unwrap(),
-    ]);
+    let o = eval(&short, &truth, &[]);
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("no decision"));
+    // --by arm: the trials whose pointing wrist the body hid (as simulate
+    // --pixels writes them) apart from the rest; a truth without the field
+    // is all in sight.
+    let hid = write(
+        dir.path(),
+        "h.jsonl",
+        "{\"trial\":\"a\",\"window\":\"w1\",\"arm_hidden\":true}\n{\"trial\":\"b\",\"window\":null}\n",
+    );
+    for (t, groups) in [
+        (&hid, vec![("arm hidden", 1), ("arm in sight", 1)]),
+        (&truth, vec![("arm in sight", 2)]),
+    ] {
+        let o = eval(&dec, t, &["--by", "arm", "--json"]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let v: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
+        let got: Vec<(String, u64)> = v["groups"]
+            .as_object()
+            .unwrap()
+            .iter()
+            .map(|(k, g)| (k.clone(), g["trials"].as_u64().unwrap()))
+            .collect();
+        let want: Vec<(String, u64)> = groups.iter().map(|(k, n)| (k.to_string(), *n)).collect();
+        assert_eq!(got, want, "{}", stdout(&o));
+    }
+    let o = eval(&dec, &truth, &["--by", "user"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("`row`, `experiment` or `arm`"), "{}", stderr(&o));
 }
 
 #[test]

@@ -105,6 +105,11 @@ pub struct MethodModel {
     pub window: [[f64; FEATURES]; 3],
     /// Logit weights of "none is right" against "a window is".
     pub none: [f64; FEATURES],
+    /// Fitted on decisions from estimated keypoints (a pose estimator on
+    /// pixels: the log's header names `keypoints.estimator`) rather than
+    /// on the skeleton simulator's. Absent in a model file: false.
+    #[serde(default)]
+    pub estimated: bool,
 }
 
 /// The shipped models, with where they came from.
@@ -138,9 +143,14 @@ impl Model {
             .as_ref()
     }
 
-    /// The probabilities of `d` under its method's model, if there is one.
-    pub fn assess(&self, d: &Decision) -> Option<Confidence> {
-        let m = self.methods.iter().find(|m| m.method == d.method)?;
+    /// The probabilities of `d` under its method's model for its kind of
+    /// keypoints (`estimated`: from a pose estimator on pixels), if there
+    /// is one.
+    pub fn assess(&self, d: &Decision, estimated: bool) -> Option<Confidence> {
+        let m = self
+            .methods
+            .iter()
+            .find(|m| m.method == d.method && m.estimated == estimated)?;
         Some(m.assess(&features(d), d.window.is_some()))
     }
 }
@@ -164,9 +174,11 @@ impl MethodModel {
 }
 
 /// The probabilities of `d` under the shipped model (`None` for a method
-/// it has no model of).
-pub fn assess(d: &Decision) -> Option<Confidence> {
-    Model::builtin()?.assess(d)
+/// it has no model of for that kind of keypoints): `estimated` when the
+/// decision's log names a pose estimator (`keypoints.estimator`), whose
+/// errors the skeleton-level models never saw.
+pub fn assess(d: &Decision, estimated: bool) -> Option<Confidence> {
+    Model::builtin()?.assess(d, estimated)
 }
 
 fn dot(w: &[f64; FEATURES], x: &[f64; FEATURES]) -> f64 {
@@ -348,8 +360,42 @@ mod tests {
     fn the_shipped_model_reads_and_covers_every_method() {
         let m = Model::builtin().expect("data/confidence.json parses");
         for method in ["fused-ray", "paper-3d", "paper-2d"] {
-            assert!(m.methods.iter().any(|x| x.method == method), "{method}");
+            for estimated in [false, true] {
+                assert!(
+                    m.methods.iter().any(|x| x.method == method && x.estimated == estimated),
+                    "{method}, estimated {estimated}"
+                );
+            }
         }
+    }
+
+    /// A pointing user whose every frame's ray missed the windows: from the
+    /// simulator's skeletons such a none is nearly always right; from a pose
+    /// estimator's keypoints it mostly hides a window that was meant (the
+    /// rays fall short of it), and the estimated keypoints' model says so.
+    #[test]
+    fn a_none_from_estimated_keypoints_is_less_sure() {
+        let d = Decision {
+            trial: "t".into(),
+            method: "fused-ray".into(),
+            window: None,
+            frames: 16,
+            votes: vec![("none".into(), 16)],
+            target_px: None,
+            window_camera_m: None,
+            gesture: Some(crate::gesture::Assessment {
+                pointing: Some(true),
+                arm: Some(crate::skeleton::Arm::Right),
+                facing: Facing::Away,
+                facing_confidence: 0.9,
+            }),
+            confidence: None,
+            span_s: None,
+        };
+        let (sk, est) = (assess(&d, false).unwrap(), assess(&d, true).unwrap());
+        assert!(sk.none > 0.95, "{sk:?}");
+        assert!(est.none < 0.5, "{est:?}");
+        assert_eq!((sk.window, est.window), (None, None));
     }
 
     #[test]

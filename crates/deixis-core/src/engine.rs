@@ -262,7 +262,8 @@ impl Engine {
             confidence: None,
             span_s: None,
         };
-        d.confidence = crate::confidence::assess(&d);
+        let estimated = header.keypoints.as_ref().is_some_and(|k| k.estimator.is_some());
+        d.confidence = crate::confidence::assess(&d, estimated);
         Some(d)
     }
 }

@@ -191,6 +191,25 @@ fn engine_groups_by_trial_and_by_time() {
         vec![("a", 2), ("b", 1)]
     );
     assert_eq!(ds[0].votes, vec![("none".to_string(), 2)]);
+    // The confidence comes from the model of the log's kind of keypoints:
+    // the skeletons' when the header names no estimator, the estimated
+    // keypoints' when it does (the same decision, other probabilities).
+    let mut est = header();
+    est.keypoints = Some(deixis_core::log::Keypoints {
+        estimator: Some("blazepose-heavy+refiner".into()),
+        shoulder_drop: 0.0,
+        arm_fit: None,
+        wrist_reach: None,
+        shoulder_out: 0.0,
+    });
+    let mut de = Vec::new();
+    Engine::new(SelectOptions::default()).run(&est, &cal, &frames, |_| {}, |d| de.push(d));
+    for (d, e) in ds.iter().zip(&de) {
+        assert_eq!((&d.window, &d.votes), (&e.window, &e.votes));
+        assert_eq!(d.confidence, deixis_core::confidence::assess(d, false));
+        assert_eq!(e.confidence, deixis_core::confidence::assess(e, true));
+        assert_ne!(d.confidence, e.confidence);
+    }
     // Without trials: windows of 4 s from the first frame.
     let frames: Vec<Frame> = (0..100).map(|i| f(None, 10.0 + i as f64 * 0.1)).collect();
     let mut ds = Vec::new();

@@ -312,23 +312,32 @@ pub fn judged_trials(methods: &[Method], repeat: usize, seed: u64) -> Vec<Judged
     use crate::protocol::{gestures, run, table2, table3, CalibrationMode};
     let mut out = Vec::new();
     for p in [table2(repeat), table3(repeat, seed), gestures(repeat, seed)] {
-        let sim = run(&p, seed, CalibrationMode::True, |_, _| {});
-        let truth: HashMap<&str, Option<&str>> = sim
-            .truth
-            .iter()
-            .map(|t| (t.trial.as_str(), t.window.as_deref()))
-            .collect();
-        for &m in methods {
-            let opts = SelectOptions {
-                method: m,
-                ..SelectOptions::default()
-            };
-            for d in decide(&sim, opts) {
-                // A decision of no trial of the truth is not judged.
-                if let Some(t) = truth.get(d.trial.as_str()) {
-                    let truth = t.map(str::to_string);
-                    out.push(Judged { decision: d, truth });
-                }
+        out.extend(judged_of(&run(&p, seed, CalibrationMode::True, |_, _| {}), methods));
+    }
+    out
+}
+
+/// Every method of `methods` decided on every log of `sim` (default
+/// options) and paired with its trial's truth, in method, then log order;
+/// a decision of no trial of the truth is not judged. A pixel-level run's
+/// logs, written by `simulate --pixels --write` and read back, give the
+/// decisions `deixis select` gives.
+pub fn judged_of(sim: &SimRun, methods: &[Method]) -> Vec<Judged> {
+    let truth: HashMap<&str, Option<&str>> = sim
+        .truth
+        .iter()
+        .map(|t| (t.trial.as_str(), t.window.as_deref()))
+        .collect();
+    let mut out = Vec::new();
+    for &m in methods {
+        let opts = SelectOptions {
+            method: m,
+            ..SelectOptions::default()
+        };
+        for d in decide(sim, opts) {
+            if let Some(t) = truth.get(d.trial.as_str()) {
+                let truth = t.map(str::to_string);
+                out.push(Judged { decision: d, truth });
             }
         }
     }
