@@ -185,6 +185,15 @@ fn reduced_pixel_level_table2() {
     // where those arms end.
     assert_eq!((r.account.wrist_frames, r.account.wrist_hidden), (208, 32));
     assert_eq!(r.account.hidden_trials.len(), 2, "{:?}", r.account.hidden_trials);
+    // The truth says the same of each trial (`deixis eval --by arm`).
+    let hidden: Vec<&str> = r
+        .run
+        .truth
+        .iter()
+        .filter(|t| t.arm_hidden == Some(true))
+        .map(|t| t.trial.as_str())
+        .collect();
+    assert_eq!(hidden, r.account.hidden_trials);
     o.oracle = Oracle::default();
     let r = deixis_pipeline::pixels::run(&p, &o, |_, _| {}).unwrap();
     let c = score(&r.run, deixis_core::select::Method::FusedRay);
@@ -252,7 +261,29 @@ fn reduced_pixel_level_table2() {
         (4, 8, 1, 0),
         "the refined chain changed: {c:?}; update the README and this"
     );
+    // The log names its estimator, so every decision's confidence is the
+    // estimated keypoints' model's (README, "How sure a decision is"), and
+    // its calibration on these 13 trials is what was measured.
+    let judged = deixis_sim::experiment::judged_of(&r.run, &[deixis_core::select::Method::FusedRay]);
+    assert_eq!(judged.len(), 13);
+    for j in &judged {
+        assert_eq!(
+            j.decision.confidence,
+            deixis_core::confidence::assess(&j.decision, true)
+        );
+        assert!(j.decision.confidence.is_some());
+    }
+    let e = deixis_core::confidence::ece(&deixis_sim::experiment::reliability_of(&judged)).unwrap();
+    println!("refined chain: ECE of the estimated keypoints' model on 13 trials {e:.4}");
+    assert!((e - REDUCED_ECE).abs() < 0.005, "ECE {e:.4}, measured {REDUCED_ECE}");
 }
+
+/// The estimated keypoints' confidence model's ECE on the reduced Table 2's
+/// 13 refined decisions, measured: high, because 8 of them are nones that
+/// are right, and the model, fitted on Tables 2 and 3 pooled, gives the
+/// none of a pointing user whose rays met no window about 0.47 (0.054 on the 203 decisions of the held-out tables of
+/// record; on Table 2 alone 0.247; README, "How sure a decision is").
+const REDUCED_ECE: f64 = 0.3526;
 
 /// The pipeline: perception into the engine, a decision when a trial ends
 /// and the last one at the end of the stream; a protocol whose camera is too
