@@ -27,6 +27,8 @@ use std::path::Path;
 
 const L2: f64 = 1e-3;
 const ITERATIONS: usize = 100;
+/// The largest log or truth file a folder may hold (the CLI's bound).
+const MAX_FILE_BYTES: u64 = 1 << 30;
 
 /// The logs and truth a `simulate --pixels --write` folder holds.
 fn read_dir(dir: &Path) -> Result<SimRun, String> {
@@ -39,7 +41,15 @@ fn read_dir(dir: &Path) -> Result<SimRun, String> {
         .filter(|n| n.ends_with(".jsonl") && !n.contains("-decisions-"))
         .collect();
     names.sort();
-    let text = |n: &str| std::fs::read_to_string(dir.join(n)).map_err(|e| cannot(format!("{n}: {e}")));
+    // Sized before it is read, as `deixis select` and `eval` size theirs.
+    let text = |n: &str| -> Result<String, String> {
+        let p = dir.join(n);
+        let len = std::fs::metadata(&p).map_err(|e| cannot(format!("{n}: {e}")))?.len();
+        if len > MAX_FILE_BYTES {
+            return Err(cannot(format!("{n}: {len} bytes, more than {MAX_FILE_BYTES}")));
+        }
+        std::fs::read_to_string(&p).map_err(|e| cannot(format!("{n}: {e}")))
+    };
     let truths: Vec<&String> = names.iter().filter(|n| n.ends_with("-truth.jsonl")).collect();
     let [truth_name] = truths.as_slice() else {
         return Err(cannot(format!("{} truth files, not one", truths.len())));
