@@ -96,12 +96,7 @@ def sample(x128, cs, sides, rights):
 
 
 def heat(base, conf):
-    c = torch.arange(ARM_SIDE, dtype=torch.float32) + 0.5
-    px = (base[..., 0] + 0.5) * ARM_SIDE
-    py = (base[..., 1] + 0.5) * ARM_SIDE
-    gx = torch.exp(-((c[None, None, :] - px[..., None]) ** 2) / (2 * HEAT_SIGMA ** 2))
-    gy = torch.exp(-((c[None, None, :] - py[..., None]) ** 2) / (2 * HEAT_SIGMA ** 2))
-    return gy[..., :, None] * gx[..., None, :] * conf[..., None, None]
+    return tr.heatmaps(base, conf, ARM_SIDE, HEAT_SIGMA)
 
 
 class Net(nn.Module):

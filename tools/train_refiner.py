@@ -82,15 +82,16 @@ class Net(nn.Module):
 HEAT_SIGMA = 2.0
 
 
-def heatmaps(base, conf):
-    """base: N x 8 x 2 (crop units), conf: N x 8 (0 where missing) ->
-    N x 8 x S x S: per joint a Gaussian at BlazePose's joint times its
-    confidence (as deixis_vision::refine draws them)."""
-    c = torch.arange(SIDE, dtype=torch.float32) + 0.5
-    px = (base[..., 0] + 0.5) * SIDE
-    py = (base[..., 1] + 0.5) * SIDE
-    gx = torch.exp(-((c[None, None, :] - px[..., None]) ** 2) / (2 * HEAT_SIGMA ** 2))
-    gy = torch.exp(-((c[None, None, :] - py[..., None]) ** 2) / (2 * HEAT_SIGMA ** 2))
+def heatmaps(base, conf, side=SIDE, sigma=HEAT_SIGMA):
+    """base: N x J x 2 (crop units), conf: N x J (0 where missing) ->
+    N x J x side x side: per joint a Gaussian of `sigma` pixels at
+    BlazePose's joint times its confidence (as deixis_vision::refine draws
+    them)."""
+    c = torch.arange(side, dtype=torch.float32) + 0.5
+    px = (base[..., 0] + 0.5) * side
+    py = (base[..., 1] + 0.5) * side
+    gx = torch.exp(-((c[None, None, :] - px[..., None]) ** 2) / (2 * sigma ** 2))
+    gy = torch.exp(-((c[None, None, :] - py[..., None]) ** 2) / (2 * sigma ** 2))
     return gy[..., :, None] * gx[..., None, :] * conf[..., None, None]
 
 
