@@ -175,6 +175,10 @@ def main():
                     help="the loss's weight on the shoulder -> wrist vector, beside the three joints'")
     ap.add_argument("--out", required=True)
     a = ap.parse_args()
+    if not (math.isfinite(a.vector_weight) and a.vector_weight >= 0):
+        ap.error("--vector-weight takes a finite number of 0 or more")
+    if a.epochs < 1 or a.batch < 1 or not (math.isfinite(a.lr) and a.lr > 0):
+        ap.error("--epochs and --batch take 1 or more, --lr a positive number")
     torch.manual_seed(a.seed)
     np.random.seed(a.seed)
     torch.set_num_threads(2)
