@@ -31,7 +31,6 @@ BlazePose's wrist from the refiner's shoulder, and of the arm model, each
 against the rig's, in torso lengths. Seeded and deterministic on the CPU.
 """
 import argparse
-import json
 import math
 import time
 
@@ -99,23 +98,8 @@ def heat(base, conf):
     return tr.heatmaps(base, conf, ARM_SIDE, HEAT_SIGMA)
 
 
-class Net(nn.Module):
-    def __init__(self, channels=6):
-        super().__init__()
-
-        def block(i, o, s):
-            return [nn.Conv2d(i, o, 3, s, 1, bias=False), nn.BatchNorm2d(o), nn.ReLU(inplace=True)]
-
-        layers = []
-        for i, o, s in [(channels, 32, 1), (32, 32, 2), (32, 64, 1), (64, 64, 2), (64, 96, 1), (96, 96, 2), (96, 128, 1), (128, 128, 2)]:
-            layers += block(i, o, s)
-        self.features = nn.Sequential(*layers)
-        self.head = nn.Sequential(nn.Flatten(), nn.Linear(128 * 4 * 4, 256), nn.ReLU(inplace=True), nn.Linear(256, 6))
-        nn.init.zeros_(self.head[-1].weight)
-        nn.init.zeros_(self.head[-1].bias)
-
-    def forward(self, x):
-        return self.head(self.features(x))
+# The arm model's convolutions (out channels, stride): 64 px down to 4.
+ARM_LAYERS = [(32, 1), (32, 2), (64, 1), (64, 2), (96, 1), (96, 2), (128, 1), (128, 2)]
 
 
 def tensors(parts):
@@ -175,6 +159,8 @@ def main():
                     help="the loss's weight on the shoulder -> wrist vector, beside the three joints'")
     ap.add_argument("--out", required=True)
     a = ap.parse_args()
+    for p in (a.out, tr.json_path(a.out)):
+        tr.check_replaceable(p)
     if not (math.isfinite(a.vector_weight) and a.vector_weight >= 0):
         ap.error("--vector-weight takes a finite number of 0 or more")
     if a.epochs < 1 or a.batch < 1 or not (math.isfinite(a.lr) and a.lr > 0):
@@ -187,7 +173,7 @@ def main():
     d, vd = tensors(parts), tensors(vparts)
     print(f"{len(d['src'])} training arms, {len(vd['src'])} validation arms ({vd['pointing'].sum()} pointing)", flush=True)
     vx = torch.cat([batch_pixels(vparts, vd, list(range(i, min(i + 256, len(vd['src']))))) for i in range(0, len(vd["src"]), 256)])
-    net = Net()
+    net = tr.Net(6, ARM_LAYERS, 6)
     opt = torch.optim.AdamW(net.parameters(), lr=a.lr, weight_decay=1e-4)
     n = len(d["src"])
     steps = a.epochs * math.ceil(n / a.batch)
@@ -279,12 +265,8 @@ def main():
             e = rows[mask, j]
             print(f"  {nm:34s} {np.median(e):.4f} ({np.percentile(e, 90):.4f})")
             summary[sub][nm] = [float(np.median(e)), float(np.percentile(e, 90))]
-    net.eval()
-    torch.onnx.export(net, torch.zeros(1, 6, ARM_SIDE, ARM_SIDE), a.out, input_names=["arm"],
-                      output_names=["joints"], opset_version=13, dynamo=False)
     cfg = {"command": vars(a), "train_arms": n, "seconds": round(time.time() - t0), "validation": summary}
-    with open(a.out.rsplit(".", 1)[0] + ".json", "w") as f:
-        json.dump(cfg, f, indent=1)
+    tr.export(net, torch.zeros(1, 6, ARM_SIDE, ARM_SIDE), a.out, "arm", "joints", cfg)
     print(f"wrote {a.out}")
 
 

@@ -22,6 +22,7 @@ import argparse
 import io
 import json
 import math
+import os
 import time
 
 import numpy as np
@@ -36,9 +37,18 @@ MIRROR = [0, 4, 5, 6, 1, 2, 3, 7]
 NAMES = ["neck", "r-shoulder", "r-elbow", "r-wrist", "l-shoulder", "l-elbow", "l-wrist", "mid-hip"]
 
 
+# The largest data file read, bytes (3000 people give about 130 MB).
+MAX_DATA_BYTES = 8 << 30
+
+
 def load(prefix, hold_outfit=None, only_outfit=None):
     # A file still being written (or cut short) is read up to its last
-    # whole crop and whole row, whichever comes first.
+    # whole crop and whole row, whichever comes first. Each is sized before
+    # it is read.
+    for ext in (".csv", ".bin"):
+        st = os.stat(prefix + ext)
+        if not os.path.isfile(prefix + ext) or st.st_size > MAX_DATA_BYTES:
+            raise SystemExit(f"{prefix}{ext}: not a regular file of at most {MAX_DATA_BYTES} bytes")
     text = open(prefix + ".csv").read()
     text = text[: text.rfind("\n") + 1]
     rows = np.genfromtxt(io.StringIO(text), delimiter=",", names=True)
@@ -58,24 +68,70 @@ def load(prefix, hold_outfit=None, only_outfit=None):
     return raw, rig, blaze, rows["kind"].astype(int), rows["right"].astype(int)
 
 
+# The refiner's convolutions: (in, out, stride) after the input's channels.
+REFINER_LAYERS = [(16, 2), (32, 2), (32, 1), (64, 2), (64, 1), (96, 2), (96, 1), (128, 2)]
+
+
 class Net(nn.Module):
-    def __init__(self, channels=3):
+    """3 x 3 convolutions (batch norm, ReLU) down to 4 x 4, then two dense
+    layers; `layers` is [(out channels, stride)], `outputs` the numbers
+    answered. The last layer starts at zero, so the net begins where
+    BlazePose is."""
+
+    def __init__(self, channels=3, layers=REFINER_LAYERS, outputs=16):
         super().__init__()
 
         def block(i, o, s):
             return [nn.Conv2d(i, o, 3, s, 1, bias=False), nn.BatchNorm2d(o), nn.ReLU(inplace=True)]
 
-        layers = []
-        for i, o, s in [(channels, 16, 2), (16, 32, 2), (32, 32, 1), (32, 64, 2), (64, 64, 1), (64, 96, 2), (96, 96, 1), (96, 128, 2)]:
-            layers += block(i, o, s)
-        self.features = nn.Sequential(*layers)
-        self.head = nn.Sequential(nn.Flatten(), nn.Linear(128 * 4 * 4, 256), nn.ReLU(inplace=True), nn.Linear(256, 16))
-        # Offsets start at zero: the refiner begins where BlazePose is.
+        seq, i = [], channels
+        for o, s in layers:
+            seq += block(i, o, s)
+            i = o
+        self.features = nn.Sequential(*seq)
+        self.head = nn.Sequential(nn.Flatten(), nn.Linear(i * 4 * 4, 256), nn.ReLU(inplace=True), nn.Linear(256, outputs))
         nn.init.zeros_(self.head[-1].weight)
         nn.init.zeros_(self.head[-1].bias)
 
     def forward(self, x):
         return self.head(self.features(x))
+
+
+def check_replaceable(path):
+    """Refuses, before any work, an output that exists and is not a regular
+    file (a FIFO, a device, a folder)."""
+    if os.path.lexists(path) and not os.path.isfile(path):
+        raise SystemExit(f"{path}: exists and is not a regular file; not replaced")
+
+
+def write_replacing(path, write):
+    """write(tmp) into a file beside `path`, then renamed over it: an
+    interrupted or failed run leaves `path` as it was."""
+    check_replaceable(path)
+    tmp = path + ".tmp"
+    try:
+        write(tmp)
+        os.replace(tmp, path)
+    finally:
+        if os.path.lexists(tmp) and os.path.isfile(tmp):
+            os.remove(tmp)
+
+
+def export(net, example, path, input_name, output_name, cfg):
+    """The net as ONNX at `path` and `cfg` as JSON beside it (same name,
+    .json), each written whole or not at all."""
+    net.eval()
+    write_replacing(path, lambda t: torch.onnx.export(net, example, t, input_names=[input_name],
+                                                      output_names=[output_name], opset_version=13, dynamo=False))
+
+    def dump(t):
+        with open(t, "w") as f:
+            json.dump(cfg, f, indent=1)
+    write_replacing(json_path(path), dump)
+
+
+def json_path(out):
+    return out.rsplit(".", 1)[0] + ".json"
 
 
 # The heat maps' spread, crop pixels (deixis_vision::refine::HEAT_SIGMA_PX).
@@ -195,6 +251,8 @@ def main():
                     help="the loss's weight per output joint (neck, r-shoulder, r-elbow, r-wrist, l-shoulder, l-elbow, l-wrist, mid-hip)")
     ap.add_argument("--out", required=True)
     a = ap.parse_args()
+    for p in (a.out, json_path(a.out)):
+        check_replaceable(p)
     weights = [float(w) for w in a.joint_weights.split(",")]
     if len(weights) != 8 or any(not math.isfinite(w) or w < 0 for w in weights) or sum(weights) == 0:
         ap.error("--joint-weights takes 8 weights of 0 or more, not all 0, comma-separated")
@@ -252,12 +310,8 @@ def main():
         ve = np.median(np.linalg.norm(vp - vrig, axis=2)) * 3
         print(f"epoch {ep + 1}: train loss {tot / len(perm):.5f}, val median {ve:.4f} torso lengths, {time.time() - t0:.0f} s", flush=True)
     summary = report("validation", vp, vrig, vblaze, vkind, vright)
-    net.eval()
-    torch.onnx.export(Export(net), torch.zeros(1, 11 if a.heatmaps else 3, SIDE, SIDE), a.out, input_names=["crop"],
-                      output_names=["joints"], opset_version=13, dynamo=False)
     cfg = {"command": vars(a), "train_crops": int(len(x_all)), "seconds": round(time.time() - t0), "validation": summary}
-    with open(a.out.rsplit(".", 1)[0] + ".json", "w") as f:
-        json.dump(cfg, f, indent=1)
+    export(Export(net), torch.zeros(1, 11 if a.heatmaps else 3, SIDE, SIDE), a.out, "crop", "joints", cfg)
     print(f"wrote {a.out}")
 
 
