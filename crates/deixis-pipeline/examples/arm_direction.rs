@@ -21,8 +21,14 @@
 //! pointing in a direction across Table 2's span rather than at a window; the test-time views are skipped. `ARM_DUMP=FILE` (varied)
 //! writes one CSV row a person found: the BODY_25 joints 0-8 and 15-18 as
 //! the pose stage gives them (x, y, c; NaN where missing), the rig's joints
-//! 1-8 projected, and the pointing arm's true shoulder, elbow and wrist in
-//! the camera frame. `ARM_FIT=FILE` (varied) fits the arm correction of
+//! 1-8 projected, the pointing arm's true shoulder, elbow and wrist in
+//! the camera frame, and BlazePose's wrist and hand landmarks 15-22 (x, y,
+//! visibility). `ARM_FRAMES=DIR` writes each frame a person was
+//! found in as DIR/NNNNN.png and a row of DIR/frames.csv (the landmark
+//! region, the rig's joints 1-8 projected, the refined or BlazePose BODY_25
+//! joints 1-8, BlazePose's landmarks 11-16, the pointing shoulder and wrist
+//! in the camera frame, the intrinsics), for another pose model to be scored
+//! on the same people. `ARM_FIT=FILE` (varied) fits the arm correction of
 //! `deixis_core::arm_fit` on the people found and writes it as the shipped
 //! file's content (`crates/deixis-core/data/arm_fit.json` is
 //! `ARM_FIT=... arm_direction 700 7`). Every run also reports the direction
@@ -63,6 +69,10 @@ fn along_ray(ray: V3, root: V3, l: f64) -> V3 {
 /// outfit out at a time, among 0.01, 0.1, 1 and 10).
 const ARM_FIT_LAMBDA: f64 = 0.1;
 
+/// BlazePose's wrist and hand landmarks a dump row carries (15-22: the
+/// wrists, pinkies, index fingers and thumbs, left before right).
+const HAND_LANDMARKS: [usize; 8] = [15, 16, 17, 18, 19, 20, 21, 22];
+
 /// The BODY_25 joints a dump row carries.
 const DUMP_JOINTS: [usize; 13] = [0, 1, 2, 3, 4, 5, 6, 7, 8, 15, 16, 17, 18];
 
@@ -89,6 +99,34 @@ fn main() {
         },
     )
     .unwrap();
+    // ARM_ENSEMBLE=1: the other landmark model too, on the same frame, for
+    // the direction from the two models' shoulder and wrist averaged.
+    let mut other = std::env::var_os("ARM_ENSEMBLE").map(|_| {
+        PoseEstimator::load_tract(
+            &default_model_dir(),
+            PoseOptions {
+                tracking: false,
+                model: match model {
+                    LandmarkModel::Heavy => LandmarkModel::Full,
+                    LandmarkModel::Full => LandmarkModel::Heavy,
+                },
+                ..PoseOptions::default()
+            },
+        )
+        .unwrap()
+    });
+    let (mut e_other, mut e_mean) = (vec![], vec![]);
+    let frames_dir = std::env::var_os("ARM_FRAMES").map(std::path::PathBuf::from);
+    if let Some(d) = &frames_dir {
+        std::fs::create_dir_all(d).unwrap();
+    }
+    let mut frames_csv = String::from(
+        "trial,right,roi_cx,roi_cy,roi_size,roi_rot,\
+         r1x,r1y,r2x,r2y,r3x,r3y,r4x,r4y,r5x,r5y,r6x,r6y,r7x,r7y,r8x,r8y,\
+         b1x,b1y,b1c,b2x,b2y,b2c,b3x,b3y,b3c,b4x,b4y,b4c,b5x,b5y,b5c,b6x,b6y,b6c,b7x,b7y,b7c,b8x,b8y,b8c,\
+         m11x,m11y,m11v,m12x,m12y,m12v,m13x,m13y,m13v,m14x,m14y,m14v,m15x,m15y,m15v,m16x,m16y,m16v,\
+         sX,sY,sZ,wX,wY,wZ,fx,fy,cx,cy\n",
+    );
     let mut refiner = std::env::var_os("ARM_REFINER")
         .map(|_| deixis_vision::refine::Refiner::open(&deixis_vision::refine::RefinerModel::Builtin).unwrap());
     // The keypoint definition the skeletons below are in.
@@ -105,6 +143,9 @@ fn main() {
     // it, how far BlazePose's wrist falls short of the rig's along its own
     // shoulder → wrist line, torso lengths), for `keypoints.wrist_reach`.
     let mut reach_pts: Vec<(f64, f64)> = vec![];
+    // The same arms' wrist across the line (torso lengths, + where the
+    // rig's wrist lies on the neck's side of BlazePose's line).
+    let mut lift_pts: Vec<(f64, f64)> = vec![];
     // The shoulders' width: how far beyond BlazePose's pointing shoulder the
     // rig's lies along BlazePose's shoulder line (from the shoulders'
     // midpoint), as a share of the half-line, for `keypoints.shoulder_out`.
@@ -138,6 +179,9 @@ fn main() {
         }
         for n in ["s", "e", "w"] {
             h.extend([format!("{n}X"), format!("{n}Y"), format!("{n}Z")]);
+        }
+        for m in HAND_LANDMARKS {
+            h.extend([format!("mx{m}"), format!("my{m}"), format!("mv{m}")]);
         }
         (f, h.join(",") + "\n")
     });
@@ -232,6 +276,34 @@ fn main() {
         if let Some(r) = &mut refiner {
             r.refine(&img, &mut bp).unwrap();
         }
+        if let Some(dir) = &frames_dir {
+            // ARM_FRAMES=DIR: the frame as PNG and one CSV row for another
+            // pose model to be scored on the same people.
+            img.save(dir.join(format!("{t:05}.png"))).unwrap();
+            let mut row = vec![
+                t as f64,
+                f64::from(u8::from(right)),
+                p.roi.cx,
+                p.roi.cy,
+                p.roi.size,
+                p.roi.rotation,
+            ];
+            for q in &j[1..=8] {
+                row.extend(cam.project(*q).map(|(u, _)| u).unwrap_or([f64::NAN; 2]));
+            }
+            for q in &bp.joints[1..=8] {
+                row.extend(q.map(|q| [q.x, q.y, q.c]).unwrap_or([f64::NAN; 3]));
+            }
+            for l in &p.landmarks[11..=16] {
+                row.extend([l.x, l.y, l.visibility]);
+            }
+            row.extend(s3);
+            row.extend(w3);
+            row.extend([k.fx, k.fy, k.cx, k.cy]);
+            let cells: Vec<String> = row.iter().map(|v| format!("{v:.4}")).collect();
+            frames_csv.push_str(&cells.join(","));
+            frames_csv.push('\n');
+        }
         if std::env::var_os("ARM_BIAS").is_some() {
             // BlazePose's right shoulder, elbow and wrist against the rig's,
             // image px, with the arm's elevation and the torso's length.
@@ -277,6 +349,12 @@ fn main() {
                     let rw = px(jw);
                     let short = -((bw.x - rw[0]) * (bw.x - bs.x) + (bw.y - rw[1]) * (bw.y - bs.y)) / lb / tor;
                     reach_pts.push((f, short));
+                    // Across the line: the rig's wrist on the torso's upper
+                    // side of BlazePose's shoulder → wrist line (+).
+                    let (ax, ay) = ((bw.x - bs.x) / lb, (bw.y - bs.y) / lb);
+                    let (ux, uy) = (n[0] - h[0], n[1] - h[1]);
+                    let sign = if -ay * ux + ax * uy >= 0.0 { 1.0 } else { -1.0 };
+                    lift_pts.push((f, sign * (-(rw[0] - bw.x) * ay + (rw[1] - bw.y) * ax) / tor));
                 }
             }
         }
@@ -321,6 +399,26 @@ fn main() {
             angle(along_ray(k.ray(wx, wy), s_est, l), d_true)
         };
         esh.push(from_px(ls.x, ls.y, lw.x, lw.y));
+        if let Some(o) = other.as_mut() {
+            o.reset();
+            let near =
+                |q: &deixis_vision::blazepose::Person| (q.landmarks[ms].x - ls.x).hypot(q.landmarks[ms].y - ls.y);
+            if let Some(q) = o
+                .process(&img)
+                .unwrap()
+                .iter()
+                .min_by(|x, y| near(x).total_cmp(&near(y)))
+            {
+                let (qs, qw) = (&q.landmarks[ms], &q.landmarks[mw]);
+                e_other.push(from_px(qs.x, qs.y, qw.x, qw.y));
+                e_mean.push(from_px(
+                    0.5 * (qs.x + ls.x),
+                    0.5 * (qs.y + ls.y),
+                    0.5 * (qw.x + lw.x),
+                    0.5 * (qw.y + lw.y),
+                ));
+            }
+        }
         // (a4) the same from the skeleton the log carries, with the shipped
         // arm fit applied (shoulder and wrist moved to the fitted joints).
         if let Some(fit) = shipped {
@@ -381,6 +479,10 @@ fn main() {
             }
             for q in [s3, cam.to_camera(j[je]), w3] {
                 row.extend(q);
+            }
+            for m in HAND_LANDMARKS {
+                let l = &p.landmarks[m];
+                row.extend([l.x, l.y, l.visibility]);
             }
             let cells: Vec<String> = row.iter().map(|v| format!("{v:.4}")).collect();
             text.push_str(&cells.join(","));
@@ -532,6 +634,26 @@ fn main() {
             slope
         );
     }
+    if let Some(d) = &frames_dir {
+        std::fs::write(d.join("frames.csv"), &frames_csv).unwrap();
+    }
+    if !lift_pts.is_empty() {
+        lift_pts.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let q = lift_pts.len() / 4;
+        for i in 0..4 {
+            let part = &lift_pts[i * q..if i == 3 { lift_pts.len() } else { (i + 1) * q }];
+            let mut v: Vec<f64> = part.iter().map(|p| p.1).collect();
+            println!(
+                "rig's wrist across BlazePose's arm line (+ towards the neck), foreshortening {:.2}-{:.2}: median {:.3} torso lengths, quartiles {:.3} {:.3}, {} arms",
+                part[0].0,
+                part[part.len() - 1].0,
+                pct(&mut v, 0.5),
+                pct(&mut v, 0.25),
+                pct(&mut v, 0.75),
+                v.len()
+            );
+        }
+    }
     if !drop_s.is_empty() {
         let n = drop_s.len();
         println!(
@@ -548,6 +670,8 @@ fn main() {
         ("depth from length, via elbow", &mut eel),
         ("length, BlazePose shoulder too", &mut esh),
         ("  the shipped arm fit applied", &mut efit),
+        ("  the other landmark model", &mut e_other),
+        ("  the two models averaged", &mut e_mean),
         ("  the mirrored view", &mut emir),
         ("  mean of view and mirror", &mut epair),
         ("  mean of 5 jittered regions", &mut ejit1),
