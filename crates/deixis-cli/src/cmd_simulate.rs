@@ -109,6 +109,12 @@ pub struct Args {
     /// and the mid-hip (README, "The upper-body refiner").
     #[arg(long, value_name = "builtin|off|FILE", default_value = "builtin")]
     refiner: String,
+    /// With --pixels: whose wrists the log carries — `blazepose`, or
+    /// `movenet` (MoveNet Thunder on the upper body, after the refiner;
+    /// `scripts/fetch-models.sh` converts it; README, "A second network for
+    /// the wrists").
+    #[arg(long, value_name = "blazepose|movenet", default_value = "blazepose")]
+    wrists: String,
     /// With --pixels: the shutter open for this fraction of the frame
     /// interval (0 to 1): frames of the slide, of the drone's drift and of
     /// a moving arm are each the mean of five renders along it (motion
@@ -155,6 +161,18 @@ fn pixel_options(a: &Args) -> Result<deixis_pipeline::pixels::PixelOptions> {
             deixis_vision::refine::Refiner::open(&m).map_err(|e| anyhow::anyhow!("--refiner: {e}"))?;
             Some(m)
         }
+    };
+    o.movenet_wrists = match a.wrists.as_str() {
+        "blazepose" => false,
+        "movenet" => {
+            if o.refiner.is_none() {
+                bail!("--wrists movenet goes with the refiner (not --refiner off)");
+            }
+            // Refused here, before anything is rendered.
+            deixis_vision::movenet::MoveNet::load(&o.models).map_err(|e| anyhow::anyhow!("--wrists movenet: {e}"))?;
+            true
+        }
+        other => bail!("unknown --wrists `{other}` (blazepose, movenet)"),
     };
     o.every = a.every;
     o.jobs = match a.jobs {

@@ -11,6 +11,7 @@ use deixis_slam::orb::Gray;
 use deixis_slam::system::{FrameResult, Slam, SlamError, SlamParams};
 use deixis_vision::blazepose::{Person, PoseEstimator, PoseOptions};
 use deixis_vision::infer::Runtime;
+use deixis_vision::movenet::MoveNet;
 use deixis_vision::refine::{Refiner, RefinerModel};
 use deixis_vision::windows::{DetectOptions, Window, WindowDetector};
 use std::path::PathBuf;
@@ -69,6 +70,9 @@ pub struct PerceptionConfig {
     /// (`deixis_vision::refine`); the log's keypoints are then the
     /// refiner's, with no corrections named.
     pub refiner: Option<RefinerModel>,
+    /// MoveNet's wrists (`deixis_vision::movenet`, from the model folder)
+    /// in place of BlazePose's, after the refiner (an error without one).
+    pub movenet_wrists: bool,
 }
 
 impl PerceptionConfig {
@@ -85,6 +89,7 @@ impl PerceptionConfig {
             stages: Stages::default(),
             windows_every: 1,
             refiner: None,
+            movenet_wrists: false,
         }
     }
 
@@ -204,6 +209,7 @@ pub struct Perception {
     describe: [String; 3],
     keypoints: Option<Keypoints>,
     refiner: Option<Refiner>,
+    movenet: Option<MoveNet>,
     windows_every: usize,
     last_boxes: Vec<Window>,
     /// Frames perceived.
@@ -264,6 +270,15 @@ impl Perception {
             (Some(p), true) => Some(Refiner::open(p).map_err(|e| PipelineError(e.to_string()))?),
             _ => None,
         };
+        let movenet = if cfg.movenet_wrists && cfg.stages.pose {
+            if cfg.refiner.is_none() {
+                // The log's keypoint definition is the refined one's.
+                return Err(PipelineError("MoveNet's wrists go with the refiner".into()));
+            }
+            Some(MoveNet::load(&cfg.models).map_err(|e| PipelineError(e.to_string()))?)
+        } else {
+            None
+        };
         let slam = track.map(SlamThread::start);
         let describe = [
             pose.as_ref().map_or("off".into(), |p| {
@@ -286,11 +301,13 @@ impl Perception {
             windows,
             slam,
             describe,
-            keypoints: cfg.stages.pose.then(|| match &refiner {
-                Some(_) => deixis_vision::refine::keypoints(cfg.pose.model),
-                None => cfg.pose.model.keypoints(),
+            keypoints: cfg.stages.pose.then(|| match (&refiner, &movenet) {
+                (Some(_), Some(_)) => deixis_vision::movenet::keypoints(cfg.pose.model),
+                (Some(_), None) => deixis_vision::refine::keypoints(cfg.pose.model),
+                (None, _) => cfg.pose.model.keypoints(),
             }),
             refiner,
+            movenet,
             windows_every: cfg.windows_every.max(1),
             last_boxes: Vec::new(),
             frames: 0,
@@ -364,6 +381,12 @@ impl Perception {
         if let Some(r) = &mut self.refiner {
             for s in &mut skeletons {
                 r.refine(&f.image, s)
+                    .map_err(|e| PipelineError(e.to_string()).context(at()))?;
+            }
+        }
+        if let Some(m) = &mut self.movenet {
+            for s in &mut skeletons {
+                m.place_wrists(&f.image, s)
                     .map_err(|e| PipelineError(e.to_string()).context(at()))?;
             }
         }

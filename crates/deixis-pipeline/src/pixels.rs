@@ -84,6 +84,9 @@ pub struct PixelOptions {
     /// The upper-body refiner (ONNX) after BlazePose (`None`: BlazePose's
     /// joints as they come, with the heavy model's corrections named).
     pub refiner: Option<deixis_vision::refine::RefinerModel>,
+    /// MoveNet's wrists in place of BlazePose's, after the refiner
+    /// (`deixis_vision::movenet`).
+    pub movenet_wrists: bool,
     /// The shutter open for this fraction of the frame interval: each frame
     /// of a moving camera or a moving person the mean of five renders along
     /// it (motion blur, [`deixis_sim::render::SHUTTER_SAMPLES`]); 0, the
@@ -110,6 +113,7 @@ impl PixelOptions {
             jobs: 1,
             h264_kbps: None,
             refiner: None,
+            movenet_wrists: false,
             exposure: 0.0,
         }
     }
@@ -476,6 +480,7 @@ fn perception(cam: &UavCamera, opts: &PixelOptions, stages: Stages) -> Result<Pe
     };
     cfg.stages = stages;
     cfg.refiner.clone_from(&opts.refiner);
+    cfg.movenet_wrists = opts.movenet_wrists;
     Perception::new(cfg)
 }
 
@@ -724,9 +729,10 @@ pub fn run(
                             camera: p.camera,
                             calibration: cal,
                             // The rig's joints are the pivots themselves.
-                            keypoints: (!opts.oracle.pose).then(|| match opts.refiner {
-                                Some(_) => deixis_vision::refine::keypoints(opts.pose_model),
-                                None => opts.pose_model.keypoints(),
+                            keypoints: (!opts.oracle.pose).then(|| match (&opts.refiner, opts.movenet_wrists) {
+                                (Some(_), true) => deixis_vision::movenet::keypoints(opts.pose_model),
+                                (Some(_), false) => deixis_vision::refine::keypoints(opts.pose_model),
+                                (None, _) => opts.pose_model.keypoints(),
                             }),
                             meta: Some(json!({"source": "deixis-sim --pixels", "protocol": p.name,
                                 "user": p.users[ui].name, "height_m": p.users[ui].height_m, "seed": opts.seed,

@@ -23,6 +23,7 @@ pub mod draw;
 pub mod eval;
 pub mod infer;
 pub mod media;
+pub mod movenet;
 pub mod onnx;
 pub mod pose;
 pub mod refine;

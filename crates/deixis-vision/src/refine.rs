@@ -92,7 +92,12 @@ impl Crop {
 /// Samples `crop` of `img` into `out` (`REFINE_SIDE² × 3` bytes, RGB
 /// interleaved), bilinearly, black outside the frame.
 pub fn sample(img: &RgbImage, crop: &Crop, out: &mut [u8]) {
-    let n = REFINE_SIDE;
+    sample_into(img, crop, REFINE_SIDE, out);
+}
+
+/// Samples `crop` of `img` into `out` (`n² × 3` bytes, RGB interleaved),
+/// bilinearly, black outside the frame.
+pub fn sample_into(img: &RgbImage, crop: &Crop, n: usize, out: &mut [u8]) {
     let (w, h) = (img.width() as i64, img.height() as i64);
     let step = crop.side / n as f64;
     let x0 = crop.cx - crop.side / 2.0;
