@@ -91,6 +91,18 @@ fn sizes_from_flags_are_bounded_before_allocating() {
         &["simulate", "--pixels", "--refiner", ""],
         "--refiner: an empty refiner",
     );
+    fails(
+        &["simulate", "--pixels", "--wrists", "openpose"],
+        "unknown --wrists `openpose` (blazepose, movenet)",
+    );
+    fails(
+        &["simulate", "--pixels", "--refiner", "off", "--wrists", "movenet"],
+        "--wrists movenet goes with the refiner (not --refiner off)",
+    );
+    fails(
+        &["simulate", "--pixels", "--wrists", "movenet", "--models", "/nonexistent"],
+        "--wrists movenet: cannot read /nonexistent/movenet_thunder.onnx",
+    );
     for e in ["1.5", "-0.1", "NaN", "inf"] {
         fails(
             &["simulate", "--pixels", "--exposure", e],
