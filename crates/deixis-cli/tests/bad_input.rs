@@ -100,7 +100,14 @@ fn sizes_from_flags_are_bounded_before_allocating() {
         "--wrists movenet goes with the refiner (not --refiner off)",
     );
     fails(
-        &["simulate", "--pixels", "--wrists", "movenet", "--models", "/nonexistent"],
+        &[
+            "simulate",
+            "--pixels",
+            "--wrists",
+            "movenet",
+            "--models",
+            "/nonexistent",
+        ],
         "--wrists movenet: cannot read /nonexistent/movenet_thunder.onnx",
     );
     for e in ["1.5", "-0.1", "NaN", "inf"] {
