@@ -99,6 +99,8 @@ def main():
     ap.add_argument("out")
     ap.add_argument("--side", type=int, default=256, help="the model's input side (Thunder 256, Lightning 192)")
     a = ap.parse_args()
+    if os.path.exists(a.out) and not os.path.isfile(a.out):
+        sys.exit(f"{a.out}: not a regular file; name another output")
     model = json.load(open(a.model_json))
     weights = load_weights(model, a.model_json)
     nodes = {n["name"]: n for n in model["modelTopology"]["node"]}

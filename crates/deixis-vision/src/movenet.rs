@@ -27,6 +27,8 @@ use std::path::Path;
 
 /// The converted model's file name in the model folder.
 pub const MOVENET_FILE: &str = "movenet_thunder.onnx";
+/// The largest model file read, bytes (the converted Thunder is 25 MB).
+pub const MAX_MOVENET_BYTES: u64 = 256 << 20;
 /// The network's input side, pixels (RGB 0-255, NHWC).
 pub const MOVENET_SIDE: usize = 256;
 /// The heads' cells a side (the input over 4).
@@ -147,12 +149,24 @@ impl MoveNet {
     /// [`MOVENET_FILE`] there).
     pub fn load(dir: &Path) -> Result<MoveNet, InferError> {
         let path = dir.join(MOVENET_FILE);
-        let b = std::fs::read(&path).map_err(|e| {
+        let cannot = |e: String| {
             InferError(format!(
                 "cannot read {}: {e} (scripts/fetch-models.sh fetches it)",
                 path.display()
             ))
-        })?;
+        };
+        // Sized before it is read: a regular file of at most MAX_MOVENET_BYTES.
+        let m = std::fs::metadata(&path).map_err(|e| cannot(e.to_string()))?;
+        if !m.is_file() {
+            return Err(cannot("not a regular file".into()));
+        }
+        if m.len() > MAX_MOVENET_BYTES {
+            return Err(cannot(format!(
+                "{} bytes, more than MoveNet's {MAX_MOVENET_BYTES}",
+                m.len()
+            )));
+        }
+        let b = std::fs::read(&path).map_err(|e| cannot(e.to_string()))?;
         Self::from_onnx_bytes(&b).map_err(|e| InferError(format!("{}: {}", path.display(), e.0)))
     }
 
