@@ -10,7 +10,6 @@ use deixis_core::log::{frame_to_json, header_to_json};
 use deixis_pipeline::{FrameSource, Perception, PerceptionConfig};
 use deixis_vision::blazepose::{default_model_dir, LandmarkModel, PoseOptions};
 use deixis_vision::infer::Runtime;
-use deixis_vision::media::is_video;
 use deixis_vision::windows::DetectOptions;
 use std::path::PathBuf;
 
@@ -42,9 +41,15 @@ pub struct Args {
     /// `deixis select` decides over sliding windows of time.
     #[arg(long)]
     trial: Option<String>,
-    /// Frame rate of a folder of images; videos carry their own.
+    /// Frame rate of a folder of images; videos carry their own. A folder
+    /// given a frame rate is a clip: its people are tracked from frame to
+    /// frame, as in a video.
     #[arg(long)]
     fps: Option<f64>,
+    /// Treat every frame as a still photo: BlazePose detects afresh each
+    /// time (the default for a folder without --fps).
+    #[arg(long)]
+    no_tracking: bool,
     /// Folder with the BlazePose models [default: $DEIXIS_MODELS, else models/].
     #[arg(long, value_name = "DIR")]
     models: Option<PathBuf>,
@@ -63,6 +68,12 @@ pub struct Args {
     /// default: it has not been measured on real people.
     #[arg(long, value_name = "builtin|FILE")]
     refiner: Option<deixis_vision::refine::RefinerModel>,
+    /// Whose wrists the log carries: `blazepose`, or `movenet` (MoveNet
+    /// Thunder on the upper body, after the refiner, which it needs;
+    /// `scripts/fetch-models.sh` converts it; README, "A second network for
+    /// the wrists"). As `simulate --pixels --wrists`.
+    #[arg(long, value_name = "blazepose|movenet", default_value = "blazepose")]
+    wrists: String,
     /// A YOLO window detector (ONNX) instead of the built-in one.
     #[arg(long, value_name = "FILE")]
     detector_model: Option<PathBuf>,
@@ -95,11 +106,10 @@ pub fn run(a: Args) -> Result<()> {
     }
     crate::io::check_tiles(a.tiles)?;
     let cf = crate::io::camera_file(&a.camera)?;
-    let video = is_video(&a.input);
     let mut cfg = PerceptionConfig::new(cf, a.models.clone().unwrap_or_else(default_model_dir));
     cfg.backend = a.backend;
     cfg.pose = PoseOptions {
-        tracking: video,
+        tracking: crate::io::pose_tracking(&a.input, a.fps, a.no_tracking),
         model: a.pose_model,
         ..PoseOptions::default()
     };
@@ -114,6 +124,7 @@ pub fn run(a: Args) -> Result<()> {
     };
     cfg.detector_model = a.detector_model.clone();
     cfg.refiner.clone_from(&a.refiner);
+    cfg.movenet_wrists = crate::io::movenet_wrists(&a.wrists, a.refiner.is_some(), &cfg.models)?;
     let mut perception = Perception::new(cfg)?;
     let mut outputs = crate::io::Outputs::new();
     if let Some(d) = &a.draw {

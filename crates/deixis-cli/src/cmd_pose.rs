@@ -47,10 +47,12 @@ pub struct Args {
     #[arg(long)]
     trial: Option<String>,
     /// Frame rate of a folder of images (timestamps); videos carry their own.
+    /// A folder given a frame rate is a clip: its frames are tracked.
     #[arg(long)]
     fps: Option<f64>,
     /// Treat every frame as a still photo: detect afresh each time (the
-    /// default for images; video frames are tracked).
+    /// default for images and for a folder without --fps; video frames and
+    /// a folder with --fps are tracked).
     #[arg(long)]
     no_tracking: bool,
     /// Folder holding pose_detection.tflite and the landmark models
@@ -97,7 +99,7 @@ pub fn run(a: Args) -> Result<()> {
     crate::io::in_range("--max-people", a.max_people, 1, MAX_PEOPLE)?;
     crate::io::check_fps(a.fps)?;
     let mut options = PoseOptions {
-        tracking: video && !a.no_tracking,
+        tracking: crate::io::pose_tracking(&a.input, a.fps, a.no_tracking),
         max_people: a.max_people,
         model: a.pose_model,
         ..PoseOptions::default()

@@ -162,18 +162,7 @@ fn pixel_options(a: &Args) -> Result<deixis_pipeline::pixels::PixelOptions> {
             Some(m)
         }
     };
-    o.movenet_wrists = match a.wrists.as_str() {
-        "blazepose" => false,
-        "movenet" => {
-            if o.refiner.is_none() {
-                bail!("--wrists movenet goes with the refiner (not --refiner off)");
-            }
-            // Refused here, before anything is rendered.
-            deixis_vision::movenet::MoveNet::load(&o.models).map_err(|e| anyhow::anyhow!("--wrists movenet: {e}"))?;
-            true
-        }
-        other => bail!("unknown --wrists `{other}` (blazepose, movenet)"),
-    };
+    o.movenet_wrists = crate::io::movenet_wrists(&a.wrists, o.refiner.is_some(), &o.models)?;
     o.every = a.every;
     o.jobs = match a.jobs {
         Some(n) if n == 0 || n > MAX_JOBS => bail!("--jobs must be 1 to {MAX_JOBS}"),

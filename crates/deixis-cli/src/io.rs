@@ -109,6 +109,34 @@ pub fn check_fps(fps: Option<f64>) -> Result<()> {
     }
 }
 
+/// Whether the pose stage tracks a person from frame to frame: in a video,
+/// and in a folder given a frame rate (a clip of one camera, as `simulate
+/// --pixels --write-frames` leaves), unless `--no-tracking`. A folder
+/// without `--fps` is still photos, each detected afresh. Tracking is what
+/// `simulate --pixels` runs, so `perceive` on one of its clip folders with
+/// `--fps` gives the run's log.
+pub fn pose_tracking(input: &std::path::Path, fps: Option<f64>, no_tracking: bool) -> bool {
+    (deixis_vision::media::is_video(input) || fps.is_some()) && !no_tracking
+}
+
+/// `--wrists blazepose|movenet`: whether MoveNet's wrists replace
+/// BlazePose's after the refiner (README, "A second network for the
+/// wrists"). MoveNet goes with the refiner, and its converted model must load
+/// from `models`: both are refused here, before any frame is read.
+pub fn movenet_wrists(wrists: &str, refiner: bool, models: &std::path::Path) -> Result<bool> {
+    match wrists {
+        "blazepose" => Ok(false),
+        "movenet" => {
+            if !refiner {
+                anyhow::bail!("--wrists movenet goes with the refiner (--refiner builtin or a file)");
+            }
+            deixis_vision::movenet::MoveNet::load(models).map_err(|e| anyhow::anyhow!("--wrists movenet: {e}"))?;
+            Ok(true)
+        }
+        other => anyhow::bail!("unknown --wrists `{other}` (blazepose, movenet)"),
+    }
+}
+
 /// `--tiles`: from 1 (the whole image only) to the detector's most.
 pub fn check_tiles(n: u32) -> Result<()> {
     let max = deixis_vision::windows::MAX_TILES;

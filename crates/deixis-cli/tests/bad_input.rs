@@ -97,7 +97,7 @@ fn sizes_from_flags_are_bounded_before_allocating() {
     );
     fails(
         &["simulate", "--pixels", "--refiner", "off", "--wrists", "movenet"],
-        "--wrists movenet goes with the refiner (not --refiner off)",
+        "--wrists movenet goes with the refiner",
     );
     fails(
         &[
@@ -197,6 +197,33 @@ fn sizes_from_flags_are_bounded_before_allocating() {
             args.extend(["--log", s(&out)]);
         }
         fails(&args, "cannot read /nonexistent/r.onnx");
+        assert!(!out.exists());
+        // MoveNet's wrists go with the refiner, and a name not known is
+        // refused, before any frame is read.
+        let mut base = vec![cmd, src, s(d.path()), "--camera", s(&cam)];
+        if cmd == "perceive" {
+            base.extend(["--log", s(&out)]);
+        }
+        let with = |extra: &[&'static str]| [base.clone(), extra.to_vec()].concat();
+        fails(
+            &with(&["--wrists", "movenet"]),
+            "--wrists movenet goes with the refiner",
+        );
+        fails(
+            &with(&["--wrists", "openpose"]),
+            "unknown --wrists `openpose` (blazepose, movenet)",
+        );
+        fails(
+            &with(&[
+                "--refiner",
+                "builtin",
+                "--wrists",
+                "movenet",
+                "--models",
+                "/nonexistent",
+            ]),
+            "--wrists movenet: cannot read /nonexistent/movenet_thunder.onnx",
+        );
         assert!(!out.exists());
     }
     fails(

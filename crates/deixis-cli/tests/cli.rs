@@ -1147,3 +1147,127 @@ fn select_decides_per_hold_on_an_untrimmed_stream() {
     assert_eq!(stdout(&o).lines().count(), 15, "60 s in 4-s windows");
     assert!(stdout(&o).starts_with(r#"{"trial":"window-1""#));
 }
+
+/// `simulate --pixels --write --write-frames`, then `perceive` on one of the
+/// clip folders it left, with the clip's frame rate and the refiner the run
+/// used: the people, the window boxes and the map points of every logged
+/// frame are the run's, number for number (README, "From pixels to
+/// decision"). A folder given `--fps` is a clip, so its people are tracked
+/// as the run tracks them; without `--fps` it is still photos.
+#[test]
+fn perceive_on_a_written_clip_gives_the_runs_log() {
+    let dir = tempfile::tempdir().unwrap();
+    let (w, f) = (dir.path().join("w"), dir.path().join("f"));
+    let o = deixis(&[
+        "simulate",
+        "--pixels",
+        "--protocol",
+        "table2",
+        "--every",
+        "32",
+        "--gesture-frames",
+        "4",
+        "--slide-frames",
+        "24",
+        "--methods",
+        "fused-ray",
+        "--write",
+        w.to_str().unwrap(),
+        "--write-frames",
+        f.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let run = deixis_core::log::read_log(&std::fs::read_to_string(w.join("table2-gazebo.jsonl")).unwrap()).unwrap();
+    let clips: Vec<PathBuf> = std::fs::read_dir(f.join("table2-gazebo"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    assert_eq!(clips.len(), 1, "{clips:?}");
+    // The clip folder's name starts with its first frame's number.
+    let name = clips[0].file_name().unwrap().to_str().unwrap().to_string();
+    let first: u32 = name[..6].parse().unwrap();
+    let cam = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../examples/bebop2.yaml");
+    let perceived = |extra: &[&str]| {
+        let log = dir.path().join(format!("p{}.jsonl", extra.len()));
+        let mut args = vec![
+            "perceive",
+            "--input",
+            clips[0].to_str().unwrap(),
+            "--camera",
+            cam.to_str().unwrap(),
+            "--refiner",
+            "builtin",
+            "--log",
+            log.to_str().unwrap(),
+        ];
+        args.extend_from_slice(extra);
+        let o = deixis(&args);
+        assert!(o.status.success(), "{}", stderr(&o));
+        deixis_core::log::read_log(&std::fs::read_to_string(&log).unwrap()).unwrap()
+    };
+    let same = |p: &deixis_core::log::Log| -> (usize, usize) {
+        let (mut compared, mut equal) = (0, 0);
+        for r in &run.frames {
+            let k = (r.t * 16.0).round() as i64 - i64::from(first);
+            let q = p.frames.iter().find(|q| ((q.t * 16.0).round() as i64) == k).unwrap();
+            compared += 1;
+            let boxes = |b: &[deixis_core::log::WindowBox]| -> Vec<[f64; 4]> {
+                b.iter().map(|b| [b.x1, b.y1, b.x2, b.y2]).collect()
+            };
+            if q.people == r.people && boxes(&q.windows) == boxes(&r.windows) && q.map_points == r.map_points {
+                equal += 1;
+            }
+        }
+        (compared, equal)
+    };
+    let (n, eq) = same(&perceived(&["--fps", "16"]));
+    // Measured: the 12 gesture frames of the clip's 3 trials, every one equal.
+    assert_eq!((n, eq), (12, 12));
+    // As still photos, each frame detected afresh, the people differ in
+    // every frame (measured), the boxes and map points do not.
+    let (n, eq) = same(&perceived(&["--fps", "16", "--no-tracking"]));
+    assert_eq!((n, eq), (12, 0));
+    // The calibration's T-pose frames, perceived and calibrated with the
+    // header's torso and height, give the header's calibration.
+    let (cal_log, cal) = (dir.path().join("tpose.jsonl"), dir.path().join("cal.json"));
+    let o = deixis(&[
+        "perceive",
+        "--input",
+        f.join("table2-gazebo-calibration").to_str().unwrap(),
+        "--camera",
+        cam.to_str().unwrap(),
+        "--refiner",
+        "builtin",
+        "--fps",
+        "16",
+        "--log",
+        cal_log.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let head: serde_json::Value = serde_json::from_str(
+        std::fs::read_to_string(w.join("table2-gazebo.jsonl"))
+            .unwrap()
+            .lines()
+            .next()
+            .unwrap(),
+    )
+    .unwrap();
+    let c = &head["calibration"];
+    let (torso, height) = (c["torso_m"].to_string(), c["height_m"].to_string());
+    let o = deixis(&[
+        "calibrate",
+        "--log",
+        cal_log.to_str().unwrap(),
+        "--distance-m",
+        "3",
+        "--torso-m",
+        &torso,
+        "--height-m",
+        &height,
+        "-o",
+        cal.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let got: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&cal).unwrap()).unwrap();
+    assert_eq!(&got, c);
+}

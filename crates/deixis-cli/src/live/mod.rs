@@ -117,6 +117,12 @@ pub struct Args {
     /// measured on real people.
     #[arg(long, value_name = "builtin|FILE")]
     refiner: Option<deixis_vision::refine::RefinerModel>,
+    /// Whose wrists the log carries: `blazepose`, or `movenet` (MoveNet
+    /// Thunder on the upper body, after the refiner, which it needs;
+    /// `scripts/fetch-models.sh` converts it; README, "A second network for
+    /// the wrists"). As `deixis perceive --wrists`.
+    #[arg(long, value_name = "blazepose|movenet", default_value = "blazepose")]
+    wrists: String,
     /// A calibration file (JSON) from `deixis calibrate`.
     #[arg(long, value_name = "FILE", conflicts_with = "tpose_distance_m")]
     calibration: Option<PathBuf>,
@@ -572,6 +578,7 @@ pub fn run(a: Args) -> Result<()> {
     cfg.detect.tiles = a.tiles;
     cfg.detect.input_side = a.input_side;
     cfg.refiner.clone_from(&a.refiner);
+    cfg.movenet_wrists = crate::io::movenet_wrists(&a.wrists, a.refiner.is_some(), &cfg.models)?;
     let mut perception = Perception::new(cfg)?;
     let header = perception.header(Some(&a.source));
     let mut opts = LiveOptions::new(
