@@ -6,7 +6,10 @@
 //! here with a perfect calibration and the true shoulder depth), (b) the
 //! landmark model's metric world landmarks, shoulder→wrist and
 //! shoulder→index fingertip, (c) its per-landmark relative depth `z`; and
-//! the 2D direction error of shoulder→wrist in the image.
+//! the 2D direction error of shoulder→wrist in the image. Also the ray
+//! through the hand (the midpoint of the index and pinky landmarks) at
+//! [`HAND_REACHES`] of the true arm length, and the shoulder width over the
+//! torso of the skeleton against the rig's (the slope of one on the other).
 //!
 //! `cargo run --release -p deixis-pipeline --example arm_direction -- [TRIALS] [SEED] [full|heavy]`
 //! (heavy by default); with `ARM_BIAS=1` it also prints, per trial, where
@@ -73,6 +76,11 @@ const ARM_FIT_LAMBDA: f64 = 0.1;
 /// wrists, pinkies, index fingers and thumbs, left before right).
 const HAND_LANDMARKS: [usize; 8] = [15, 16, 17, 18, 19, 20, 21, 22];
 
+/// The hand's distance from the shoulder tried, over the arm's (shoulder to
+/// wrist): the hand's far point is the midpoint of the index and pinky
+/// landmarks, about a palm beyond the wrist.
+const HAND_REACHES: [f64; 3] = [1.15, 1.2, 1.25];
+
 /// The BODY_25 joints a dump row carries.
 const DUMP_JOINTS: [usize; 13] = [0, 1, 2, 3, 4, 5, 6, 7, 8, 15, 16, 17, 18];
 
@@ -137,6 +145,11 @@ fn main() {
     let k = Camera::BEBOP2;
     let (mut e2d, mut elen, mut ewl, mut ewi, mut ez, mut found) = (vec![], vec![], vec![], vec![], vec![], 0);
     let (mut eel, mut emix) = (vec![], vec![]);
+    // (a6) the hand as the ray's far point, at HAND_REACHES of the arm; and
+    // the shoulder width over the torso, the rig's against the pose stage's.
+    let mut ehand: Vec<Vec<f64>> = vec![vec![]; HAND_REACHES.len()];
+    let mut ehand_mix: Vec<Vec<f64>> = vec![vec![]; HAND_REACHES.len()];
+    let mut widths: Vec<(f64, f64)> = vec![];
     let (mut esh, mut emir, mut epair, mut ejit, mut ejit1) = (vec![], vec![], vec![], vec![], vec![]);
     let mut drop_s = vec![];
     // The wrist on a foreshortened arm: (foreshortening as the image shows
@@ -390,6 +403,29 @@ fn main() {
         // (a'') both, averaged as unit vectors.
         let m = deixis_sim::geom::add(unit(d_len), unit(d_el));
         emix.push(angle(m, d_true));
+        // (a6) the hand: the midpoint of BlazePose's index and pinky
+        // landmarks (mw + 4, mw + 2), cast from the true shoulder at k times
+        // the true arm length; and that ray averaged with the wrist's.
+        let (li, lp) = (&p.landmarks[mw + 4], &p.landmarks[mw + 2]);
+        let ray_h = k.ray(0.5 * (li.x + lp.x), 0.5 * (li.y + lp.y));
+        for (i, &reach) in HAND_REACHES.iter().enumerate() {
+            let d_hand = along_ray(ray_h, s3, reach * l);
+            ehand[i].push(angle(d_hand, d_true));
+            ehand_mix[i].push(angle(deixis_sim::geom::add(unit(d_len), unit(d_hand)), d_true));
+        }
+        // The shoulder width over the torso, the rig's and the skeleton's
+        // the log carries (refined with ARM_REFINER).
+        if let (Some(a), Some(b), Some(n), Some(h)) = (bp.joints[2], bp.joints[5], bp.joints[1], bp.joints[8]) {
+            let px = |i: usize| cam.project(j[i]).unwrap().0;
+            let (r2, r5, r1, r8) = (px(2), px(5), px(1), px(8));
+            let (tr, tb) = ((r1[0] - r8[0]).hypot(r1[1] - r8[1]), (n.x - h.x).hypot(n.y - h.y));
+            if tr > 1e-9 && tb > 1e-9 {
+                widths.push((
+                    (r2[0] - r5[0]).hypot(r2[1] - r5[1]) / tr,
+                    (a.x - b.x).hypot(a.y - b.y) / tb,
+                ));
+            }
+        }
         // (a3) the same with BlazePose's shoulder too (at the true depth),
         // from the view, the mirrored view, their mean, and the mean over
         // jittered regions (shifted, scaled, turned) with their mirrors.
@@ -663,6 +699,24 @@ fn main() {
             pct(&mut drop_s, 0.75)
         );
     }
+    if widths.len() > 2 {
+        // Least squares of the skeleton's width on the rig's, and their
+        // correlation: a slope under 1 pulls every build towards the mean.
+        let n = widths.len() as f64;
+        let (mx, my) = (
+            widths.iter().map(|w| w.0).sum::<f64>() / n,
+            widths.iter().map(|w| w.1).sum::<f64>() / n,
+        );
+        let sxy: f64 = widths.iter().map(|w| (w.0 - mx) * (w.1 - my)).sum();
+        let sxx: f64 = widths.iter().map(|w| (w.0 - mx).powi(2)).sum();
+        let syy: f64 = widths.iter().map(|w| (w.1 - my).powi(2)).sum();
+        println!(
+            "shoulder width over the torso: the rig's mean {mx:.3}, the skeleton's {my:.3}; slope of the skeleton's on the rig's {:.2}, correlation {:.2}, {} people",
+            sxy / sxx,
+            sxy / (sxx * syy).sqrt(),
+            widths.len()
+        );
+    }
     println!("{found} of {trials} found; median / 90th percentile of the direction error, degrees:");
     for (name, v) in [
         ("2D shoulder-wrist (image)", &mut e2d),
@@ -686,5 +740,16 @@ fn main() {
         }
         let (m, p90) = (pct(v, 0.5), pct(v, 0.9));
         println!("  {name:32} {m:6.1} {p90:6.1}");
+    }
+    for (i, reach) in HAND_REACHES.iter().enumerate() {
+        for (name, v) in [
+            ("hand", &mut ehand[i]),
+            ("  mean of wrist and hand rays", &mut ehand_mix[i]),
+        ] {
+            if !v.is_empty() {
+                let (m, p90) = (pct(v, 0.5), pct(v, 0.9));
+                println!("  {:32} {m:6.1} {p90:6.1}", format!("{name} at {reach:.2} arm"));
+            }
+        }
     }
 }
