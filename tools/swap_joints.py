@@ -9,7 +9,8 @@ joints from one and the rest from the other. Python's standard library only.
     swap_joints.py swap REAL ORACLE OUT --joints 4,7
         Copies REAL's logs to OUT with the BODY_25 joints named taken from
         ORACLE's frame by frame (the header, and so the calibration, stays
-        REAL's). `--shoulders-along` instead moves each shoulder along REAL's
+        REAL's unless `--calibration`, which takes ORACLE's calibration, the
+        rig's T-pose joints). `--shoulders-along` instead moves each shoulder along REAL's
         shoulder line to where ORACLE's lies on it (the width alone). Then
         `deixis select --log OUT/<log> --method fused-ray` per user log and
         `deixis eval --decisions D --truth OUT/<truth> --by arm`.
@@ -103,8 +104,8 @@ def swap(args):
             fail(f"--joints {args.joints}: BODY_25 indices, comma-separated")
         if any(not 0 <= j < 25 for j in joints):
             fail(f"--joints {args.joints}: each from 0 to 24")
-    if not joints and not args.shoulders_along:
-        fail("give --joints or --shoulders-along")
+    if not joints and not args.shoulders_along and not args.calibration:
+        fail("give --joints, --shoulders-along or --calibration")
     if os.path.abspath(args.out) in (os.path.abspath(args.real), os.path.abspath(args.oracle)):
         fail("OUT must be another folder than REAL and ORACLE")
     os.makedirs(args.out, exist_ok=True)
@@ -112,6 +113,10 @@ def swap(args):
         shutil.copy(p, args.out)
     for name, a, b in paired(args.real, args.oracle):
         out = [a[0]]
+        if args.calibration:
+            if "calibration" not in b[0]:
+                fail(f"{name}: ORACLE's header has no calibration")
+            a[0]["calibration"] = b[0]["calibration"]
         for fa, fb in zip(a[1:], b[1:]):
             ka, kb = first_person(fa), first_person(fb)
             if ka is not None and kb is not None:
@@ -206,6 +211,7 @@ def main():
     s.add_argument("out")
     s.add_argument("--joints", help="BODY_25 indices to take from ORACLE, e.g. 4,7")
     s.add_argument("--shoulders-along", action="store_true", help="move the shoulders along REAL's shoulder line to ORACLE's")
+    s.add_argument("--calibration", action="store_true", help="ORACLE's calibration in REAL's header")
     e = sub.add_parser("errors", help="per user, the pointing arm's error against ORACLE")
     e.add_argument("real")
     e.add_argument("oracle")
