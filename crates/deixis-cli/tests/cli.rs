@@ -1150,8 +1150,8 @@ fn select_decides_per_hold_on_an_untrimmed_stream() {
 
 /// `simulate --pixels --write --write-frames`, then `perceive` on one of the
 /// clip folders it left, with the clip's frame rate and the refiner the run
-/// used: the people, the window boxes and the map points of every logged
-/// frame are the run's, number for number (README, "From pixels to
+/// used: the people, the window boxes, the map points and the SLAM's camera
+/// pose of every logged frame are the run's, number for number (README, "From pixels to
 /// decision"). A folder given `--fps` is a clip, so its people are tracked
 /// as the run tracks them; without `--fps` it is still photos.
 #[test]
@@ -1214,7 +1214,12 @@ fn perceive_on_a_written_clip_gives_the_runs_log() {
             let boxes = |b: &[deixis_core::log::WindowBox]| -> Vec<[f64; 4]> {
                 b.iter().map(|b| [b.x1, b.y1, b.x2, b.y2]).collect()
             };
-            if q.people == r.people && boxes(&q.windows) == boxes(&r.windows) && q.map_points == r.map_points {
+            if q.people == r.people
+                && boxes(&q.windows) == boxes(&r.windows)
+                && q.map_points == r.map_points
+                && q.world_from_camera.is_some()
+                && q.world_from_camera == r.world_from_camera
+            {
                 equal += 1;
             }
         }
@@ -1224,7 +1229,7 @@ fn perceive_on_a_written_clip_gives_the_runs_log() {
     // Measured: the 12 gesture frames of the clip's 3 trials, every one equal.
     assert_eq!((n, eq), (12, 12));
     // As still photos, each frame detected afresh, the people differ in
-    // every frame (measured), the boxes and map points do not.
+    // every frame (measured), the boxes, map points and poses do not.
     let (n, eq) = same(&perceived(&["--fps", "16", "--no-tracking"]));
     assert_eq!((n, eq), (12, 0));
     // The calibration's T-pose frames, perceived and calibrated with the
