@@ -14,6 +14,21 @@ use tract_tflite::prelude::*;
 #[error("{0}")]
 pub struct InferError(pub String);
 
+/// Reads the model file `path`, sized before it is read: a regular file of
+/// at most `max` bytes. Errors read "cannot read PATH: WHY{hint}", and a
+/// file too large "N bytes, more than {whose} MAX".
+pub fn read_model_file(path: &Path, max: u64, whose: &str, hint: &str) -> Result<Vec<u8>, InferError> {
+    let cannot = |e: String| InferError(format!("cannot read {}: {e}{hint}", path.display()));
+    let m = std::fs::metadata(path).map_err(|e| cannot(e.to_string()))?;
+    if !m.is_file() {
+        return Err(cannot("not a regular file".into()));
+    }
+    if m.len() > max {
+        return Err(cannot(format!("{} bytes, more than {whose} {max}", m.len())));
+    }
+    std::fs::read(path).map_err(|e| cannot(e.to_string()))
+}
+
 /// A loaded model that maps one f32 input tensor to its f32 outputs.
 pub trait Backend: Send {
     /// The runtime's name, for reports.

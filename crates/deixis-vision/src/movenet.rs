@@ -149,24 +149,12 @@ impl MoveNet {
     /// [`MOVENET_FILE`] there).
     pub fn load(dir: &Path) -> Result<MoveNet, InferError> {
         let path = dir.join(MOVENET_FILE);
-        let cannot = |e: String| {
-            InferError(format!(
-                "cannot read {}: {e} (scripts/fetch-models.sh fetches it)",
-                path.display()
-            ))
-        };
-        // Sized before it is read: a regular file of at most MAX_MOVENET_BYTES.
-        let m = std::fs::metadata(&path).map_err(|e| cannot(e.to_string()))?;
-        if !m.is_file() {
-            return Err(cannot("not a regular file".into()));
-        }
-        if m.len() > MAX_MOVENET_BYTES {
-            return Err(cannot(format!(
-                "{} bytes, more than MoveNet's {MAX_MOVENET_BYTES}",
-                m.len()
-            )));
-        }
-        let b = std::fs::read(&path).map_err(|e| cannot(e.to_string()))?;
+        let b = crate::infer::read_model_file(
+            &path,
+            MAX_MOVENET_BYTES,
+            "MoveNet's",
+            " (scripts/fetch-models.sh fetches it)",
+        )?;
         Self::from_onnx_bytes(&b).map_err(|e| InferError(format!("{}: {}", path.display(), e.0)))
     }
 

@@ -196,19 +196,7 @@ impl Refiner {
 
     /// A refiner from an ONNX file.
     pub fn load(path: &std::path::Path) -> Result<Refiner, InferError> {
-        let cannot = |e: String| InferError(format!("cannot read {}: {e}", path.display()));
-        // Sized before it is read: a regular file of at most MAX_REFINER_BYTES.
-        let m = std::fs::metadata(path).map_err(|e| cannot(e.to_string()))?;
-        if !m.is_file() {
-            return Err(cannot("not a regular file".into()));
-        }
-        if m.len() > MAX_REFINER_BYTES {
-            return Err(cannot(format!(
-                "{} bytes, more than a refiner's {MAX_REFINER_BYTES}",
-                m.len()
-            )));
-        }
-        let b = std::fs::read(path).map_err(|e| cannot(e.to_string()))?;
+        let b = crate::infer::read_model_file(path, MAX_REFINER_BYTES, "a refiner's", "")?;
         Self::from_onnx_bytes(&b).map_err(|e| InferError(format!("{}: {}", path.display(), e.0)))
     }
 
