@@ -25,14 +25,16 @@ joints from one and the rest from the other. Python's standard library only.
         the rig's against the pipeline's.
 
 Exits with 2 and one line on stderr if the two runs' logs do not pair up
-(another protocol, other clips, a log cut short).
+(another protocol, other clips, a log cut short). `swap` reads and checks
+every log before it writes, writes each file beside its name and renames it
+over, and refuses to write over anything but a regular file (a FIFO, a
+device, a folder), so a failed or interrupted run leaves no half-written log.
 """
 import argparse
 import glob
 import json
 import math
 import os
-import shutil
 import statistics
 import sys
 
@@ -108,10 +110,10 @@ def swap(args):
         fail("give --joints, --shoulders-along or --calibration")
     if os.path.abspath(args.out) in (os.path.abspath(args.real), os.path.abspath(args.oracle)):
         fail("OUT must be another folder than REAL and ORACLE")
-    os.makedirs(args.out, exist_ok=True)
-    for p in glob.glob(os.path.join(args.real, "*truth.jsonl")):
-        shutil.copy(p, args.out)
-    for name, a, b in paired(args.real, args.oracle):
+    # Everything read and checked first: a mismatch writes nothing.
+    pairs = list(paired(args.real, args.oracle))
+    outputs = []
+    for name, a, b in pairs:
         out = [a[0]]
         if args.calibration:
             if "calibration" not in b[0]:
@@ -123,24 +125,48 @@ def swap(args):
                 for j in joints:
                     ka[3 * j : 3 * j + 3] = kb[3 * j : 3 * j + 3]
                 if args.shoulders_along:
-                    for s, o in ((2, 5), (5, 2)):
-                        ps, po, ts = joint(ka, s), joint(ka, o), joint(kb, s)
-                        if ps is None or po is None or ts is None:
-                            continue
-                        ux, uy = ps[0] - po[0], ps[1] - po[1]
-                        n = math.hypot(ux, uy)
-                        if n < 1e-9:
-                            continue
-                        ux, uy = ux / n, uy / n
-                        d = (ts[0] - ps[0]) * ux + (ts[1] - ps[1]) * uy
-                        ka[3 * s] += d * ux
-                        ka[3 * s + 1] += d * uy
+                    move_shoulders_along(ka, kb)
             out.append(fa)
-        tmp = os.path.join(args.out, name + ".part")
-        with open(tmp, "w", encoding="utf-8") as f:
-            f.write("".join(json.dumps(x) + "\n" for x in out))
-        os.replace(tmp, os.path.join(args.out, name))
+        outputs.append((name, "".join(json.dumps(x) + "\n" for x in out)))
+    for p in glob.glob(os.path.join(args.real, "*truth.jsonl")):
+        with open(p, encoding="utf-8") as f:
+            outputs.append((os.path.basename(p), f.read()))
+    os.makedirs(args.out, exist_ok=True)
+    for name, _ in outputs:
+        dest = os.path.join(args.out, name)
+        if os.path.lexists(dest) and not (os.path.isfile(dest) and not os.path.islink(dest)):
+            fail(f"{dest} exists and is not a regular file: not replaced")
+    for name, text in outputs:
+        dest = os.path.join(args.out, name)
+        tmp = dest + ".part"
+        try:
+            with open(tmp, "x", encoding="utf-8") as f:
+                f.write(text)
+            os.replace(tmp, dest)
+        except FileExistsError:
+            fail(f"{tmp} is in the way: remove it")
+        except BaseException:
+            if os.path.isfile(tmp):
+                os.remove(tmp)
+            raise
     print(f"written to {args.out}")
+
+
+def move_shoulders_along(ka, kb):
+    """Moves each shoulder of ka along ka's shoulder line to where kb's
+    shoulder lies on it."""
+    for s, o in ((2, 5), (5, 2)):
+        ps, po, ts = joint(ka, s), joint(ka, o), joint(kb, s)
+        if ps is None or po is None or ts is None:
+            continue
+        ux, uy = ps[0] - po[0], ps[1] - po[1]
+        n = math.hypot(ux, uy)
+        if n < 1e-9:
+            continue
+        ux, uy = ux / n, uy / n
+        d = (ts[0] - ps[0]) * ux + (ts[1] - ps[1]) * uy
+        ka[3 * s] += d * ux
+        ka[3 * s + 1] += d * uy
 
 
 def width(k):
@@ -195,10 +221,13 @@ def errors(args):
         xs = [med(e[0] for e in v) for v in per_trial.values()]
         ys = [med(e[1] for e in v) for v in per_trial.values()]
         ca, cb = (h[0].get("calibration", {}).get("pose_keypoints_2d") for h in (a, b))
-        tp = "-" if not ca or not cb else f"{width(ca):.3f}/{width(cb):.3f}"
+        wca, wcb = (width(c) if c else None for c in (ca, cb))
+        tp = "-" if wca is None or wcb is None else f"{wca:.3f}/{wcb:.3f}"
+        fmt = lambda v: "-" if not v else f"{med(v):.3f}"
+        al = "-" if not along else f"{med(along):+.3f}"
         print(
             f"{name:20s} {len(per_trial):3d}  {med(xs):+.3f} ({statistics.pstdev(xs):.3f}), {med(ys):+.3f} ({statistics.pstdev(ys):.3f})"
-            f"   {med(along):+.3f}   {med(wa):.3f}/{med(wb):.3f}   {tp}"
+            f"   {al}   {fmt(wa)}/{fmt(wb)}   {tp}"
         )
 
 
